@@ -1,0 +1,1 @@
+"""The ``seasnake`` command line: thin typer commands over ``common`` and ``services``."""

@@ -1,0 +1,34 @@
+"""Entry point of the ``seasnake`` command; each command group lives in its own module.
+
+Command modules keep heavy imports (torch, pybullet) inside their functions so that
+``seasnake --help`` stays fast.
+"""
+
+from __future__ import annotations
+
+import typer
+
+from cli import actor, evaluate, learner, replay, status, trials, trials_generate, up
+
+app = typer.Typer(
+    name="seasnake",
+    help="Distributed A3C training of decentralized snake-robot locomotion.",
+    no_args_is_help=True,
+    pretty_exceptions_enable=False,
+)
+app.add_typer(trials.app, name="trials")
+trials_generate.register(trials.app)
+evaluate.register(app)
+learner.register(app)
+status.register(app)
+replay.register(app)
+actor.register(app)
+up.register(app)
+
+
+def main() -> None:
+    app()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,1 @@
+"""Shared building blocks: messages, bus, model, controller, simulation, environments."""

@@ -1,0 +1,93 @@
+"""Opening Zenoh sessions and the embedded router.
+
+Services are Zenoh *clients* of one router (a container in ``deploy/compose.yaml``, or the
+embedded router that ``seasnake up`` runs in-process). Multicast scouting is off: peers are found
+through the configured endpoints only, so tests and trainings on one machine never cross-talk.
+
+Always close sessions (``with open_session(...) as s:`` or ``s.close()``): a process that exits
+with an open Zenoh session can hang in the library's shutdown.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from typing import Any
+
+import zenoh
+
+from common.bus_settings import DEFAULT_ROUTER, BusSettings
+
+
+def _config(mode: str, connect: list[str], listen: list[str]) -> zenoh.Config:
+    config = zenoh.Config()
+    config.insert_json5("mode", json.dumps(mode))
+    config.insert_json5("scouting/multicast/enabled", "false")
+    if connect:
+        config.insert_json5("connect/endpoints", json.dumps(connect))
+    if listen:
+        config.insert_json5("listen/endpoints", json.dumps(listen))
+    return config
+
+
+def open_session(settings: BusSettings | None = None) -> zenoh.Session:
+    """A Zenoh session configured from ``settings`` (default: environment / local router)."""
+    settings = settings or BusSettings()
+    return zenoh.open(_config(settings.zenoh_mode, settings.zenoh_connect, settings.zenoh_listen))
+
+
+def start_router(listen: list[str] | None = None) -> zenoh.Session:
+    """Start an in-process Zenoh router listening on ``listen`` (default the local endpoint).
+
+    Raises ``zenoh.ZError`` if the endpoint is taken (another router already runs there).
+    """
+    return zenoh.open(_config("router", [], listen or [DEFAULT_ROUTER]))
+
+
+@contextmanager
+def session_scope(settings: BusSettings | None = None) -> Iterator[zenoh.Session]:
+    """Open a session and always close it."""
+    session = open_session(settings)
+    try:
+        yield session
+    finally:
+        session.close()
+
+
+def query_bytes(
+    session: zenoh.Session, key: str, payload: bytes | None = None, timeout: float = 5.0
+) -> list[bytes]:
+    """Send a get and return the payloads of the successful replies (errors are skipped)."""
+    kwargs: dict[str, Any] = {"timeout": timeout}
+    if payload is not None:
+        kwargs["payload"] = payload
+    replies = []
+    for reply in session.get(key, **kwargs):
+        if reply.ok is not None:
+            replies.append(reply.ok.payload.to_bytes())
+    return replies
+
+
+def query_json(session: zenoh.Session, key: str, timeout: float = 5.0) -> Any | None:
+    """The first JSON reply to a get on ``key``, or ``None`` when nothing answers in time."""
+    for raw in query_bytes(session, key, timeout=timeout):
+        try:
+            return json.loads(raw)
+        except ValueError:
+            continue
+    return None
+
+
+def wait_for_json(
+    session: zenoh.Session, key: str, deadline_s: float = 30.0, interval_s: float = 0.2
+) -> Any:
+    """Poll ``key`` until it answers JSON; raise ``TimeoutError`` after ``deadline_s``."""
+    end = time.monotonic() + deadline_s
+    while time.monotonic() < end:
+        answer = query_json(session, key, timeout=min(2.0, max(0.1, end - time.monotonic())))
+        if answer is not None:
+            return answer
+        time.sleep(interval_s)
+    raise TimeoutError(f"no JSON answer on {key} within {deadline_s:.0f} s")

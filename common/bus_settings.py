@@ -1,0 +1,42 @@
+"""Bus settings shared by every service, read from the environment (``SEASNAKE_*``).
+
+Every process of a session (learner, replay, actors, CLI) builds its Zenoh session from one
+:class:`BusSettings`, so a deployment is configured the same way everywhere: by environment
+variables in ``deploy/compose.yaml``, by flags on the command line, or by the defaults below
+(the local embedded router on ``tcp/127.0.0.1:7447``).
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal
+
+from pydantic import Field, field_validator
+from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
+
+DEFAULT_ROUTER = "tcp/127.0.0.1:7447"
+
+
+def _split_endpoints(value: object) -> object:
+    if isinstance(value, str):
+        return [part.strip() for part in value.split(",") if part.strip()]
+    return value
+
+
+class BusSettings(BaseSettings):
+    """Where to find the Zenoh router and which training namespace to use.
+
+    ``SEASNAKE_ZENOH_CONNECT`` and ``SEASNAKE_ZENOH_LISTEN`` take comma-separated endpoints;
+    ``SEASNAKE_NAMESPACE`` separates trainings that share one router.
+    """
+
+    model_config = SettingsConfigDict(env_prefix="SEASNAKE_", extra="ignore")
+
+    zenoh_connect: Annotated[list[str], NoDecode] = Field(default_factory=lambda: [DEFAULT_ROUTER])
+    zenoh_listen: Annotated[list[str], NoDecode] = Field(default_factory=list)
+    zenoh_mode: Literal["client", "peer"] = "client"
+    namespace: str = Field(default="default", pattern=r"^[A-Za-z0-9_\-]+$")
+
+    @field_validator("zenoh_connect", "zenoh_listen", mode="before")
+    @classmethod
+    def _comma_separated(cls, value: object) -> object:
+        return _split_endpoints(value)

@@ -1,0 +1,186 @@
+"""Binary frames for the bus: a small versioned JSON header and raw little-endian arrays.
+
+Layout of a frame::
+
+    b"SSNK" | u8 codec version | u32 header length (LE) | header JSON (utf-8) | array bytes...
+
+The header is an :class:`Envelope`: the message type and its schema version, the message's own
+fields (validated by the message's pydantic model) and a table of the arrays that follow (name,
+dtype, shape). Only plain numeric little-endian dtypes are allowed, so decoding never executes
+anything (no pickle) and a frame is either fully valid or rejected with a :class:`FrameError`
+whose ``reason`` is a short counter label.
+"""
+
+from __future__ import annotations
+
+import json
+import struct
+from collections.abc import Mapping
+from typing import Any, ClassVar, TypeVar
+
+import numpy as np
+from pydantic import BaseModel, Field, ValidationError
+
+MAGIC = b"SSNK"
+CODEC_VERSION = 1
+DEFAULT_MAX_BYTES = 64 * 1024 * 1024
+_PREFIX = struct.Struct("<4sBI")
+ALLOWED_DTYPES = frozenset({"<f4", "<f8", "<i4", "<i8", "<u4", "<u8", "|u1", "|i1", "|b1"})
+
+
+class FrameError(ValueError):
+    """A frame that cannot be accepted. ``reason`` is a stable label for rejection counters."""
+
+    def __init__(self, reason: str, detail: str) -> None:
+        super().__init__(f"{reason}: {detail}")
+        self.reason = reason
+        self.detail = detail
+
+
+class ArraySpec(BaseModel):
+    name: str = Field(min_length=1, max_length=64)
+    dtype: str
+    shape: list[int]
+
+
+class Envelope(BaseModel):
+    type: str
+    version: int
+    fields: dict[str, Any] = Field(default_factory=dict)
+    arrays: list[ArraySpec] = Field(default_factory=list)
+
+
+class Message(BaseModel):
+    """Base of every bus message header. Subclasses set ``frame_type`` and ``frame_version``.
+
+    ``frame_versions`` lists the schema versions a reader accepts (default: only the current).
+    """
+
+    frame_type: ClassVar[str] = ""
+    frame_version: ClassVar[int] = 1
+    frame_versions: ClassVar[tuple[int, ...]] = ()
+
+
+M = TypeVar("M", bound=Message)
+
+
+def _canonical(array: np.ndarray) -> np.ndarray:
+    array = np.asarray(array)
+    if array.dtype.kind == "b":
+        return np.ascontiguousarray(array, dtype="|b1")
+    little = array.dtype.newbyteorder("<") if array.dtype.byteorder == ">" else array.dtype
+    return np.ascontiguousarray(array, dtype=little)
+
+
+def encode(message: Message, arrays: Mapping[str, np.ndarray] | None = None) -> bytes:
+    """Serialize a message header and its arrays into one frame."""
+    specs: list[ArraySpec] = []
+    blobs: list[bytes] = []
+    for name, value in (arrays or {}).items():
+        array = _canonical(value)
+        dtype = array.dtype.str
+        if dtype not in ALLOWED_DTYPES:
+            raise TypeError(f"array {name!r}: dtype {dtype} is not allowed on the bus")
+        specs.append(ArraySpec(name=name, dtype=dtype, shape=list(array.shape)))
+        blobs.append(array.tobytes())
+    envelope = Envelope(
+        type=type(message).frame_type,
+        version=type(message).frame_version,
+        fields=message.model_dump(mode="json"),
+        arrays=specs,
+    )
+    header = envelope.model_dump_json().encode()
+    return b"".join([_PREFIX.pack(MAGIC, CODEC_VERSION, len(header)), header, *blobs])
+
+
+def peek_type(frame: bytes) -> str:
+    """The message type of a frame without validating its fields (for dispatch)."""
+    return _envelope(frame, DEFAULT_MAX_BYTES)[0].type
+
+
+def _envelope(frame: bytes, max_bytes: int) -> tuple[Envelope, int]:
+    if not isinstance(frame, bytes | bytearray | memoryview):
+        raise FrameError("bad_frame", "payload is not bytes")
+    if len(frame) > max_bytes:
+        raise FrameError("too_large", f"{len(frame)} bytes exceeds the limit of {max_bytes}")
+    if len(frame) < _PREFIX.size:
+        raise FrameError("bad_frame", f"{len(frame)} bytes is shorter than a frame prefix")
+    magic, codec_version, header_len = _PREFIX.unpack_from(frame)
+    if magic != MAGIC:
+        raise FrameError("bad_frame", "missing SSNK magic")
+    if codec_version != CODEC_VERSION:
+        raise FrameError("unknown_version", f"codec version {codec_version}")
+    end = _PREFIX.size + header_len
+    if end > len(frame):
+        raise FrameError("bad_frame", "header runs past the end of the frame")
+    try:
+        envelope = Envelope.model_validate(json.loads(bytes(frame[_PREFIX.size : end])))
+    except (ValueError, ValidationError) as exc:
+        raise FrameError("bad_header", str(exc).splitlines()[0]) from None
+    return envelope, end
+
+
+def decode(
+    frame: bytes, message_type: type[M], *, max_bytes: int = DEFAULT_MAX_BYTES
+) -> tuple[M, dict[str, np.ndarray]]:
+    """Validate and decode a frame of ``message_type``; raise :class:`FrameError` otherwise.
+
+    The returned arrays are read-only views into ``frame``; copy them to keep or modify them.
+    """
+    envelope, offset = _envelope(frame, max_bytes)
+    if envelope.type != message_type.frame_type:
+        raise FrameError(
+            "wrong_type", f"got {envelope.type!r}, expected {message_type.frame_type!r}"
+        )
+    accepted = message_type.frame_versions or (message_type.frame_version,)
+    if envelope.version not in accepted:
+        raise FrameError("unknown_version", f"{envelope.type} schema version {envelope.version}")
+    arrays: dict[str, np.ndarray] = {}
+    view = memoryview(frame)
+    for spec in envelope.arrays:
+        if spec.dtype not in ALLOWED_DTYPES:
+            raise FrameError("bad_array", f"{spec.name}: dtype {spec.dtype!r} not allowed")
+        if any(dim < 0 for dim in spec.shape) or spec.name in arrays:
+            raise FrameError("bad_array", f"{spec.name}: bad shape or duplicate name")
+        dtype = np.dtype(spec.dtype)
+        count = int(np.prod(spec.shape, dtype=np.int64)) if spec.shape else 1
+        nbytes = count * dtype.itemsize
+        if count < 0 or offset + nbytes > len(frame):
+            raise FrameError("bad_array", f"{spec.name}: data runs past the end of the frame")
+        arrays[spec.name] = np.frombuffer(view[offset : offset + nbytes], dtype=dtype).reshape(
+            spec.shape
+        )
+        offset += nbytes
+    if offset != len(frame):
+        raise FrameError("bad_frame", f"{len(frame) - offset} trailing bytes")
+    try:
+        message = message_type.model_validate(envelope.fields)
+    except ValidationError as exc:
+        raise FrameError("bad_header", str(exc).splitlines()[0]) from None
+    return message, arrays
+
+
+def require(
+    arrays: Mapping[str, np.ndarray],
+    name: str,
+    *,
+    dtype: str | None = None,
+    shape: tuple[int | None, ...] | None = None,
+    finite: bool = False,
+) -> np.ndarray:
+    """Fetch a named array, checking dtype, shape (None = any size) and finiteness."""
+    if name not in arrays:
+        raise FrameError("bad_array", f"missing array {name!r}")
+    array = arrays[name]
+    if dtype is not None and array.dtype.str != np.dtype(dtype).str:
+        raise FrameError("bad_dtype", f"{name}: dtype {array.dtype.str}, expected {dtype}")
+    if shape is not None and (
+        array.ndim != len(shape)
+        or any(
+            want is not None and want != got for want, got in zip(shape, array.shape, strict=True)
+        )
+    ):
+        raise FrameError("bad_shape", f"{name}: shape {array.shape}, expected {shape}")
+    if finite and array.dtype.kind == "f" and not np.isfinite(array).all():
+        raise FrameError("non_finite", f"{name}: contains NaN or infinity")
+    return array

@@ -1,0 +1,1 @@
+"""Pydantic headers of every bus message, one module per conversation (see docs/protocol.md)."""

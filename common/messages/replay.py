@@ -1,0 +1,61 @@
+"""Messages to and from the replay server: transition inserts and sampling requests."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import Field
+
+from common.codec import Message
+
+
+class TransitionBatch(Message):
+    """A batch of online transitions from one actor.
+
+    Arrays (first dimension B, the batch size, equal for all): ``obs`` (float32, ``(B, *obs)``),
+    ``action`` (int64 or float32, ``(B, *act)``), ``reward`` (float32, ``(B,)``), ``next_obs``
+    (float32, like obs), ``terminated`` and ``truncated`` (bool, ``(B,)``).
+    ``(actor_id, seq)`` makes an insert idempotent: a retry with the same pair is stored once.
+    """
+
+    frame_type = "transitions"
+    frame_version = 1
+
+    actor_id: str = Field(min_length=1, max_length=128)
+    actor_kind: str = Field(default="env", max_length=32)
+    env_id: str = Field(default="", max_length=128)
+    seq: int = Field(ge=0)
+
+
+class InsertAck(Message):
+    """Reply to an acknowledged insert: stored (or already stored), or rejected with a reason."""
+
+    frame_type = "insert_ack"
+    frame_version = 1
+
+    status: Literal["stored", "duplicate", "rejected"]
+    actor_id: str = ""
+    seq: int = -1
+    count: int = 0
+    reason: str = ""
+
+
+class EpisodeRequest(Message):
+    """Ask for K trial episodes of length L for one window (or all windows when ``window`` is None).
+
+    With ``trial``, ``window`` and ``start`` all set, the one named episode is returned
+    (deterministic form). Reply: an ``episodes`` frame with arrays ``states`` (K, L, 7),
+    ``actions`` (K, L), ``rewards`` (K, L) and per-episode ``trial``/``window``/``start``.
+    """
+
+    frame_type = "episode_request"
+    frame_version = 1
+
+    count: int = Field(default=1, ge=1, le=4096)
+    length: int = Field(default=89, ge=1, le=100_000)
+    window: int | None = Field(default=None, ge=0, lt=64)
+    source: Literal["hardware", "sim"] | None = None
+    controller: str | None = None
+    trial: str | None = None
+    start: int | None = Field(default=None, ge=0)
+    seed: int | None = None

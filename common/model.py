@@ -1,0 +1,157 @@
+"""The paper's actor-critic, built from gymnasium spaces, with flat views for the wire.
+
+Actor: two hidden ReLU layers, then a softmax over discrete actions (or a Gaussian for continuous
+actions). Critic: one hidden ReLU layer and, as in the paper, a ReLU on the value output (rewards
+are rarely negative there; ``value_activation="none"`` for other problems).
+
+Per-row spaces: the windows' observation ``Box(shape=(6, 7))`` with ``MultiDiscrete([9] * 6)`` is
+one 7-input, 9-way policy shared by the 6 rows, which is how the paper's 6 workers share one
+global network. :meth:`ModelSpec.from_spaces` detects that form.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Literal
+
+import numpy as np
+import torch
+from gymnasium import spaces
+from pydantic import BaseModel, Field
+from torch import nn
+from torch.distributions import Categorical, Distribution, Normal
+
+
+class ModelSpec(BaseModel):
+    """Everything needed to rebuild the network (sent with the weights)."""
+
+    obs_dim: int = Field(gt=0)
+    action_kind: Literal["discrete", "continuous"]
+    n_actions: int = Field(default=0, ge=0, description="discrete: number of actions")
+    action_dim: int = Field(default=0, ge=0, description="continuous: action vector size")
+    rows: int = Field(default=0, ge=0, description=">0: per-row policy shared across rows")
+    actor_hidden: tuple[int, int] = (64, 64)
+    critic_hidden: int = 64
+    value_activation: Literal["relu", "none"] = "relu"
+    action_low: list[float] = Field(default_factory=list)
+    action_high: list[float] = Field(default_factory=list)
+
+    @classmethod
+    def from_spaces(
+        cls, observation_space: spaces.Space, action_space: spaces.Space, **widths: object
+    ) -> ModelSpec:
+        """Infer the network's input and output from an environment's spaces."""
+        if not isinstance(observation_space, spaces.Box):
+            raise ValueError(f"observation space must be a Box, got {observation_space}")
+        shape = observation_space.shape
+        if isinstance(action_space, spaces.Discrete):
+            return cls(
+                obs_dim=math.prod(shape),
+                action_kind="discrete",
+                n_actions=int(action_space.n),
+                **widths,
+            )
+        if isinstance(action_space, spaces.MultiDiscrete):
+            nvec = np.asarray(action_space.nvec)
+            if nvec.ndim != 1 or len(shape) != 2 or shape[0] != len(nvec) or len(set(nvec)) != 1:
+                raise ValueError(
+                    "MultiDiscrete actions need a (rows, features) observation with one "
+                    f"same-sized choice per row; got {shape} and {nvec.tolist()}"
+                )
+            return cls(
+                obs_dim=shape[1],
+                action_kind="discrete",
+                n_actions=int(nvec[0]),
+                rows=int(shape[0]),
+                **widths,
+            )
+        if isinstance(action_space, spaces.Box):
+            return cls(
+                obs_dim=math.prod(shape),
+                action_kind="continuous",
+                action_dim=math.prod(action_space.shape),
+                action_low=np.asarray(action_space.low, dtype=float).ravel().tolist(),
+                action_high=np.asarray(action_space.high, dtype=float).ravel().tolist(),
+                **widths,
+            )
+        raise ValueError(f"unsupported action space {action_space}")
+
+
+class ActorCritic(nn.Module):
+    """Policy and value networks of one agent (one window, or one environment row)."""
+
+    def __init__(self, spec: ModelSpec) -> None:
+        super().__init__()
+        self.spec = spec
+        h1, h2 = spec.actor_hidden
+        out = spec.n_actions if spec.action_kind == "discrete" else spec.action_dim
+        self.actor = nn.Sequential(
+            nn.Linear(spec.obs_dim, h1), nn.ReLU(), nn.Linear(h1, h2), nn.ReLU(), nn.Linear(h2, out)
+        )
+        critic: list[nn.Module] = [
+            nn.Linear(spec.obs_dim, spec.critic_hidden),
+            nn.ReLU(),
+            nn.Linear(spec.critic_hidden, 1),
+        ]
+        if spec.value_activation == "relu":
+            critic.append(nn.ReLU())
+        self.critic = nn.Sequential(*critic)
+        if spec.action_kind == "continuous":
+            self.log_std = nn.Parameter(torch.full((spec.action_dim,), -0.5))
+
+    def forward(self, obs: torch.Tensor) -> tuple[Distribution, torch.Tensor]:
+        """Action distribution and state value for a batch of observations ``(..., obs_dim)``."""
+        logits = self.actor(obs)
+        value = self.critic(obs).squeeze(-1)
+        if self.spec.action_kind == "discrete":
+            return Categorical(logits=logits), value
+        return Normal(logits, self.log_std.exp().expand_as(logits)), value
+
+    @torch.no_grad()
+    def act(self, obs: np.ndarray, greedy: bool = False) -> np.ndarray:
+        """Actions for one environment observation (per-row for row policies)."""
+        x = torch.as_tensor(np.asarray(obs, dtype=np.float32))
+        if not self.spec.rows:
+            x = x.reshape(-1, self.spec.obs_dim)
+        dist, _ = self(x)
+        if self.spec.action_kind == "discrete":
+            action = dist.probs.argmax(-1) if greedy else dist.sample()
+            result = action.numpy().astype(np.int64)
+            return result if self.spec.rows else result.reshape(())
+        action = dist.mean if greedy else dist.sample()
+        result = action.numpy().astype(np.float32).reshape(-1)
+        if self.spec.action_low:
+            result = np.clip(result, self.spec.action_low, self.spec.action_high)
+        return result
+
+    # flat views for the wire ---------------------------------------------------------------
+    def num_params(self) -> int:
+        return sum(p.numel() for p in self.parameters())
+
+    def flat_params(self) -> np.ndarray:
+        return nn.utils.parameters_to_vector(self.parameters()).detach().numpy().astype(np.float32)
+
+    def load_flat_params(self, flat: np.ndarray) -> None:
+        vector = torch.as_tensor(np.asarray(flat, dtype=np.float32))
+        if vector.numel() != self.num_params():
+            raise ValueError(f"expected {self.num_params()} parameters, got {vector.numel()}")
+        with torch.no_grad():
+            nn.utils.vector_to_parameters(vector, self.parameters())
+
+    def flat_grads(self) -> np.ndarray:
+        """Concatenated gradients (zeros where a parameter has none), float32."""
+        parts = [
+            (p.grad if p.grad is not None else torch.zeros_like(p)).reshape(-1)
+            for p in self.parameters()
+        ]
+        return torch.cat(parts).detach().numpy().astype(np.float32)
+
+    def load_flat_grads(self, flat: np.ndarray) -> None:
+        vector = torch.as_tensor(np.asarray(flat, dtype=np.float32))
+        if vector.numel() != self.num_params():
+            raise ValueError(f"expected {self.num_params()} gradients, got {vector.numel()}")
+        offset = 0
+        for p in self.parameters():
+            n = p.numel()
+            p.grad = vector[offset : offset + n].view_as(p).clone()
+            offset += n

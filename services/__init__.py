@@ -1,0 +1,1 @@
+"""The three roles of a training session (learner, actors, replay) and the local launcher."""

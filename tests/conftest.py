@@ -1,0 +1,78 @@
+"""Shared fixtures: the shared data folder, a real Zenoh router, service processes."""
+
+from __future__ import annotations
+
+import os
+import socket
+import uuid
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+SHARED = Path(os.environ.get("SEASNAKE_SHARED", REPO.parent / "shared"))
+HARDWARE_TRIALS = SHARED / "data" / "hardware-trials"
+
+
+@pytest.fixture(scope="session")
+def shared_dir() -> Path:
+    assert SHARED.is_dir(), f"the shared folder is missing at {SHARED} (set SEASNAKE_SHARED)"
+    return SHARED
+
+
+@pytest.fixture(scope="session")
+def hardware_trials() -> Path:
+    assert HARDWARE_TRIALS.is_dir(), f"hardware trials missing at {HARDWARE_TRIALS}"
+    return HARDWARE_TRIALS
+
+
+def free_port() -> int:
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]
+
+
+@pytest.fixture(scope="session")
+def zenoh_router() -> Iterator[str]:
+    """A real Zenoh router (in this process) on a free loopback port; yields its endpoint."""
+    from common.bus import start_router
+
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    router = start_router([endpoint])
+    try:
+        yield endpoint
+    finally:
+        router.close()
+
+
+@pytest.fixture
+def namespace() -> str:
+    """A fresh namespace per test, so tests sharing the router never see each other."""
+    return f"t{uuid.uuid4().hex[:10]}"
+
+
+@pytest.fixture
+def bus_env(zenoh_router: str, namespace: str) -> dict[str, str]:
+    """Environment for a service process connected to the test router and namespace."""
+    env = dict(os.environ)
+    env.update(SEASNAKE_ZENOH_CONNECT=zenoh_router, SEASNAKE_NAMESPACE=namespace)
+    return env
+
+
+@pytest.fixture
+def bus_settings(zenoh_router: str, namespace: str):
+    from common.bus_settings import BusSettings
+
+    return BusSettings(zenoh_connect=[zenoh_router], namespace=namespace)
+
+
+@pytest.fixture
+def bus_session(bus_settings):
+    from common.bus import open_session
+
+    session = open_session(bus_settings)
+    try:
+        yield session
+    finally:
+        session.close()
