@@ -59,3 +59,42 @@ class EpisodeRequest(Message):
     trial: str | None = None
     start: int | None = Field(default=None, ge=0)
     seed: int | None = None
+
+
+class EpisodeBatch(Message):
+    """Reply to :class:`EpisodeRequest`. Arrays: ``states`` (float64, ``(K, L, 7)``), ``actions``
+    (int64, ``(K, L)``), ``rewards`` (float64, ``(K, L)``). ``trials``/``windows``/``starts`` name
+    each episode; ``error`` is set (and K = 0) when the request cannot be served."""
+
+    frame_type = "episodes"
+    frame_version = 1
+
+    trials: list[str] = Field(default_factory=list)
+    windows: list[int] = Field(default_factory=list)
+    starts: list[int] = Field(default_factory=list)
+    error: str = ""
+
+
+class TransitionRequest(Message):
+    """Ask for B uniformly sampled online transitions, optionally filtered.
+
+    Reply: a :class:`TransitionBatch` frame (``actor_id="replay"``) holding the sample."""
+
+    frame_type = "transition_request"
+    frame_version = 1
+
+    count: int = Field(default=32, ge=1, le=65_536)
+    env_id: str | None = None
+    actor_kind: str | None = None
+    seed: int | None = None
+
+
+class TrialUpload(Message):
+    """Acknowledged insert of whole trials (recorder actors). Arrays: ``mcap`` (uint8): the bytes
+    of a trial database in the project's MCAP trial format. Reply: :class:`InsertAck`."""
+
+    frame_type = "trial_upload"
+    frame_version = 1
+
+    actor_id: str = Field(min_length=1, max_length=128)
+    seq: int = Field(ge=0)
