@@ -155,3 +155,12 @@ class ActorCritic(nn.Module):
             n = p.numel()
             p.grad = vector[offset : offset + n].view_as(p).clone()
             offset += n
+
+
+def window_policy_spec(n_windows: int = 6, **widths: object) -> ModelSpec:
+    """The paper's network: a window's 7-number state in, its 9 shape increments out.
+
+    This is the spec of ``seasnake/SnakeWindows-v0`` (one policy shared by the window rows),
+    available without building the simulator.
+    """
+    return ModelSpec(obs_dim=7, action_kind="discrete", n_actions=9, rows=n_windows, **widths)
