@@ -1,0 +1,174 @@
+"""The MCAP trial database: exact round trip, Foxglove-readable schemas, clear errors."""
+
+from __future__ import annotations
+
+import io
+import json
+from pathlib import Path
+
+import jsonschema
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+
+from common.shape_params import ShapeParams
+from common.trial_db import (
+    STEP_SCHEMA,
+    TRIAL_SCHEMA,
+    Trial,
+    TrialDBError,
+    TrialWriter,
+    read_trials,
+    trial_infos,
+    trials_to_bytes,
+    write_trials,
+)
+
+
+def make_trial(name: str = "t0", n: int = 40, seed: int = 0, learned: bool = False) -> Trial:
+    rng = np.random.default_rng(seed)
+    params = ShapeParams().with_diagonals(K=[5.0] * 6 + [1.0] * 6)
+    position = rng.normal(size=(n, 3))
+    position[3:6] = np.nan
+    position[n - 1, 1] = np.nan  # one missing coordinate makes the whole row missing
+    return Trial(
+        name=name,
+        source="hardware" if learned else "sim",
+        controller="learned" if learned else "compliant",
+        params=params,
+        tau_ext=rng.normal(size=(n, 16)),
+        shape_force=rng.normal(size=(n, 12)),
+        angles=rng.normal(size=(n, 16)),
+        phase=np.arange(n) * 0.035,
+        position=position,
+        desired_shape=rng.normal(size=(n, 12)) * 1e-300,  # tiny values must survive too
+        initial_shape=rng.normal(size=12),
+        window_states=rng.normal(size=(n, 6, 7)),
+        logged_actions=rng.integers(0, 9, size=(n, 6)) if learned else None,
+        original_file=f"/data/{name}.snake",
+        reproduction_error=None if learned else 1.5e-14,
+        verified=not learned,
+        seed=None if learned else seed,
+        extra={"peg_density": 0.4},
+    )
+
+
+def assert_same(a: Trial, b: Trial) -> None:
+    for name in ("name", "source", "controller", "params", "original_file", "seed", "extra"):
+        assert getattr(a, name) == getattr(b, name), name
+    assert a.reproduction_error == b.reproduction_error and a.verified == b.verified
+    for name in (
+        "tau_ext",
+        "shape_force",
+        "angles",
+        "phase",
+        "position",
+        "desired_shape",
+        "initial_shape",
+        "window_states",
+    ):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+    if a.logged_actions is None:
+        assert b.logged_actions is None
+    else:
+        np.testing.assert_array_equal(a.logged_actions, b.logged_actions)
+        assert b.logged_actions.dtype == np.int64
+    assert a.content_digest() == b.content_digest()
+
+
+def test_round_trip_is_exact_through_path_bytes_and_stream(tmp_path: Path) -> None:
+    trials = [make_trial("a", seed=1), make_trial("b", n=7, seed=2, learned=True)]
+    path = tmp_path / "db.mcap"
+    assert write_trials(path, trials) == 2
+    assert not list(tmp_path.glob(".*tmp"))  # written atomically
+    for source in (path, str(path), path.read_bytes(), io.BytesIO(path.read_bytes())):
+        back = list(read_trials(source))
+        assert len(back) == 2
+        for a, b in zip(trials, back, strict=True):
+            assert_same(a, b)
+    assert trials_to_bytes(trials) == path.read_bytes()
+    assert np.isnan(back[0].position[-1]).all()
+    assert back[0].steps == 40
+
+
+def test_infos_are_metadata_only() -> None:
+    data = trials_to_bytes([make_trial("a"), make_trial("b", n=5, learned=True)])
+    infos = trial_infos(data)
+    assert [i["name"] for i in infos] == ["a", "b"]
+    assert [i["steps"] for i in infos] == [40, 5]
+    assert infos[0]["reproduction_error"] == 1.5e-14 and infos[1]["reproduction_error"] is None
+    assert infos[1]["controller"] == "learned" and infos[0]["source"] == "sim"
+
+
+def test_digest_tells_trials_apart() -> None:
+    assert make_trial(seed=1).content_digest() == make_trial(seed=1).content_digest()
+    assert make_trial(seed=1).content_digest() != make_trial(seed=2).content_digest()
+
+
+def test_every_channel_has_a_foxglove_schema_and_messages_validate() -> None:
+    data = trials_to_bytes([make_trial("a", n=5), make_trial("b", n=3, learned=True)])
+    reader = make_reader(io.BytesIO(data))
+    assert reader.get_header().profile == "seasnake.trials"
+    summary = reader.get_summary()
+    assert {c.topic for c in summary.channels.values()} == {"/trial", "/step"}
+    for channel in summary.channels.values():
+        assert channel.message_encoding == "json"
+        assert summary.schemas[channel.schema_id].encoding == "jsonschema"
+    counts = {"/trial": 0, "/step": 0}
+    for schema, channel, message in reader.iter_messages():
+        body = json.loads(message.data)
+        jsonschema.validate(body, json.loads(schema.data))
+        counts[channel.topic] += 1
+    assert counts == {"/trial": 2, "/step": 8}
+    jsonschema.Draft202012Validator.check_schema(TRIAL_SCHEMA)
+    jsonschema.Draft202012Validator.check_schema(STEP_SCHEMA)
+
+
+@pytest.mark.parametrize(
+    "mangle",
+    [
+        lambda b: b[: len(b) // 2],
+        lambda b: b[:20],
+        lambda b: b"",
+        lambda b: b"garbage!" * 100,
+        lambda b: b[:200] + bytes(len(b) - 200),
+    ],
+    ids=["half", "header-only", "empty", "garbage", "zeroed"],
+)
+def test_corrupt_databases_raise_trial_db_error(mangle) -> None:
+    data = trials_to_bytes([make_trial("a", n=30)])
+    with pytest.raises(TrialDBError, match="bytes>"):
+        list(read_trials(mangle(data)))
+
+
+def test_other_mcap_files_are_refused(tmp_path: Path) -> None:
+    from mcap.writer import Writer
+
+    buffer = io.BytesIO()
+    writer = Writer(buffer)
+    writer.start(profile="ros2")
+    writer.finish()
+    with pytest.raises(TrialDBError, match="not a seasnake trial database"):
+        list(read_trials(buffer.getvalue()))
+    with pytest.raises(TrialDBError, match="cannot open"):
+        list(read_trials(tmp_path / "missing.mcap"))
+
+
+def test_invalid_trials_are_refused_before_writing(tmp_path: Path) -> None:
+    good = make_trial()
+    with pytest.raises(TrialDBError, match="shape_force has shape"):
+        Trial(**{**good.__dict__, "shape_force": np.zeros((3, 12))})
+    with pytest.raises(TrialDBError, match="source"):
+        Trial(**{**good.__dict__, "source": "moon"})
+    nan_force = good.shape_force.copy()
+    nan_force[0, 0] = np.nan
+    bad = Trial(**{**good.__dict__, "shape_force": nan_force})
+    path = tmp_path / "db.mcap"
+    with pytest.raises(TrialDBError, match="cannot be stored as JSON"), TrialWriter(path) as w:
+        w.add(bad)
+    assert list(tmp_path.iterdir()) == []  # no partial output
+
+
+def test_empty_database_reads_as_no_trials() -> None:
+    data = trials_to_bytes([])
+    assert list(read_trials(data)) == [] and trial_infos(data) == []
