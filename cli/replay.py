@@ -1,9 +1,137 @@
-"""`seasnake` command module: replay (filled in by its issue)."""
+"""``seasnake replay``: run the replay server, ingest trials into it, ask it for an episode.
+
+``seasnake replay [--data-dir DIR] [--ingest PATH]...`` runs the server (like
+``python -m services.replay``); ``seasnake replay ingest PATH...`` and ``seasnake replay sample``
+talk to a running one over the bus (``SEASNAKE_ZENOH_CONNECT``, ``SEASNAKE_NAMESPACE``).
+"""
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
+from typing import NoReturn
+
 import typer
 
+EXIT_BAD_INPUT = 2
+EXIT_UNAVAILABLE = 3
 
-def register(app: typer.Typer) -> None:
-    """Add this module's commands to ``app``."""
+app = typer.Typer(
+    help="The replay server: durable transitions and trials, episode and batch sampling.",
+    invoke_without_command=True,
+)
+
+
+def _fail(message: str, code: int = EXIT_BAD_INPUT) -> NoReturn:
+    typer.echo(f"error: {message}", err=True)
+    raise typer.Exit(code)
+
+
+@app.callback()
+def serve_command(
+    ctx: typer.Context,
+    data_dir: Path = typer.Option(None, help="Data directory (env SEASNAKE_REPLAY_DATA_DIR)."),
+    ingest: list[Path] = typer.Option(
+        None, help="Trial file (.mcap or .snake) or folder to ingest at start; repeatable."
+    ),
+    allow_unverified: bool = typer.Option(
+        False, help="Also ingest .snake logs that the importer could not verify."
+    ),
+    capacity: int = typer.Option(None, help="Online transitions kept in the sampling index."),
+    segment_bytes: int = typer.Option(None, help="Rotate transition segments past this size."),
+) -> None:
+    """Run the replay server (without a subcommand) until Ctrl-C / SIGTERM."""
+    if ctx.invoked_subcommand is not None:
+        return
+    from common.bus_settings import BusSettings
+    from services.replay.__main__ import serve, settings_from_flags
+
+    serve(
+        settings_from_flags(data_dir, capacity, segment_bytes),
+        BusSettings(),
+        ingest=list(ingest or []),
+        allow_unverified=allow_unverified,
+    )
+
+
+@app.command("ingest")
+def ingest_command(
+    paths: list[Path] = typer.Argument(..., help="Trial databases (.mcap), .snake logs, folders."),
+    allow_unverified: bool = typer.Option(
+        False, help="Also ingest .snake logs that the importer could not verify."
+    ),
+    as_json: bool = typer.Option(False, "--json", help="Print the server's JSON report."),
+) -> None:
+    """Ask a running server to ingest files (paths on the server's filesystem)."""
+    from common.bus import session_scope
+    from common.bus_settings import BusSettings
+    from common.keys import Keys
+    from services.replay.client import ReplayClient, ReplayUnavailable
+
+    missing = [str(p) for p in paths if not p.exists()]
+    if missing:
+        _fail(f"no such file or folder: {', '.join(missing)}")
+    bus = BusSettings()
+    with session_scope(bus) as session:
+        try:
+            report = ReplayClient(session, Keys(bus.namespace)).ingest(paths, allow_unverified)
+        except ReplayUnavailable as exc:
+            _fail(f"{exc}; start one with `seasnake replay`", EXIT_UNAVAILABLE)
+    if as_json:
+        typer.echo(json.dumps(report))
+    else:
+        if "error" in report:
+            _fail(report["error"])
+        typer.echo(
+            f"{report['files']} files: {len(report['stored'])} trials stored,"
+            f" {len(report['duplicates'])} already stored, {len(report['errors'])} errors"
+        )
+        for error in report["errors"]:
+            typer.echo(f"  {error}", err=True)
+    if report.get("errors") or "error" in report:
+        raise typer.Exit(EXIT_BAD_INPUT)
+
+
+@app.command("sample")
+def sample_command(
+    trial: str = typer.Option(..., "--trial", help="Trial name (the log's file stem)."),
+    window: int = typer.Option(..., "--window", help="Window index j (0 = head)."),
+    start: int = typer.Option(..., "--start", help="First step k0 (0-based)."),
+    length: int = typer.Option(89, "--length", help="Episode length L."),
+    as_json: bool = typer.Option(False, "--json", help="Machine-readable output."),
+) -> None:
+    """Ask a running server for one named episode (same output as `seasnake trials episode`)."""
+    from common.bus import session_scope
+    from common.bus_settings import BusSettings
+    from common.keys import Keys
+    from common.messages.replay import EpisodeRequest
+    from services.replay.client import ReplayClient, ReplayUnavailable
+
+    if window < 0 or start < 0 or length < 1:
+        _fail("--window and --start must be >= 0 and --length >= 1")
+    request = EpisodeRequest(trial=trial, window=window, start=start, length=length)
+    bus = BusSettings()
+    with session_scope(bus) as session:
+        try:
+            header, arrays = ReplayClient(session, Keys(bus.namespace)).sample_episodes(request)
+        except ReplayUnavailable as exc:
+            _fail(f"{exc}; start one with `seasnake replay`", EXIT_UNAVAILABLE)
+    if header.error:
+        _fail(header.error)
+    states, actions, rewards = arrays["states"][0], arrays["actions"][0], arrays["rewards"][0]
+    if as_json:
+        document = {
+            "states": states.tolist(),
+            "actions": actions.tolist(),
+            "rewards": rewards.tolist(),
+        }
+        typer.echo(json.dumps(document, allow_nan=False))
+        return
+    for t in range(len(actions)):
+        state = " ".join(f"{v: .5f}" for v in states[t])
+        typer.echo(f"{t:>4}  [{state}]  a={actions[t]}  r={rewards[t]: .3e}")
+
+
+def register(parent: typer.Typer) -> None:
+    """Add ``seasnake replay`` to ``parent``."""
+    parent.add_typer(app, name="replay")

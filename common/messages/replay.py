@@ -16,6 +16,7 @@ class TransitionBatch(Message):
     ``action`` (int64 or float32, ``(B, *act)``), ``reward`` (float32, ``(B,)``), ``next_obs``
     (float32, like obs), ``terminated`` and ``truncated`` (bool, ``(B,)``).
     ``(actor_id, seq)`` makes an insert idempotent: a retry with the same pair is stored once.
+    ``error`` is only set in a sample reply that could not be served (then no arrays follow).
     """
 
     frame_type = "transitions"
@@ -25,10 +26,14 @@ class TransitionBatch(Message):
     actor_kind: str = Field(default="env", max_length=32)
     env_id: str = Field(default="", max_length=128)
     seq: int = Field(ge=0)
+    error: str = Field(default="", max_length=1024)
 
 
 class InsertAck(Message):
-    """Reply to an acknowledged insert: stored (or already stored), or rejected with a reason."""
+    """Reply to an acknowledged insert: stored (or already stored), or rejected with a reason.
+
+    ``reason`` is a short counter label (``bad_shape``, ``non_finite``, ...), ``detail`` says
+    what exactly was wrong; ``count`` is the number of transitions (or trials) stored."""
 
     frame_type = "insert_ack"
     frame_version = 1
@@ -38,6 +43,7 @@ class InsertAck(Message):
     seq: int = -1
     count: int = 0
     reason: str = ""
+    detail: str = ""
 
 
 class EpisodeRequest(Message):
@@ -84,8 +90,8 @@ class TransitionRequest(Message):
     frame_version = 1
 
     count: int = Field(default=32, ge=1, le=65_536)
-    env_id: str | None = None
-    actor_kind: str | None = None
+    env_id: str | None = Field(default=None, max_length=128)
+    actor_kind: str | None = Field(default=None, max_length=32)
     seed: int | None = None
 
 

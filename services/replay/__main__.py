@@ -1,0 +1,83 @@
+"""``python -m services.replay``: run the replay server until SIGTERM / SIGINT.
+
+Bus settings come from ``SEASNAKE_*`` (see ``common/bus_settings.py``), the server's own from
+``SEASNAKE_REPLAY_*`` (``services/replay/settings.py``); flags override both.
+"""
+
+from __future__ import annotations
+
+import logging
+import signal
+import sys
+import threading
+from pathlib import Path
+
+import typer
+
+from common.bus_settings import BusSettings
+from services.replay.settings import ReplaySettings
+
+
+def serve(
+    settings: ReplaySettings,
+    bus: BusSettings | None = None,
+    ingest: list[Path] | None = None,
+    allow_unverified: bool = False,
+) -> None:
+    """Run a replay server in this process until a termination signal arrives."""
+    from services.replay.server import ReplayServer
+
+    logging.basicConfig(
+        level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s", force=True
+    )
+    if "torch" in sys.modules:
+        sys.modules["torch"].set_num_threads(1)
+    stop = threading.Event()
+    for signum in (signal.SIGTERM, signal.SIGINT):
+        signal.signal(signum, lambda *_: stop.set())
+    server = ReplayServer(settings, bus)
+    server.start(ingest_paths=ingest, allow_unverified=allow_unverified)
+    try:
+        stop.wait()
+    finally:
+        server.stop()
+
+
+def settings_from_flags(
+    data_dir: Path | None, capacity: int | None, segment_bytes: int | None
+) -> ReplaySettings:
+    """The environment's settings with the given flags on top."""
+    overrides = {
+        name: value
+        for name, value in (
+            ("data_dir", data_dir),
+            ("capacity", capacity),
+            ("segment_bytes", segment_bytes),
+        )
+        if value is not None
+    }
+    return ReplaySettings(**overrides)
+
+
+def main(
+    data_dir: Path = typer.Option(None, help="Data directory (env SEASNAKE_REPLAY_DATA_DIR)."),
+    ingest: list[Path] = typer.Option(
+        None, help="Trial file (.mcap or .snake) or folder to ingest at start; repeatable."
+    ),
+    allow_unverified: bool = typer.Option(
+        False, help="Also ingest .snake logs that the importer could not verify."
+    ),
+    capacity: int = typer.Option(None, help="Online transitions kept in the sampling index."),
+    segment_bytes: int = typer.Option(None, help="Rotate transition segments past this size."),
+) -> None:
+    """Run the replay server: durable MCAP storage, trial ingest and sampling over Zenoh."""
+    serve(
+        settings_from_flags(data_dir, capacity, segment_bytes),
+        BusSettings(),
+        ingest=list(ingest or []),
+        allow_unverified=allow_unverified,
+    )
+
+
+if __name__ == "__main__":
+    typer.run(main)

@@ -1,0 +1,143 @@
+"""The on-disk record of one online transition batch: a JSON message with a published schema.
+
+Every insert becomes one MCAP message on the ``/replay/transitions`` channel, encoded as JSON
+(``message_encoding="json"``) under the JSON Schema :data:`TRANSITIONS_SCHEMA`, so the ``mcap``
+tools and Foxglove open a segment without any seasnake code. Arrays are stored compactly as
+base64 of their raw little-endian bytes with their dtype and shape beside them (JSON numbers
+would be ~4x larger and ~20x slower to write)::
+
+    {"actor_id": "a1", "actor_kind": "env", "env_id": "seasnake/SnakeWindows-v0", "seq": 7,
+     "count": 256,
+     "arrays": {"obs": {"dtype": "<f4", "shape": [256, 7], "base64": "..."}, ...}}
+
+The array names are those of :class:`common.messages.replay.TransitionBatch`.
+"""
+
+from __future__ import annotations
+
+import base64
+import json
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from common.codec import ALLOWED_DTYPES
+
+TOPIC = "/replay/transitions"
+SCHEMA_NAME = "seasnake.replay.TransitionBatch"
+RECORD_VERSION = 1
+ARRAY_NAMES = ("obs", "action", "reward", "next_obs", "terminated", "truncated")
+
+TRANSITIONS_SCHEMA: dict[str, Any] = {
+    "$schema": "https://json-schema.org/draft/2020-12/schema",
+    "title": SCHEMA_NAME,
+    "description": "A batch of online transitions from one actor (seasnake replay segment).",
+    "type": "object",
+    "required": ["version", "actor_id", "actor_kind", "env_id", "seq", "count", "arrays"],
+    "properties": {
+        "version": {"type": "integer", "const": RECORD_VERSION},
+        "actor_id": {"type": "string", "minLength": 1},
+        "actor_kind": {"type": "string"},
+        "env_id": {"type": "string"},
+        "seq": {"type": "integer", "minimum": 0},
+        "count": {"type": "integer", "minimum": 1},
+        "arrays": {
+            "type": "object",
+            "required": list(ARRAY_NAMES),
+            "additionalProperties": False,
+            "properties": {
+                name: {
+                    "type": "object",
+                    "required": ["dtype", "shape", "base64"],
+                    "properties": {
+                        "dtype": {"enum": sorted(ALLOWED_DTYPES)},
+                        "shape": {"type": "array", "items": {"type": "integer", "minimum": 0}},
+                        "base64": {
+                            "type": "string",
+                            "contentEncoding": "base64",
+                            "description": "raw little-endian array bytes, C order",
+                        },
+                    },
+                }
+                for name in ARRAY_NAMES
+            },
+        },
+    },
+}
+SCHEMA_BYTES = json.dumps(TRANSITIONS_SCHEMA).encode()
+
+
+class RecordError(ValueError):
+    """A stored record that does not decode (a corrupt or foreign segment)."""
+
+
+@dataclass
+class TransitionBlock:
+    """One validated batch of transitions: who sent it and its arrays (first dimension B)."""
+
+    actor_id: str
+    actor_kind: str
+    env_id: str
+    seq: int
+    arrays: dict[str, np.ndarray] = field(repr=False)
+
+    @property
+    def count(self) -> int:
+        return int(self.arrays["reward"].shape[0])
+
+    @property
+    def key(self) -> tuple[str, int]:
+        """The idempotency key of the insert."""
+        return self.actor_id, self.seq
+
+
+def encode_record(block: TransitionBlock) -> bytes:
+    """The JSON message bytes of ``block`` (schema :data:`TRANSITIONS_SCHEMA`)."""
+    arrays = {
+        name: {
+            "dtype": block.arrays[name].dtype.str,
+            "shape": list(block.arrays[name].shape),
+            "base64": base64.b64encode(np.ascontiguousarray(block.arrays[name])).decode(),
+        }
+        for name in ARRAY_NAMES
+    }
+    record = {
+        "version": RECORD_VERSION,
+        "actor_id": block.actor_id,
+        "actor_kind": block.actor_kind,
+        "env_id": block.env_id,
+        "seq": block.seq,
+        "count": block.count,
+        "arrays": arrays,
+    }
+    return json.dumps(record, separators=(",", ":")).encode()
+
+
+def decode_record(data: bytes) -> TransitionBlock:
+    """Parse a stored record; raise :class:`RecordError` with the reason if it is not one."""
+    try:
+        record = json.loads(data)
+        if record["version"] != RECORD_VERSION:
+            raise RecordError(f"record version {record['version']!r}")
+        arrays: dict[str, np.ndarray] = {}
+        for name in ARRAY_NAMES:
+            spec = record["arrays"][name]
+            if spec["dtype"] not in ALLOWED_DTYPES:
+                raise RecordError(f"{name}: dtype {spec['dtype']!r}")
+            raw = base64.b64decode(spec["base64"], validate=True)
+            arrays[name] = np.frombuffer(raw, dtype=np.dtype(spec["dtype"])).reshape(spec["shape"])
+        block = TransitionBlock(
+            actor_id=str(record["actor_id"]),
+            actor_kind=str(record["actor_kind"]),
+            env_id=str(record["env_id"]),
+            seq=int(record["seq"]),
+            arrays=arrays,
+        )
+    except RecordError:
+        raise
+    except (ValueError, KeyError, TypeError) as exc:
+        raise RecordError(f"undecodable transition record: {exc}") from None
+    if any(array.shape[:1] != (block.count,) for array in arrays.values()):
+        raise RecordError("arrays disagree on the batch size")
+    return block

@@ -1,0 +1,41 @@
+"""Shared helpers of the replay tests: batches of transitions and a server process."""
+
+from __future__ import annotations
+
+import contextlib
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import processes
+
+
+def transition_arrays(count: int = 256, obs_dim: int = 7, tag: float = 0.0) -> dict:
+    """A valid batch; ``tag`` is written into every reward so a batch can be recognised."""
+    rng = np.random.default_rng(int(tag * 1000) % 2**32)
+    return {
+        "obs": rng.standard_normal((count, obs_dim)).astype(np.float32),
+        "action": rng.integers(0, 9, size=count).astype(np.int64),
+        "reward": np.full(count, tag, dtype=np.float32),
+        "next_obs": rng.standard_normal((count, obs_dim)).astype(np.float32),
+        "terminated": np.zeros(count, dtype=bool),
+        "truncated": np.zeros(count, dtype=bool),
+    }
+
+
+def start_server(bus_env: dict, data_dir: Path, *extra: str):
+    """Start ``python -m services.replay`` on ``data_dir`` (the caller stops it)."""
+    return processes.start(
+        ["-m", "services.replay", "--data-dir", str(data_dir), *extra], env=bus_env
+    )
+
+
+@contextlib.contextmanager
+def running_server(bus_env: dict, data_dir: Path, *extra: str) -> Iterator:
+    proc = start_server(bus_env, data_dir, *extra)
+    try:
+        yield proc
+    finally:
+        output = processes.stop(proc)
+        if proc.returncode not in (0, -15):
+            print(output)

@@ -1,0 +1,199 @@
+"""The replay server as a real process on a real router: inserts, retries, bad input, sampling,
+rate limiting, capacity, and recovery after kill -9 and from a corrupt file."""
+
+from __future__ import annotations
+
+import signal
+import threading
+
+import numpy as np
+import processes
+from replay_helpers import running_server, start_server, transition_arrays
+
+from common.codec import encode
+from common.keys import Keys
+from common.messages.replay import EpisodeRequest, TransitionBatch, TransitionRequest
+from services.replay.client import ReplayClient, ReplayUnavailable
+from services.replay.records import TransitionBlock
+from services.replay.recovery import scan_segment
+from services.replay.storage import SEGMENT_DIR, SegmentWriter
+
+
+def client(bus_session, namespace) -> ReplayClient:
+    return ReplayClient(bus_session, Keys(namespace), timeout=10.0)
+
+
+def wait_status(replay: ReplayClient, condition, what: str, deadline_s: float = 30.0) -> dict:
+    def check():
+        status = replay.status()
+        return status if status is not None and condition(status) else None
+
+    return processes.wait_until(check, deadline_s, what=what)
+
+
+def test_inserts_retries_bad_input_and_sampling(bus_env, bus_session, namespace, tmp_path):
+    with running_server(bus_env, tmp_path / "data"):
+        replay = client(bus_session, namespace)
+        wait_status(replay, lambda s: True, "the replay status")
+        for seq in range(4):
+            ack = replay.insert(
+                transition_arrays(256, tag=seq), actor_id="a1", seq=seq, env_id="e7"
+            )
+            assert (ack.status, ack.count, ack.seq) == ("stored", 256, seq)
+        retry = replay.insert(transition_arrays(256, tag=1), actor_id="a1", seq=1, env_id="e7")
+        assert retry.status == "duplicate"
+        other = replay.insert(
+            transition_arrays(10, obs_dim=3),
+            actor_id="b",
+            seq=1,
+            env_id="e3",
+            actor_kind="recorder",
+        )
+        assert other.status == "stored"
+
+        bad = transition_arrays(8)
+        bad["obs"][3, 2] = np.inf
+        assert replay.insert(bad, actor_id="x", seq=0).reason == "non_finite"
+        wrong_dim = replay.insert(transition_arrays(8, obs_dim=5), actor_id="x", seq=1, env_id="e7")
+        assert (wrong_dim.status, wrong_dim.reason) == ("rejected", "bad_shape")
+        assert replay.insert_frame(b"garbage").reason == "bad_frame"
+        patched = encode(TransitionBatch(actor_id="x", seq=2), transition_arrays(4))
+        patched = patched.replace(b'"version":1', b'"version":9', 1)
+        assert replay.insert_frame(patched).reason == "unknown_version"
+
+        for seq in range(3):  # fire and forget, one of them a repeat
+            replay.stream(
+                transition_arrays(100, tag=50 + seq), actor_id="s", seq=min(seq, 1), env_id="e7"
+            )
+        status = wait_status(
+            replay,
+            lambda s: s["transitions"] == 4 * 256 + 10 + 200 and s["duplicates"] == 2,
+            "the streamed batches",
+        )
+        assert status["rejected"] == {
+            "non_finite": 1,
+            "bad_shape": 1,
+            "bad_frame": 1,
+            "unknown_version": 1,
+        }
+        assert status["duplicates"] == 2 and status["files"] == 1 and status["bytes"] > 0
+        assert status["transitions_stored"] == 1234 and status["data_dir"].endswith("data")
+
+        header, arrays = replay.sample_transitions(TransitionRequest(count=64, env_id="e7", seed=3))
+        assert header.error == "" and arrays["obs"].shape == (64, 7)
+        assert set(np.unique(arrays["reward"])) <= {0.0, 1.0, 2.0, 3.0, 50.0, 51.0}
+        header, arrays = replay.sample_transitions(
+            TransitionRequest(count=5, actor_kind="recorder")
+        )
+        assert arrays["obs"].shape == (5, 3)
+        header, _ = replay.sample_transitions(TransitionRequest(count=5))
+        assert "filter by env_id" in header.error
+        header, _ = replay.sample_episodes(EpisodeRequest(count=1))
+        assert header.error.startswith("rate_limited")  # no trials yet
+        replay.close()
+    (segment,) = (tmp_path / "data" / SEGMENT_DIR).glob("*.mcap")
+    scan = scan_segment(segment.read_bytes())
+    assert scan.complete and sorted(b.key for b in scan.blocks) == sorted(
+        [("a1", s) for s in range(4)] + [("b", 1), ("s", 0), ("s", 1)]
+    )
+
+
+def test_rate_limits_and_capacity(bus_env, bus_session, namespace, tmp_path):
+    env = dict(
+        bus_env,
+        SEASNAKE_REPLAY_MIN_TRANSITIONS="256",
+        SEASNAKE_REPLAY_SAMPLES_PER_INSERT="1",
+        SEASNAKE_REPLAY_SPI_ERROR_BUFFER="0",
+        SEASNAKE_REPLAY_SAMPLE_TIMEOUT_S="0.2",
+        SEASNAKE_REPLAY_CAPACITY="600",
+    )
+    with running_server(env, tmp_path / "data"):
+        replay = client(bus_session, namespace)
+        wait_status(replay, lambda s: True, "the replay status")
+        header, _ = replay.sample_transitions(TransitionRequest(count=8))
+        assert header.error.startswith("rate_limited") and "needs 256" in header.error
+        for seq in range(2):
+            assert replay.insert(transition_arrays(256), actor_id="a", seq=seq).status == "stored"
+        header, arrays = replay.sample_transitions(TransitionRequest(count=200))
+        assert header.error == "" and len(arrays["reward"]) == 200
+        header, _ = replay.sample_transitions(TransitionRequest(count=100))
+        assert "samples per insert" in header.error  # budget: 1 * (512 - 256) = 256
+        assert replay.insert(transition_arrays(256), actor_id="a", seq=2).status == "stored"
+        header, _ = replay.sample_transitions(TransitionRequest(count=100))
+        assert header.error == ""
+        status = replay.status()
+        assert status["transitions"] == 600 and status["evicted"] == 768 - 600
+        assert status["transitions_stored"] == 768 and status["rate_limited"] == 2
+        replay.close()
+
+
+def test_kill_9_loses_no_acknowledged_insert(bus_env, bus_session, namespace, tmp_path):
+    data = tmp_path / "data"
+    replay = client(bus_session, namespace)
+    proc = start_server(bus_env, data)
+    acked: list[int] = []
+    attempted: list[int] = []
+    try:
+        wait_status(replay, lambda s: True, "the replay status")
+
+        def insert_forever():
+            seq = 0
+            while True:
+                attempted.append(seq)
+                try:
+                    ack = ReplayClient(bus_session, Keys(namespace), timeout=2.0).insert(
+                        transition_arrays(64, tag=seq), actor_id="k", seq=seq
+                    )
+                except ReplayUnavailable:
+                    return
+                if ack.status != "stored":
+                    return
+                acked.append(seq)
+                seq += 1
+
+        inserter = threading.Thread(target=insert_forever)
+        inserter.start()
+        processes.wait_until(lambda: len(acked) >= 40, 30, 0.01, what="40 acknowledged inserts")
+        processes.stop(proc, sig=signal.SIGKILL)
+        inserter.join(timeout=30)
+        assert not inserter.is_alive()
+    finally:
+        processes.stop(proc)
+    assert len(acked) >= 40
+    with running_server(bus_env, data):
+        status = wait_status(replay, lambda s: True, "the restarted server")
+        assert status["transitions"] >= 64 * len(acked)
+        for seq in acked:
+            assert replay.insert(transition_arrays(64, tag=seq), actor_id="k", seq=seq).status == (
+                "duplicate"
+            )
+        for seq in attempted:  # in-flight ones may or may not have been stored: never twice
+            replay.insert(transition_arrays(64, tag=seq), actor_id="k", seq=seq)
+        status = replay.status()
+        assert status["transitions"] == 64 * len(attempted)
+        assert status["duplicates"] >= len(acked)
+        replay.close()
+
+
+def test_corrupt_and_torn_files_on_start(bus_env, bus_session, namespace, tmp_path):
+    data = tmp_path / "data"
+    segments = data / SEGMENT_DIR
+    writer = SegmentWriter(segments, segment_bytes=1 << 30)
+    for seq in range(3):
+        writer.write([TransitionBlock("w", "env", "", seq, transition_arrays(32, tag=seq))])
+        writer.commit(fsync=False)  # never finished: a writer that died
+    (segments / "transitions-000007.mcap").write_bytes(b"\x89MCAP0\r\n" + b"\xff" * 64)
+    with running_server(bus_env, data):
+        replay = client(bus_session, namespace)
+        status = wait_status(replay, lambda s: True, "the replay status")
+        assert status["transitions"] == 96
+        recovery = status["recovery"]
+        assert [q["file"].rsplit("/", 1)[1] for q in recovery["quarantined"]] == [
+            "transitions-000007.mcap"
+        ]
+        assert recovery["truncated"][0]["messages"] == 3
+        ack = replay.insert(transition_arrays(32), actor_id="w", seq=3)
+        assert ack.status == "stored"
+        assert replay.insert(transition_arrays(32), actor_id="w", seq=0).status == "duplicate"
+        replay.close()
+    assert (data / "quarantine" / "transitions-000007.mcap.reason").read_text().strip()
