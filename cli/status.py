@@ -1,9 +1,208 @@
-"""`seasnake` command module: status (filled in by its issue)."""
+"""`seasnake status`: what the learner and the replay server say about themselves.
+
+Both answer a plain Zenoh get on their status keys with JSON; this command asks both at once
+and shows a table (``--json`` prints ``{"learner": ..., "replay": ...}`` exactly as received,
+``--watch`` refreshes). When nothing answers it says where it looked and exits with code 1.
+"""
 
 from __future__ import annotations
 
+import json
+import time
+from typing import Annotated, Any
+
 import typer
+
+SERVICES = ("learner", "replay")
+
+
+def fetch_status(session: Any, namespace: str, timeout: float) -> dict[str, Any | None]:
+    """Ask the learner and the replay status keys at once; ``None`` for no (JSON) answer."""
+    from common.keys import Keys
+
+    keys = Keys(namespace)
+    pending = {
+        "learner": session.get(keys.learner_status, timeout=timeout),
+        "replay": session.get(keys.replay_status, timeout=timeout),
+    }
+    found: dict[str, Any | None] = dict.fromkeys(SERVICES)
+    for name, replies in pending.items():
+        for reply in replies:
+            if reply.ok is None or found[name] is not None:
+                continue
+            try:
+                found[name] = json.loads(reply.ok.payload.to_bytes())
+            except ValueError:
+                continue
+    return found
+
+
+def _fmt(value: Any, digits: int = 3) -> str:
+    if value is None:
+        return "-"
+    if isinstance(value, float):
+        return f"{value:.{digits}g}" if abs(value) < 1e5 else f"{value:.0f}"
+    if isinstance(value, dict):
+        return ", ".join(f"{k}={_fmt(v)}" for k, v in value.items()) or "-"
+    if isinstance(value, list):
+        return f"[{len(value)} items]" if len(value) > 4 else ", ".join(_fmt(v) for v in value)
+    return str(value)
+
+
+def _ago(timestamp: Any) -> str:
+    if not isinstance(timestamp, int | float):
+        return "-"
+    return f"{max(0.0, time.time() - timestamp):.1f} s ago"
+
+
+def learner_tables(doc: dict[str, Any]) -> list[Any]:
+    """Rich tables for a learner status document."""
+    from rich.table import Table
+
+    table = Table(title="Learner", show_header=False, title_justify="left")
+    table.add_column("field", style="bold")
+    table.add_column("value")
+    gradients = doc.get("gradients", {})
+    staleness = doc.get("staleness", {})
+    latency = doc.get("latency_ms", {})
+    checkpoint = doc.get("checkpoint", {}) or {}
+    rows = [
+        ("version", doc.get("version")),
+        ("updates", doc.get("updates")),
+        ("updates/s", doc.get("updates_per_s")),
+        ("gradients received", gradients.get("received")),
+        ("gradients applied", gradients.get("applied")),
+        ("rejected", gradients.get("rejected") or "none"),
+        ("queued", gradients.get("queued")),
+        (
+            "staleness",
+            f"mean {_fmt(staleness.get('mean'))}, max {_fmt(staleness.get('max'))}, "
+            f"limit {_fmt(staleness.get('limit'))}",
+        ),
+        ("latency ms", f"p50 {_fmt(latency.get('p50'))}, p99 {_fmt(latency.get('p99'))}"),
+        ("mean episode return", doc.get("mean_episode_return")),
+        ("losses", doc.get("losses")),
+        ("env steps", doc.get("env_steps")),
+        ("checkpoint", f"{_fmt(checkpoint.get('path'))} ({_ago(checkpoint.get('time'))})"),
+        ("uptime s", doc.get("uptime_s")),
+        ("namespace", doc.get("namespace")),
+    ]
+    for name, value in rows:
+        table.add_row(name, _fmt(value))
+    tables = [table]
+    actors = doc.get("actors") or []
+    if actors:
+        grid = Table(title=f"Actors ({len(actors)})", title_justify="left")
+        for column in ("id", "kind", "alive", "packets", "env steps", "episodes", "mean return"):
+            grid.add_column(column)
+        grid.add_column("last seen")
+        for actor in actors:
+            grid.add_row(
+                _fmt(actor.get("id")),
+                _fmt(actor.get("kind")),
+                "yes" if actor.get("alive") else "no",
+                _fmt(actor.get("packets")),
+                _fmt(actor.get("env_steps")),
+                _fmt(actor.get("episodes")),
+                _fmt(actor.get("mean_return")),
+                _ago(actor.get("last_seen")),
+            )
+        tables.append(grid)
+    return tables
+
+
+def generic_table(title: str, doc: Any) -> Any:
+    """A two-column table of whatever JSON a service returned (nested dicts one level deep)."""
+    from rich.table import Table
+
+    table = Table(title=title, show_header=False, title_justify="left")
+    table.add_column("field", style="bold")
+    table.add_column("value")
+    if not isinstance(doc, dict):
+        table.add_row("status", _fmt(doc))
+        return table
+    for key, value in doc.items():
+        if isinstance(value, dict) and value and len(value) <= 12:
+            for sub, inner in value.items():
+                table.add_row(f"{key}.{sub}", _fmt(inner))
+        else:
+            table.add_row(str(key), _fmt(value))
+    return table
+
+
+def render(found: dict[str, Any | None], where: str) -> Any:
+    from rich.console import Group
+    from rich.text import Text
+
+    parts: list[Any] = []
+    if found["learner"] is not None:
+        parts.extend(learner_tables(found["learner"]))
+    else:
+        parts.append(Text(f"learner: no answer on {where}", style="yellow"))
+    if found["replay"] is not None:
+        parts.append(generic_table("Replay", found["replay"]))
+    else:
+        parts.append(Text("replay: no answer", style="yellow"))
+    return Group(*parts)
+
+
+def status(
+    json_output: Annotated[
+        bool, typer.Option("--json", help="Print the raw JSON of both services.")
+    ] = False,
+    watch: Annotated[bool, typer.Option("--watch", help="Refresh until Ctrl-C.")] = False,
+    interval: Annotated[float, typer.Option(help="Seconds between refreshes.")] = 2.0,
+    timeout: Annotated[float, typer.Option(help="Seconds to wait for answers.")] = 3.0,
+    connect: Annotated[
+        str | None, typer.Option(help="Zenoh endpoints to connect to (comma-separated).")
+    ] = None,
+    namespace: Annotated[str | None, typer.Option(help="Training namespace.")] = None,
+) -> None:
+    """Show learner and replay status (exit code 1 when neither answers)."""
+    from rich.console import Console
+    from rich.live import Live
+
+    from common.bus import session_scope
+    from common.bus_settings import BusSettings
+    from common.keys import Keys
+
+    bus_given = {"zenoh_connect": connect, "namespace": namespace}
+    bus = BusSettings(**{k: v for k, v in bus_given.items() if v is not None})
+    keys = Keys(bus.namespace)
+    where = f"{keys.prefix}/{{learner,replay}}/status via {','.join(bus.zenoh_connect)}"
+    nobody = (
+        f"error: nothing answered on {keys.learner_status} or {keys.replay_status} within "
+        f"{timeout:g} s (router {','.join(bus.zenoh_connect)}, namespace {bus.namespace!r}). "
+        "Is a learner or replay server running? Check SEASNAKE_ZENOH_CONNECT and "
+        "SEASNAKE_NAMESPACE (or --connect / --namespace)."
+    )
+    console = Console()
+    with session_scope(bus) as session:
+        if not watch:
+            found = fetch_status(session, bus.namespace, timeout)
+            if json_output:
+                typer.echo(json.dumps(found, indent=2))
+            elif any(v is not None for v in found.values()):
+                console.print(render(found, where))
+            if all(v is None for v in found.values()):
+                typer.echo(nobody, err=True)
+                raise typer.Exit(1)
+            return
+        try:
+            if json_output:
+                while True:
+                    typer.echo(json.dumps(fetch_status(session, bus.namespace, timeout)))
+                    time.sleep(interval)
+            with Live(console=console, auto_refresh=False) as live:
+                while True:
+                    found = fetch_status(session, bus.namespace, timeout)
+                    view = render(found, where)
+                    live.update(view, refresh=True)
+                    time.sleep(interval)
+        except KeyboardInterrupt:
+            return
 
 
 def register(app: typer.Typer) -> None:
     """Add this module's commands to ``app``."""
+    app.command(name="status")(status)

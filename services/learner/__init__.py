@@ -1,1 +1,1 @@
-"""seasnake learner."""
+"""The learner service: applies A3C gradients from the bus to the global network."""

@@ -1,0 +1,78 @@
+"""Every knob of the learner in one settings model (``SEASNAKE_LEARNER_*`` or CLI flags).
+
+Defaults are the paper's: Adam with learning rate 1e-4, no gradient clipping, the window policy
+network. The rest trades freshness against load (how often weights are published) and safety
+against throughput (staleness limit, queue bound, checkpoint cadence).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from pydantic import Field
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+from common.model import ModelSpec, window_policy_spec
+
+
+class LearnerSettings(BaseSettings):
+    """Configuration of one learner process."""
+
+    model_config = SettingsConfigDict(env_prefix="SEASNAKE_LEARNER_", extra="ignore")
+
+    # model ---------------------------------------------------------------------------------
+    env: str | None = Field(
+        default=None, description="gymnasium id whose spaces define the model (default: windows)"
+    )
+    actor_hidden: tuple[int, int] = Field(default=(64, 64), description="actor hidden widths")
+    critic_hidden: int = Field(default=64, gt=0, description="critic hidden width")
+    seed: int = Field(default=0, description="seed of the initial weights")
+
+    # optimisation --------------------------------------------------------------------------
+    lr: float = Field(default=1e-4, gt=0, description="Adam learning rate (paper: 1e-4)")
+    adam_eps: float = Field(default=1e-8, gt=0)
+    max_grad_norm: float = Field(
+        default=0.0, ge=0, description="clip each gradient to this L2 norm; 0 = no clipping"
+    )
+    max_staleness: int = Field(
+        default=32, ge=0, description="reject gradients computed on weights older than this lag"
+    )
+
+    # traffic -------------------------------------------------------------------------------
+    publish_every: int = Field(default=1, ge=1, description="publish weights every k updates")
+    queue_size: int = Field(default=4096, ge=1, description="bound of the incoming frame queue")
+    max_frame_bytes: int = Field(default=16 * 1024 * 1024, gt=0)
+
+    # persistence and logs ------------------------------------------------------------------
+    checkpoint_dir: Path | None = None
+    checkpoint_every_updates: int = Field(default=1000, ge=0, description="0 = never by count")
+    checkpoint_every_s: float = Field(default=60.0, ge=0, description="0 = never by time")
+    keep_checkpoints: int = Field(default=3, ge=1)
+    tensorboard_dir: Path | None = None
+    tensorboard_every_s: float = Field(default=2.0, gt=0)
+
+    def model_spec(self) -> ModelSpec:
+        """The network this learner trains: from ``env``'s spaces, else the window policy."""
+        widths = {"actor_hidden": self.actor_hidden, "critic_hidden": self.critic_hidden}
+        if self.env is None:
+            return window_policy_spec(**widths)
+        return spec_from_env(self.env, **widths)
+
+
+def spec_from_env(env_id: str, **widths: object) -> ModelSpec:
+    """Build an environment once to read its spaces (registers seasnake's envs first)."""
+    import importlib.util
+
+    import gymnasium
+
+    if importlib.util.find_spec("common.envs") is not None:
+        import common.envs  # noqa: F401 - registers seasnake/* ids
+
+    try:
+        env = gymnasium.make(env_id)
+    except gymnasium.error.Error as exc:
+        raise ValueError(f"cannot build environment {env_id!r}: {exc}") from None
+    try:
+        return ModelSpec.from_spaces(env.observation_space, env.action_space, **widths)
+    finally:
+        env.close()

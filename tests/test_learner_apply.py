@@ -1,0 +1,143 @@
+"""The learner's core in-process: Adam on the flat vector, the packet checks, the registries."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from common.messages.learner import GradientPacket
+from common.model import ActorCritic, window_policy_spec
+from services.learner.actor_registry import ActorRegistry
+from services.learner.apply import GradientApplier, ModelMismatchError, Rejected
+from services.learner.sequences import SeenSequences
+
+
+def _packet(seq: int, version: int = 0, actor: str = "a") -> GradientPacket:
+    return GradientPacket(actor_id=actor, seq=seq, weights_version=version)
+
+
+def test_flat_adam_matches_adam_over_the_module() -> None:
+    spec = window_policy_spec()
+    applier = GradientApplier(spec, lr=1e-3, seed=5)
+    torch.manual_seed(5)
+    model = ActorCritic(spec)
+    assert np.array_equal(model.flat_params(), applier.params())
+    optimizer = torch.optim.Adam(model.parameters(), lr=1e-3)
+    rng = np.random.default_rng(0)
+    for seq in range(20):
+        grad = rng.standard_normal(applier.num_params).astype(np.float32)
+        applied = applier.apply(_packet(seq, version=seq), {"grad": grad})
+        assert applied.version == seq + 1 and applied.lag == 0
+        model.load_flat_grads(grad)
+        optimizer.step()
+    np.testing.assert_allclose(applier.params(), model.flat_params(), rtol=0, atol=1e-6)
+
+
+def test_clipping_bounds_the_step() -> None:
+    applier = GradientApplier(window_policy_spec(), lr=1.0, max_grad_norm=0.5)
+    grad = np.full(applier.num_params, 10.0, np.float32)
+    applied = applier.apply(_packet(0), {"grad": grad})
+    assert applied.clipped and applied.grad_norm == pytest.approx(10.0 * applier.num_params**0.5)
+
+
+def _state(applier: GradientApplier) -> bytes:
+    state = applier.optimizer.state_dict()["state"]
+    parts = [applier.params().tobytes(), str(applier.version).encode()]
+    for entry in state.values():
+        parts.extend(t.numpy().tobytes() for t in entry.values())
+    return b"".join(parts)
+
+
+def test_every_rejection_leaves_weights_and_adam_state_bit_identical() -> None:
+    applier = GradientApplier(window_policy_spec(), max_staleness=2)
+    n = applier.num_params
+    good = np.full(n, 0.1, np.float32)
+    for seq in range(4):
+        applier.apply(_packet(seq, version=seq), {"grad": good})
+    nan = good.copy()
+    nan[-1] = np.inf
+    cases = [
+        ("non_finite", _packet(10, 4), {"grad": nan}),
+        ("bad_shape", _packet(11, 4), {"grad": good[:-1]}),
+        ("bad_dtype", _packet(12, 4), {"grad": good.astype(np.float64)}),
+        ("bad_array", _packet(13, 4), {}),
+        ("bad_array", _packet(13, 4), {"grad": good, "extra": good}),
+        ("grad_too_large", _packet(14, 4), {"grad": np.full(n, 3e38, np.float32)}),
+        ("stale", _packet(15, 1), {"grad": good}),
+        ("future_version", _packet(16, 5), {"grad": good}),
+        ("duplicate", _packet(2, 4), {"grad": good}),
+    ]
+    before = _state(applier)
+    for reason, packet, arrays in cases:
+        with pytest.raises(Rejected) as info:
+            applier.apply(packet, arrays)
+        assert info.value.reason == reason
+        assert _state(applier) == before
+    assert applier.apply(_packet(10, 2), {"grad": good}).lag == 2  # a fresh seq, lag at limit
+
+
+def test_restore_refuses_another_network() -> None:
+    applier = GradientApplier(window_policy_spec())
+    other = GradientApplier(window_policy_spec(actor_hidden=(32, 32)))
+    payload = {
+        "model_spec": other.spec.model_dump(mode="json"),
+        "model_state": other.synced_model().state_dict(),
+        "version": 3,
+        "counters": {},
+    }
+    with pytest.raises(ModelMismatchError, match="fresh --checkpoint-dir"):
+        applier.restore(payload)
+
+
+def test_seen_sequences_are_exact_and_bounded() -> None:
+    seen = SeenSequences(window=8, max_actors=2)
+    for seq in (0, 1, 2, 5, 7):
+        seen.add("a", seq)
+    assert [s for s in range(9) if seen.seen("a", s)] == [0, 1, 2, 5, 7]
+    assert seen.high_watermark("a") == 7
+    for seq in range(100, 120, 2):  # many gaps: the oldest fold into the floor
+        seen.add("a", seq)
+    assert seen.seen("a", 3) and not seen.seen("a", 119) and seen.seen("a", 118)
+    assert len(seen._actors["a"].seen) <= 8
+    restored = SeenSequences()
+    restored.load_state_dict(seen.state_dict())
+    assert restored.seen("a", 118) and not restored.seen("a", 121)
+    seen.add("b", 0)
+    seen.add("c", 0)
+    assert len(seen) == 2 and not seen.seen("a", 118)  # least recently active forgotten
+
+
+def test_actor_registry_counts_applied_packets_only() -> None:
+    registry = ActorRegistry(max_actors=2)
+    registry.joined("w0", now=10.0)
+    packet = GradientPacket(
+        actor_id="w0",
+        actor_kind="window",
+        seq=0,
+        weights_version=0,
+        env_steps=89,
+        episodes=2,
+        episode_returns=[1.0, float("nan"), 3.0],
+    )
+    registry.packet(packet, applied=True, now=11.0)
+    registry.packet(packet, applied=False, now=12.0)
+    registry.left("w0", now=13.0)
+    (record,) = registry.snapshot()
+    assert record == {
+        "id": "w0",
+        "kind": "window",
+        "alive": False,
+        "joined_at": 10.0,
+        "left_at": 13.0,
+        "last_seen": 12.0,
+        "packets": 2,
+        "applied": 1,
+        "rejected": 1,
+        "env_steps": 89,
+        "episodes": 2,
+        "mean_return": 2.0,
+    }
+    registry.joined("w1")
+    registry.joined("w2")
+    assert [a["id"] for a in registry.snapshot()] == ["w1", "w2"]  # the departed one evicted

@@ -1,0 +1,98 @@
+"""`seasnake status`: the same document as a raw Zenoh get, a table, and exit 1 when alone."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import threading
+
+import numpy as np
+import pytest
+import zenoh
+from processes import REPO, wait_until
+
+from common.bus import query_json
+from common.codec import encode
+from common.keys import Keys
+from common.messages.learner import GradientPacket
+from services.learner.service import LearnerService
+from services.learner.settings import LearnerSettings
+
+REPLAY_STATUS = {"service": "replay", "episodes": 3, "tables": {"online": 5, "offline": 2}}
+
+
+def _seasnake(*args: str, env: dict[str, str]) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "cli.app", *args],
+        cwd=REPO,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+
+
+@pytest.fixture
+def services(bus_settings, bus_session):
+    """A real learner (in a thread of this process) and a replay status queryable."""
+    keys = Keys(bus_settings.namespace)
+    learner = LearnerService(LearnerSettings(), bus_settings)
+    thread = threading.Thread(target=learner.run, daemon=True)
+    thread.start()
+    replay = bus_session.declare_queryable(
+        keys.replay_status, lambda q: q.reply(q.key_expr, json.dumps(REPLAY_STATUS).encode())
+    )
+    try:
+        wait_until(lambda: query_json(bus_session, keys.learner_status, 1.0), what="learner")
+        n = learner.applier.num_params
+        for seq in range(2):
+            packet = GradientPacket(actor_id="cli", seq=seq, weights_version=0)
+            bus_session.put(keys.learner_gradients, encode(packet, {"grad": np.ones(n, "f4")}))
+        wait_until(lambda: learner.status()["updates"] == 2, what="two updates")
+        yield keys
+    finally:
+        replay.undeclare()
+        learner.stop()
+        thread.join(timeout=20)
+        assert not thread.is_alive()
+
+
+def _raw_get(endpoint: str, key: str) -> dict:
+    config = zenoh.Config()
+    config.insert_json5("mode", '"client"')
+    config.insert_json5("connect/endpoints", json.dumps([endpoint]))
+    config.insert_json5("scouting/multicast/enabled", "false")
+    session = zenoh.open(config)
+    try:
+        (reply,) = list(session.get(key, timeout=3.0))
+        return json.loads(reply.ok.payload.to_bytes())
+    finally:
+        session.close()
+
+
+def test_json_output_agrees_with_a_raw_get(services, bus_env, zenoh_router: str) -> None:
+    result = _seasnake("status", "--json", env=bus_env)
+    assert result.returncode == 0, result.stderr
+    shown = json.loads(result.stdout)
+    raw = _raw_get(zenoh_router, services.learner_status)
+    steady = ("version", "updates", "gradients", "env_steps", "config", "model", "namespace")
+    assert {k: shown["learner"][k] for k in steady} == {k: raw[k] for k in steady}
+    assert raw["version"] == 2 and raw["gradients"]["applied"] == 2
+    assert [a["id"] for a in shown["learner"]["actors"]] == ["cli"]
+    assert shown["replay"] == REPLAY_STATUS
+
+
+def test_table_shows_both_services(services, bus_env) -> None:
+    result = _seasnake("status", env=bus_env)
+    assert result.returncode == 0, result.stderr
+    for text in ("Learner", "version", "Actors (1)", "cli", "Replay", "tables.online", "5"):
+        assert text in result.stdout, result.stdout
+
+
+def test_nothing_answering_exits_1_with_a_clear_message(bus_env, namespace: str) -> None:
+    result = _seasnake("status", "--json", "--timeout", "1", env=bus_env)
+    assert result.returncode == 1
+    assert json.loads(result.stdout) == {"learner": None, "replay": None}
+    assert "nothing answered" in result.stderr and namespace in result.stderr
+    assert "SEASNAKE_ZENOH_CONNECT" in result.stderr
