@@ -1,9 +1,84 @@
-"""`seasnake` command module: up (filled in by its issue)."""
+"""``seasnake up``: run a local training session from ``deploy/compose.yaml``.
+
+The compose services become real local processes (same commands, environment and replicas) around
+an embedded Zenoh router; a preset (``deploy/presets/NAME.yaml``) picks and tunes them. With no
+flags it runs the ``default`` preset: a short session that learns visibly and stops by itself.
+"""
 
 from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
 
 import typer
 
 
+def _parse_scale(values: list[str]) -> dict[str, int]:
+    scale = {}
+    for value in values:
+        name, sep, count = value.partition("=")
+        if not sep or not name or not count.isdigit():
+            raise typer.BadParameter(f"--scale takes SERVICE=N, got {value!r}")
+        scale[name] = int(count)
+    return scale
+
+
+def up(
+    file: Annotated[Path, typer.Option("-f", "--file", help="compose file")] = Path(
+        "deploy/compose.yaml"
+    ),
+    preset: Annotated[
+        str,
+        typer.Option(
+            "--preset",
+            "-p",
+            help="preset name (deploy/presets/) or YAML path; "
+            "'full' runs the compose file unchanged",
+        ),
+    ] = "default",
+    scale: Annotated[
+        list[str] | None, typer.Option("--scale", help="SERVICE=N replicas (repeatable)")
+    ] = None,
+    duration: Annotated[
+        float | None, typer.Option(help="stop after this many seconds (default: the preset's)")
+    ] = None,
+    listen: Annotated[
+        str, typer.Option(help="endpoint of the embedded router")
+    ] = "tcp/127.0.0.1:7447",
+    namespace: Annotated[
+        str | None, typer.Option(help="training namespace (env SEASNAKE_NAMESPACE)")
+    ] = None,
+    run_dir: Annotated[
+        Path | None, typer.Option(help="logs, checkpoints, replay data (default runs/<time>)")
+    ] = None,
+    print_plan: Annotated[
+        bool, typer.Option("--print-plan", help="print the processes as JSON and exit")
+    ] = False,
+) -> None:
+    """Run a local training session: embedded router + the compose file's services."""
+    import logging
+
+    from services.launcher.session import SessionError, SessionOptions, run_session
+
+    logging.basicConfig(level=logging.WARNING, format="%(name)s %(levelname)s %(message)s")
+    if not file.is_file():
+        raise typer.BadParameter(
+            f"no compose file at {file}; run from the repository root or pass -f FILE"
+        )
+    try:
+        options = SessionOptions(
+            compose_file=file, preset=preset, scale=_parse_scale(scale or []), duration=duration,
+            listen=listen, namespace=namespace, run_dir=run_dir, print_plan=print_plan,
+        )  # fmt: skip
+        code = run_session(options, echo=typer.echo)
+    except SessionError as exc:
+        typer.echo(f"seasnake up: {exc}", err=True)
+        raise typer.Exit(2) from None
+    except ValueError as exc:
+        raise typer.BadParameter(str(exc).splitlines()[0]) from None
+    raise typer.Exit(code)
+
+
 def register(app: typer.Typer) -> None:
-    """Add this module's commands to ``app``."""
+    """Add ``seasnake up`` to ``app``."""
+    app.command("up")(up)

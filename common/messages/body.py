@@ -11,8 +11,10 @@ class BodyStep(Message):
     """One control step of the body. Arrays: ``states`` (float32, ``(6, 7)``: each window's state).
 
     ``reward`` is the shared reward of the *previous* step's action (0 at an episode's first
-    step); ``done`` marks the step that ends an episode. Windows answer with :class:`WindowAction`
-    carrying the same ``step``.
+    step); ``done`` marks the step that ends an episode: its ``states`` are the final ones, no
+    action is expected, and ``truncated`` says the episode was cut by time (the windows bootstrap
+    from that state) rather than terminated. Windows answer other steps with
+    :class:`WindowAction` carrying the same ``step``.
     """
 
     frame_type = "body_step"
@@ -23,6 +25,7 @@ class BodyStep(Message):
     step: int = Field(ge=0)
     reward: float = 0.0
     done: bool = False
+    truncated: bool = False
     deadline_s: float = Field(default=0.05, gt=0)
 
 

@@ -1,0 +1,127 @@
+"""The roles of a distributed actor/learner system, after DeepMind Acme's ``core.py``.
+
+One short file so a newcomer finds every role at a glance; the wire between them is in
+``docs/protocol.md``. In seasnake the variable source and the adder are bus clients
+(``services/actors/variable_source.py``, ``services/actors/replay_adder.py``), so an actor talks
+to the learner and to replay only through them.
+"""
+
+from __future__ import annotations
+
+import abc
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+
+class VariableSource(abc.ABC):
+    """Something that holds the newest policy weights.
+
+    Usage::
+
+        version, params = source.get_variables()
+        model.load_flat_params(params)
+    """
+
+    @abc.abstractmethod
+    def get_variables(self) -> tuple[int, np.ndarray] | None:
+        """The newest ``(version, flat float32 parameters)``, or ``None`` if none arrived yet."""
+
+
+class Adder(abc.ABC):
+    """Writes experience somewhere (the replay server) without the actor caring how.
+
+    Usage::
+
+        adder.add(obs, action, reward, next_obs, terminated, truncated)
+        ...
+        adder.flush()
+    """
+
+    @abc.abstractmethod
+    def add(
+        self,
+        obs: np.ndarray,
+        action: np.ndarray | int | float,
+        reward: float,
+        next_obs: np.ndarray,
+        terminated: bool,
+        truncated: bool,
+    ) -> None:
+        """Record one transition."""
+
+    def flush(self) -> None:  # noqa: B027 - optional hook
+        """Send whatever is buffered (default: nothing buffered)."""
+
+
+class Actor(abc.ABC):
+    """Chooses actions and learns from what it observes.
+
+    Usage (the environment loop)::
+
+        obs, _ = env.reset(); actor.observe_first(obs)
+        while running:
+            action = actor.select_action(obs)
+            obs, reward, terminated, truncated, _ = env.step(action)
+            actor.observe(action, reward, obs, terminated, truncated)
+            actor.update()
+    """
+
+    @abc.abstractmethod
+    def select_action(self, obs: np.ndarray) -> Any:
+        """The action for ``obs`` under the actor's current weights."""
+
+    @abc.abstractmethod
+    def observe_first(self, obs: np.ndarray) -> None:
+        """Start of an episode."""
+
+    @abc.abstractmethod
+    def observe(
+        self, action: Any, reward: float, next_obs: np.ndarray, terminated: bool, truncated: bool
+    ) -> None:
+        """One step's outcome."""
+
+    @abc.abstractmethod
+    def update(self, wait: bool = False) -> None:
+        """Push what was learned and take newer weights when there are some."""
+
+
+class Learner(abc.ABC):
+    """Turns gradients or data into new weights.
+
+    Usage::
+
+        while running:
+            learner.step()
+    """
+
+    @abc.abstractmethod
+    def step(self) -> None:
+        """One update of the weights."""
+
+    def run(self, num_steps: int | None = None) -> None:
+        """Step forever, or ``num_steps`` times."""
+        count = 0
+        while num_steps is None or count < num_steps:
+            self.step()
+            count += 1
+
+
+class Saveable(abc.ABC):
+    """State that survives a restart: the learner's checkpoints, the replay's storage.
+
+    Usage::
+
+        saveable.save(directory)
+        ...
+        saveable.restore(directory)
+    """
+
+    @abc.abstractmethod
+    def save(self, directory: Path) -> Path:
+        """Write the state under ``directory``; return the file written."""
+
+    @abc.abstractmethod
+    def restore(self, directory: Path) -> bool:
+        """Load the newest saved state; ``False`` when there is none."""

@@ -1,0 +1,99 @@
+"""Sends an actor's A3C gradients to the learner (``learner/gradients``), never blocking on it.
+
+Each gradient goes out as a :class:`GradientPacket` frame stamped with the weights version it was
+computed on and a per-actor sequence number (the learner rejects stale and duplicate packets).
+While no learner subscribes (it restarts, or is not up yet) packets wait in a small bounded
+buffer; the oldest are dropped (and counted) first, because old gradients go stale anyway.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections import deque
+from collections.abc import Sequence
+
+import numpy as np
+import zenoh
+
+from common.codec import encode
+from common.keys import Keys
+from common.messages.learner import GradientPacket
+from services.actors.a3c import LossStats
+from services.actors.settings import BusClientSettings
+
+log = logging.getLogger("seasnake.actors.gradients")
+
+
+class GradientPusher:
+    """Publisher of one actor's gradients."""
+
+    def __init__(
+        self,
+        session: zenoh.Session,
+        keys: Keys,
+        actor_id: str,
+        actor_kind: str,
+        settings: BusClientSettings | None = None,
+    ) -> None:
+        settings = settings or BusClientSettings()
+        self.actor_id = actor_id
+        self.actor_kind = actor_kind
+        self._publisher = session.declare_publisher(keys.learner_gradients)
+        self._pending: deque[bytes] = deque()
+        self._max_pending = settings.max_pending_gradients
+        self.seq = 0
+        self.sent = 0
+        self.dropped = 0
+
+    def learner_present(self) -> bool:
+        """Whether a learner subscribes to the gradients right now."""
+        return bool(self._publisher.matching_status.matching)
+
+    def push(
+        self,
+        grad: np.ndarray,
+        weights_version: int,
+        *,
+        env_steps: int,
+        episode_returns: Sequence[float] = (),
+        stats: LossStats | None = None,
+    ) -> None:
+        """Queue one gradient and send what the learner can take now."""
+        packet = GradientPacket(
+            actor_id=self.actor_id,
+            actor_kind=self.actor_kind,
+            seq=self.seq,
+            weights_version=weights_version,
+            env_steps=env_steps,
+            episodes=len(episode_returns),
+            episode_returns=[float(r) for r in episode_returns],
+            policy_loss=stats.policy_loss if stats else 0.0,
+            value_loss=stats.value_loss if stats else 0.0,
+            entropy=stats.entropy if stats else 0.0,
+            sent_at=time.time(),
+        )
+        self.seq += 1
+        self._pending.append(encode(packet, {"grad": np.asarray(grad, dtype=np.float32)}))
+        while len(self._pending) > self._max_pending:
+            self._pending.popleft()
+            self.dropped += 1
+        self.flush()
+
+    def flush(self) -> int:
+        """Send the buffered packets if a learner listens; return how many went out."""
+        if not self._pending or not self.learner_present():
+            return 0
+        count = 0
+        while self._pending:
+            self._publisher.put(self._pending.popleft())
+            count += 1
+        self.sent += count
+        return count
+
+    @property
+    def pending(self) -> int:
+        return len(self._pending)
+
+    def close(self) -> None:
+        self._publisher.undeclare()

@@ -1,0 +1,117 @@
+"""Streams an actor's transitions to the replay server (``replay/stream``), fire and forget.
+
+Transitions are batched into :class:`TransitionBatch` frames (``(actor_id, seq)`` makes each
+idempotent on the server). While no replay server subscribes, whole batches wait in a bounded
+buffer and the oldest are dropped (and counted) first: learning never waits for replay.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections import deque
+
+import numpy as np
+import zenoh
+
+from common.codec import encode
+from common.keys import Keys
+from common.messages.replay import TransitionBatch
+from common.roles import Adder
+from services.actors.settings import BusClientSettings
+
+log = logging.getLogger("seasnake.actors.replay")
+
+
+class ReplayAdder(Adder):
+    """Batches transitions and publishes them to the replay server."""
+
+    def __init__(
+        self,
+        session: zenoh.Session,
+        keys: Keys,
+        actor_id: str,
+        actor_kind: str,
+        env_id: str = "",
+        settings: BusClientSettings | None = None,
+    ) -> None:
+        settings = settings or BusClientSettings()
+        self.actor_id = actor_id
+        self.actor_kind = actor_kind
+        self.env_id = env_id
+        self._publisher = session.declare_publisher(keys.replay_stream)
+        self._batch_size = settings.transition_batch
+        self._max_pending = settings.max_pending_batches
+        self._rows: dict[str, list[np.ndarray]] = {
+            k: [] for k in ("obs", "action", "reward", "next_obs", "terminated", "truncated")
+        }
+        self._pending: deque[bytes] = deque()
+        self._pending_counts: deque[int] = deque()
+        self.seq = 0
+        self.sent_batches = 0
+        self.sent_transitions = 0
+        self.dropped_batches = 0
+
+    def add(
+        self,
+        obs: np.ndarray,
+        action: np.ndarray | int | float,
+        reward: float,
+        next_obs: np.ndarray,
+        terminated: bool,
+        truncated: bool,
+    ) -> None:
+        rows = self._rows
+        rows["obs"].append(np.asarray(obs, dtype=np.float32))
+        rows["action"].append(np.asarray(action))
+        rows["reward"].append(np.float32(reward))
+        rows["next_obs"].append(np.asarray(next_obs, dtype=np.float32))
+        rows["terminated"].append(np.bool_(terminated))
+        rows["truncated"].append(np.bool_(truncated))
+        if len(rows["reward"]) >= self._batch_size:
+            self.flush()
+
+    def _seal(self) -> None:
+        """Turn the collected transitions into one frame in the pending queue."""
+        rows = self._rows
+        if not rows["reward"]:
+            return
+        action = np.stack(rows["action"])
+        action = action.astype(np.int64 if action.dtype.kind in "iub" else np.float32)
+        arrays = {
+            "obs": np.stack(rows["obs"]),
+            "action": action,
+            "reward": np.asarray(rows["reward"], dtype=np.float32),
+            "next_obs": np.stack(rows["next_obs"]),
+            "terminated": np.asarray(rows["terminated"], dtype=bool),
+            "truncated": np.asarray(rows["truncated"], dtype=bool),
+        }
+        header = TransitionBatch(
+            actor_id=self.actor_id, actor_kind=self.actor_kind, env_id=self.env_id, seq=self.seq
+        )
+        self.seq += 1
+        self._pending.append(encode(header, arrays))
+        self._pending_counts.append(len(rows["reward"]))
+        for values in rows.values():
+            values.clear()
+        while len(self._pending) > self._max_pending:
+            self._pending.popleft()
+            self._pending_counts.popleft()
+            self.dropped_batches += 1
+
+    def flush(self) -> None:
+        """Seal the current batch and send every pending one if a replay server listens."""
+        self._seal()
+        if not self._pending or not self.replay_present():
+            return
+        while self._pending:
+            self._publisher.put(self._pending.popleft())
+            self.sent_transitions += self._pending_counts.popleft()
+            self.sent_batches += 1
+
+    def replay_present(self) -> bool:
+        return bool(self._publisher.matching_status.matching)
+
+    def close(self) -> None:
+        """Send what is left (if replay listens) and undeclare."""
+        self.flush()
+        self._publisher.undeclare()

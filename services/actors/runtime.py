@@ -1,0 +1,73 @@
+"""What every actor process shares: its bus session, its liveliness token and a stop flag.
+
+The liveliness token ``Keys.actor_alive(actor_id)`` is how the learner (and ``seasnake status``)
+counts actors; it disappears by itself when the process or its connection dies. SIGTERM and
+SIGINT set the stop flag so loops end at a step boundary and the session is closed cleanly.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import signal
+import socket
+import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+
+import zenoh
+
+from common.bus import open_session
+from common.bus_settings import BusSettings
+from common.keys import Keys
+
+log = logging.getLogger("seasnake.actors")
+
+
+def default_actor_id(kind: str) -> str:
+    """Unique per process (replicas of one compose service differ by host and pid)."""
+    return f"{kind}-{socket.gethostname()}-{os.getpid()}"
+
+
+@dataclass
+class ActorContext:
+    session: zenoh.Session
+    keys: Keys
+    actor_id: str
+    kind: str
+    stop: threading.Event
+
+
+def setup_logging() -> None:
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
+
+
+@contextmanager
+def actor_runtime(
+    kind: str, bus: BusSettings, actor_id: str | None = None
+) -> Iterator[ActorContext]:
+    """Open the session, declare the actor's liveliness token, stop on SIGTERM/SIGINT."""
+    import torch
+
+    torch.set_num_threads(1)
+    actor_id = actor_id or default_actor_id(kind)
+    stop = threading.Event()
+
+    def _on_signal(signum: int, _frame: object) -> None:
+        log.info("%s: signal %d, stopping", actor_id, signum)
+        stop.set()
+
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGTERM, _on_signal)
+        signal.signal(signal.SIGINT, _on_signal)
+    session = open_session(bus)
+    keys = Keys(bus.namespace)
+    token = session.liveliness().declare_token(keys.actor_alive(actor_id))
+    log.info("%s: connected to %s (namespace %s)", actor_id, bus.zenoh_connect, bus.namespace)
+    try:
+        yield ActorContext(session=session, keys=keys, actor_id=actor_id, kind=kind, stop=stop)
+    finally:
+        token.undeclare()
+        session.close()
+        log.info("%s: stopped", actor_id)

@@ -1,0 +1,114 @@
+"""The actors' view of the learner's weights: a bus client that follows ``learner/weights``.
+
+The learner publishes a :class:`WeightsMessage` frame after updates and answers a get on the same
+key with the latest one. This source keeps the newest valid version it has seen (from either), so
+``get_variables()`` never blocks; :meth:`wait` polls with backoff while the learner is away.
+Frames that fail validation are counted by reason and dropped.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+from collections import Counter
+
+import numpy as np
+import zenoh
+
+from common.codec import FrameError, decode, require
+from common.keys import Keys
+from common.messages.learner import WeightsMessage
+from common.model import ModelSpec
+from common.roles import VariableSource
+from services.actors.settings import BusClientSettings
+
+log = logging.getLogger("seasnake.actors.weights")
+
+
+class BusVariableSource(VariableSource):
+    """Newest ``(version, params)`` of the learner, with the :class:`ModelSpec` they fit."""
+
+    def __init__(
+        self, session: zenoh.Session, keys: Keys, settings: BusClientSettings | None = None
+    ) -> None:
+        self._session = session
+        self._key = keys.learner_weights
+        self._settings = settings or BusClientSettings()
+        self._lock = threading.Lock()
+        self._version = -1
+        self._params: np.ndarray | None = None
+        self._spec: ModelSpec | None = None
+        self.rejected: Counter[str] = Counter()
+        self.received = 0
+        self._subscriber = session.declare_subscriber(self._key, self._on_sample)
+
+    # receiving --------------------------------------------------------------------------------
+    def _on_sample(self, sample: zenoh.Sample) -> None:
+        self.offer(sample.payload.to_bytes())
+
+    def offer(self, frame: bytes) -> bool:
+        """Take a weights frame if it is valid and newer than what we hold."""
+        try:
+            message, arrays = decode(frame, WeightsMessage)
+            params = require(arrays, "params", dtype="<f4", shape=(None,), finite=True)
+        except FrameError as exc:
+            self.rejected[exc.reason] += 1
+            log.warning("rejected weights frame: %s", exc)
+            return False
+        with self._lock:
+            self.received += 1
+            if message.version <= self._version:
+                return False
+            self._version = message.version
+            self._params = params.copy()
+            self._spec = message.model
+        return True
+
+    def fetch(self, timeout: float | None = None) -> bool:
+        """Ask the learner for its latest weights; ``True`` if something newer arrived."""
+        timeout = timeout or self._settings.weights_timeout_s
+        newer = False
+        try:
+            replies = self._session.get(self._key, timeout=timeout)
+            for reply in replies:
+                if reply.ok is not None:
+                    newer = self.offer(reply.ok.payload.to_bytes()) or newer
+        except zenoh.ZError as exc:
+            self.rejected["get_failed"] += 1
+            log.warning("weights get failed: %s", exc)
+        return newer
+
+    # the role -----------------------------------------------------------------------------
+    def get_variables(self) -> tuple[int, np.ndarray] | None:
+        with self._lock:
+            if self._params is None:
+                return None
+            return self._version, self._params
+
+    @property
+    def version(self) -> int:
+        return self._version
+
+    @property
+    def spec(self) -> ModelSpec | None:
+        return self._spec
+
+    def wait(self, stop: threading.Event, newer_than: int = -1) -> bool:
+        """Block (with backoff) until a version above ``newer_than`` is held or ``stop`` is set."""
+        delay = self._settings.backoff_initial_s
+        warned = False
+        while not stop.is_set():
+            if self._version > newer_than:
+                return True
+            self.fetch()
+            if self._version > newer_than:
+                return True
+            if not warned and delay >= 1.0:
+                log.info("waiting for the learner's weights on %s", self._key)
+                warned = True
+            stop.wait(delay)
+            delay = min(delay * 2, self._settings.backoff_max_s)
+        return False
+
+    def close(self) -> None:
+        self._subscriber.undeclare()

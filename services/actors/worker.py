@@ -1,0 +1,139 @@
+"""The A3C worker's side of the bus: a model copy that follows the learner and pushes gradients.
+
+Every actor kind (env copies, window workers, offline workers) learns the same way: compute the
+gradient on its current copy of the weights, push it stamped with that copy's version, then take
+the newest weights. This class holds the copy and the two bus clients, and knows how to wait
+(with backoff, never crashing) while the learner is away.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections import Counter
+from collections.abc import Callable, Sequence
+
+import numpy as np
+
+from common.model import ActorCritic, ModelSpec
+from services.actors.a3c import LossStats, compute_gradient
+from services.actors.gradient_pusher import GradientPusher
+from services.actors.runtime import ActorContext
+from services.actors.settings import A3CSettings, BusClientSettings
+from services.actors.variable_source import BusVariableSource
+
+log = logging.getLogger("seasnake.actors.worker")
+
+SpecCheck = Callable[[ModelSpec], str | None]
+
+
+def same_shape_check(expected: ModelSpec) -> SpecCheck:
+    """A check that the learner's model has the inputs and outputs this actor's data has."""
+    fields = ("obs_dim", "action_kind", "n_actions", "action_dim")
+
+    def check(spec: ModelSpec) -> str | None:
+        wrong = [f for f in fields if getattr(spec, f) != getattr(expected, f)]
+        if bool(spec.rows) != bool(expected.rows):
+            wrong.append("rows")
+        if not wrong:
+            return None
+        return ", ".join(
+            f"{f}: learner {getattr(spec, f)!r}, actor {getattr(expected, f)!r}" for f in wrong
+        )
+
+    return check
+
+
+class A3CWorker:
+    """Model copy + variable source + gradient pusher of one actor."""
+
+    def __init__(
+        self,
+        ctx: ActorContext,
+        check_spec: SpecCheck,
+        settings: A3CSettings | None = None,
+        clients: BusClientSettings | None = None,
+    ) -> None:
+        self.ctx = ctx
+        self.settings = settings or A3CSettings()
+        self.clients = clients or BusClientSettings()
+        self._check_spec = check_spec
+        self.source = BusVariableSource(ctx.session, ctx.keys, self.clients)
+        self.pusher = GradientPusher(ctx.session, ctx.keys, ctx.actor_id, ctx.kind, self.clients)
+        self.model: ActorCritic | None = None
+        self.version = -1
+        self.errors: Counter[str] = Counter()
+        self._bad_version = -1
+        self.last_stats: LossStats | None = None
+
+    def sync(self) -> bool:
+        """Take the newest weights if they are newer than the copy's; ``True`` if taken."""
+        held = self.source.get_variables()
+        spec = self.source.spec
+        if held is None or spec is None or held[0] <= self.version:
+            return False
+        version, params = held
+        problem = self._check_spec(spec)
+        if problem:
+            if version != self._bad_version:
+                self.errors["incompatible_model"] += 1
+                log.error("%s: learner model does not fit: %s", self.ctx.actor_id, problem)
+                self._bad_version = version
+            return False
+        if self.model is None or self.model.spec != spec:
+            self.model = ActorCritic(spec)
+        try:
+            self.model.load_flat_params(params)
+        except ValueError as exc:
+            self.errors["bad_params"] += 1
+            log.error("%s: weights v%d rejected: %s", self.ctx.actor_id, version, exc)
+            return False
+        self.version = version
+        return True
+
+    def wait_ready(self) -> bool:
+        """Block until the copy holds usable weights (``False`` if stopped first)."""
+        while not self.ctx.stop.is_set():
+            if self.sync():
+                return True
+            if not self.source.wait(self.ctx.stop, newer_than=self.source.version):
+                return False
+        return False
+
+    def wait_for_learner(self) -> bool:
+        """While no learner listens, wait with backoff; then send what was buffered."""
+        delay = self.clients.backoff_initial_s
+        announced = False
+        while not self.pusher.learner_present():
+            if not announced:
+                log.warning("%s: learner away, waiting", self.ctx.actor_id)
+                announced = True
+            if self.ctx.stop.wait(delay):
+                return False
+            delay = min(delay * 2, self.clients.backoff_max_s)
+        if announced:
+            log.info("%s: learner back", self.ctx.actor_id)
+        self.pusher.flush()
+        return True
+
+    def learn(
+        self,
+        obs: np.ndarray,
+        actions: np.ndarray,
+        returns: np.ndarray,
+        *,
+        env_steps: int,
+        episode_returns: Sequence[float] = (),
+    ) -> LossStats:
+        """Gradient on the current copy, pushed with its version, then the newest weights."""
+        assert self.model is not None, "wait_ready() first"
+        grad, stats = compute_gradient(self.model, obs, actions, returns, self.settings)
+        self.pusher.push(
+            grad, self.version, env_steps=env_steps, episode_returns=episode_returns, stats=stats
+        )
+        self.last_stats = stats
+        self.sync()
+        return stats
+
+    def close(self) -> None:
+        self.pusher.close()
+        self.source.close()

@@ -1,0 +1,164 @@
+"""From compose services (+ preset, + ``--scale``) to the exact local processes to start.
+
+The plan keeps each service's command, environment and replica count, and rewrites only what a
+local run must: the router endpoint (the launcher's embedded router), the namespace, named
+volumes (a folder under the run directory), and the ``seasnake`` / ``python`` executables (this
+interpreter, so the session runs from the same virtualenv). ``--print-plan`` shows it.
+"""
+
+from __future__ import annotations
+
+import fnmatch
+import os
+import sys
+from collections.abc import Mapping
+from pathlib import Path
+
+from pydantic import BaseModel, Field
+
+from services.launcher.compose import ComposeError, ServiceDef
+from services.launcher.presets import Preset
+
+
+class ProcessSpec(BaseModel):
+    """One local process of the session."""
+
+    name: str = Field(description="service, or service.N for replicas")
+    service: str
+    replica: int = 0
+    argv: list[str]
+    env: dict[str, str] = Field(description="variables set on top of the launcher's environment")
+    restart: str = "no"
+    status_key: str | None = None
+    stop_order: int = 0
+    depends_on: dict[str, str] = Field(default_factory=dict)
+
+
+def resolve_executable(command: list[str]) -> list[str]:
+    """``seasnake ...`` and ``python ...`` run with this interpreter (same virtualenv)."""
+    if not command:
+        raise ComposeError("a service has an empty command")
+    head, rest = command[0], command[1:]
+    if head == "seasnake":
+        return [sys.executable, "-m", "cli.app", *rest]
+    if head in ("python", "python3"):
+        return [sys.executable, *rest]
+    return list(command)
+
+
+def _map_mounts(value: str, mounts: Mapping[str, Path]) -> str:
+    """Replace a container path under a mount target with the local folder behind it."""
+    for target, local in mounts.items():
+        root = target.rstrip("/")
+        if value == root or value.startswith(root + "/"):
+            return str(local) + value[len(root) :]
+    return value
+
+
+def selected(services: Mapping[str, ServiceDef], preset: Preset) -> list[ServiceDef]:
+    """The services the preset runs (all non-router services when it names none)."""
+    chosen = []
+    for service in services.values():
+        if service.is_router:
+            continue
+        if preset.services is None or any(
+            fnmatch.fnmatchcase(service.name, pattern) for pattern in preset.services
+        ):
+            chosen.append(service)
+    if preset.services is not None:
+        for pattern in preset.services:
+            if not any(fnmatch.fnmatchcase(name, pattern) for name in services):
+                raise ComposeError(f"preset {preset.name!r} names no such service {pattern!r}")
+    return chosen
+
+
+def build_plan(
+    services: Mapping[str, ServiceDef],
+    preset: Preset,
+    *,
+    router_endpoint: str,
+    run_dir: Path,
+    namespace: str | None = None,
+    scale: Mapping[str, int] | None = None,
+) -> list[ProcessSpec]:
+    """Every process to start, in start order (dependencies first)."""
+    scale = dict(scale or {})
+    for name in scale:
+        if name not in services:
+            raise ComposeError(f"--scale names no such service {name!r}")
+    for name in preset.overrides:
+        if name not in services:
+            raise ComposeError(f"preset {preset.name!r} overrides no such service {name!r}")
+    chosen = selected(services, preset)
+    names = {service.name for service in chosen}
+    plan: list[ProcessSpec] = []
+    for service in _dependency_order(chosen, services):
+        override = preset.overrides.get(service.name)
+        replicas = service.replicas
+        command = list(service.command)
+        env = dict(service.environment)
+        if override is not None:
+            replicas = override.replicas if override.replicas is not None else replicas
+            command = list(override.command) if override.command is not None else command
+            command += override.args
+            env.update(override.environment)
+        replicas = scale.get(service.name, replicas)
+        mounts = {target: run_dir / volume for volume, target in service.volumes.items()}
+        mounts.update({target: Path(host) for target, host in service.binds.items()})
+        argv = [_map_mounts(arg, mounts) for arg in resolve_executable(command)]
+        env = {key: _map_mounts(value, mounts) for key, value in env.items()}
+        env["SEASNAKE_ZENOH_CONNECT"] = router_endpoint
+        env["PYTHONUNBUFFERED"] = "1"
+        if namespace:
+            env["SEASNAKE_NAMESPACE"] = namespace
+        for replica in range(replicas):
+            plan.append(
+                ProcessSpec(
+                    name=service.name if replicas == 1 else f"{service.name}.{replica + 1}",
+                    service=service.name,
+                    replica=replica,
+                    argv=argv,
+                    env={**env, "SEASNAKE_REPLICA": str(replica)},
+                    restart=service.restart,
+                    status_key=service.status_key,
+                    stop_order=service.stop_order,
+                    depends_on={
+                        dep: cond for dep, cond in service.depends_on.items() if dep in names
+                    },
+                )
+            )
+    return plan
+
+
+def _dependency_order(
+    chosen: list[ServiceDef], services: Mapping[str, ServiceDef]
+) -> list[ServiceDef]:
+    names = {service.name for service in chosen}
+    done: list[ServiceDef] = []
+    visiting: set[str] = set()
+
+    def visit(service: ServiceDef) -> None:
+        if service in done:
+            return
+        if service.name in visiting:
+            raise ComposeError(f"dependency cycle through {service.name!r}")
+        visiting.add(service.name)
+        for dep in service.depends_on:
+            if dep in names:
+                visit(services[dep])
+        visiting.discard(service.name)
+        done.append(service)
+
+    for service in chosen:
+        visit(service)
+    return done
+
+
+def volume_dirs(services: Mapping[str, ServiceDef], run_dir: Path) -> list[Path]:
+    """The local folders standing in for the compose file's named volumes."""
+    return sorted({run_dir / volume for service in services.values() for volume in service.volumes})
+
+
+def local_env(spec: ProcessSpec) -> dict[str, str]:
+    """The full environment of a process: the launcher's, then the plan's variables."""
+    return {**os.environ, **spec.env}

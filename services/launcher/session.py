@@ -1,0 +1,174 @@
+"""``seasnake up``: one local training session from the compose file.
+
+The launcher holds the embedded Zenoh router (standing in for the router container), starts the
+planned processes in dependency order (waiting on a dependency's status key when compose asks for
+``service_healthy``), prints a live status line, and ends after ``--duration`` or on Ctrl-C /
+SIGTERM: every process stopped in stop order (the learner checkpoints on SIGTERM), then a short
+evaluation of the final checkpoint.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import signal
+import sys
+import threading
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+from pydantic import BaseModel, Field
+
+from common.bus import open_session, query_json, start_router
+from common.bus_settings import BusSettings
+from common.keys import Keys
+from services.launcher.compose import ComposeError, load_services
+from services.launcher.monitor import SessionMonitor, status_line
+from services.launcher.plan import ProcessSpec, build_plan
+from services.launcher.presets import Preset, PresetError, load_preset
+from services.launcher.summary import checkpoint_dir_of, summarize
+from services.launcher.supervisor import Supervisor
+
+log = logging.getLogger("seasnake.launcher")
+DEFAULT_LISTEN = "tcp/127.0.0.1:7447"
+
+
+class SessionOptions(BaseModel):
+    compose_file: Path = Path("deploy/compose.yaml")
+    preset: str = "default"
+    scale: dict[str, int] = Field(default_factory=dict)
+    duration: float | None = Field(default=None, gt=0)
+    listen: str = DEFAULT_LISTEN
+    namespace: str | None = None
+    run_dir: Path | None = None
+    print_plan: bool = False
+    status_every_s: float = Field(default=2.0, gt=0)
+    health_timeout_s: float = Field(default=120.0, gt=0)
+    stop_timeout_s: float = Field(default=30.0, gt=0)
+
+
+class SessionError(RuntimeError):
+    """A session that cannot start (the message says why and what to try)."""
+
+
+def prepare(options: SessionOptions) -> tuple[list[ProcessSpec], Preset, Path, str]:
+    """The plan, the preset, the run directory and the namespace of a session."""
+    try:
+        services = load_services(options.compose_file)
+        preset = load_preset(options.preset, options.compose_file)
+        namespace = options.namespace or os.environ.get("SEASNAKE_NAMESPACE") or "default"
+        run_dir = options.run_dir or Path("runs") / time.strftime("%Y%m%d-%H%M%S")
+        plan = build_plan(
+            services, preset, router_endpoint=options.listen, run_dir=run_dir.resolve(),
+            namespace=namespace, scale=options.scale,
+        )  # fmt: skip
+    except (ComposeError, PresetError) as exc:
+        raise SessionError(str(exc)) from None
+    return plan, preset, run_dir, namespace
+
+
+def run_session(options: SessionOptions, echo: Callable[[str], None] = print) -> int:
+    """Run a session to its end; the exit code (0 when it ended as asked)."""
+    plan, preset, run_dir, namespace = prepare(options)
+    if options.print_plan:
+        echo(json.dumps([spec.model_dump() for spec in plan], indent=2))
+        return 0
+    duration = options.duration or preset.duration
+    stop = threading.Event()
+    reason = ["duration"]
+
+    def on_signal(signum: int, _frame: object) -> None:
+        reason[0] = signal.Signals(signum).name
+        stop.set()
+
+    previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        router = start_router([options.listen])
+    except Exception as exc:  # zenoh.ZError: the endpoint is taken
+        raise SessionError(
+            f"cannot listen on {options.listen} ({exc}); is another session running? "
+            "Try --listen tcp/127.0.0.1:PORT with a free port."
+        ) from None
+    run_dir.mkdir(parents=True, exist_ok=True)
+    supervisor = Supervisor(run_dir / "logs", cwd=Path.cwd())
+    session = open_session(BusSettings(zenoh_connect=[options.listen], namespace=namespace))
+    keys = Keys(namespace)
+    monitor = SessionMonitor(session, keys)
+    echo(
+        f"seasnake up: preset {preset.name!r}, {len(plan)} processes, router {options.listen}"
+        f", namespace {namespace}, logs in {run_dir / 'logs'}"
+    )
+    end = None if duration is None else time.monotonic() + duration
+    try:
+        started: set[str] = set()
+        for spec in plan:
+            if stop.is_set():
+                break
+            for dep, condition in spec.depends_on.items():
+                if condition == "service_healthy" and dep not in started:
+                    _wait_healthy(session, keys, plan, dep, supervisor, stop, options)
+                    started.add(dep)
+            supervisor.start(spec)
+        tty = sys.stdout.isatty()
+        while not stop.is_set():
+            if end is not None and time.monotonic() >= end:
+                break
+            for event in supervisor.poll():
+                echo(("\n" if tty else "") + event)
+            line = status_line(monitor.poll(timeout=1.0), duration)
+            if tty:
+                sys.stdout.write("\r" + line[:200].ljust(120))
+                sys.stdout.flush()
+            else:
+                echo(line)
+            stop.wait(options.status_every_s)
+        if tty:
+            sys.stdout.write("\n")
+        final = monitor.poll(timeout=1.0)
+        echo(f"stopping ({reason[0]}): {status_line(final, duration)}")
+    finally:
+        codes = supervisor.stop_all(timeout=options.stop_timeout_s)
+        monitor.close()
+        session.close()
+        router.close()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    bad = {name: code for name, code in codes.items() if code not in (0, None, -15, 143)}
+    echo("stopped: " + ", ".join(f"{name}={code}" for name, code in codes.items()))
+    if bad:
+        echo(f"processes that failed: {bad} (see {run_dir / 'logs'})")
+    learner = next((spec for spec in plan if spec.service == "learner"), None)
+    checkpoint_dir = checkpoint_dir_of(learner.argv, learner.env) if learner else None
+    for line in summarize(checkpoint_dir, preset.evaluation, monitor.mean_return):
+        echo(line)
+    return 0
+
+
+def _wait_healthy(
+    session: object,
+    keys: Keys,
+    plan: list[ProcessSpec],
+    service: str,
+    supervisor: Supervisor,
+    stop: threading.Event,
+    options: SessionOptions,
+) -> None:
+    """Wait until ``service`` answers its status key (compose's ``service_healthy``)."""
+    spec = next((s for s in plan if s.service == service), None)
+    if spec is None or spec.status_key is None:
+        return
+    key = f"{keys.prefix}/{spec.status_key}"
+    end = time.monotonic() + options.health_timeout_s
+    while not stop.is_set() and time.monotonic() < end:
+        if query_json(session, key, timeout=1.0) is not None:  # type: ignore[arg-type]
+            return
+        for event in supervisor.poll():
+            log.warning(event)
+        stop.wait(0.2)
+    if not stop.is_set():
+        raise SessionError(
+            f"{service} did not answer {key} within {options.health_timeout_s:.0f} s "
+            f"(see its log in {supervisor.log_dir})"
+        )

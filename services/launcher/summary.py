@@ -1,0 +1,93 @@
+"""The end of a session: which checkpoint it left and how good that policy is.
+
+Gym presets (CartPole) run a few greedy episodes of the final checkpoint; snake presets score it
+against the compliant controller with ``common.evaluation.evaluate`` on a couple of short
+simulated trials (cycles per metre, lower is better). When that is not possible the learner's
+recent mean return stands in, and the reason is said.
+"""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+import numpy as np
+
+from services.launcher.presets import EvaluationSpec
+
+log = logging.getLogger("seasnake.launcher")
+
+
+def checkpoint_dir_of(argv: list[str], env: dict[str, str]) -> Path | None:
+    """Where a learner process writes checkpoints (its ``--checkpoint-dir`` or env var)."""
+    for i, arg in enumerate(argv):
+        if arg == "--checkpoint-dir" and i + 1 < len(argv):
+            return Path(argv[i + 1])
+        if arg.startswith("--checkpoint-dir="):
+            return Path(arg.split("=", 1)[1])
+    value = env.get("SEASNAKE_LEARNER_CHECKPOINT_DIR")
+    return Path(value) if value else None
+
+
+def gym_returns(checkpoint: Path, env_id: str, episodes: int, seed: int = 0) -> list[float]:
+    """Greedy episode returns of a checkpoint's policy on a gymnasium environment."""
+    from common.checkpoints import load_policy
+    from services.actors.env_actor import make_env
+
+    policy = load_policy(checkpoint)
+    env = make_env(env_id)
+    returns = []
+    try:
+        for episode in range(episodes):
+            obs, _ = env.reset(seed=seed + episode)
+            total, done = 0.0, False
+            while not done:
+                obs, reward, terminated, truncated, _ = env.step(policy.act(obs, greedy=True))
+                total += float(reward)
+                done = terminated or truncated
+            returns.append(total)
+    finally:
+        env.close()
+    return returns
+
+
+def summarize(
+    checkpoint_dir: Path | None, spec: EvaluationSpec, recent_mean_return: float | None
+) -> list[str]:
+    """Lines for the terminal; never raises (a summary must not spoil a clean stop)."""
+    lines: list[str] = []
+    recent = "-" if recent_mean_return is None else f"{recent_mean_return:.1f}"
+    checkpoint = None
+    if checkpoint_dir is not None:
+        try:
+            from common.checkpoints import latest_checkpoint
+
+            checkpoint = latest_checkpoint(checkpoint_dir)
+        except (ImportError, OSError, ValueError) as exc:
+            lines.append(f"checkpoint: cannot list {checkpoint_dir}: {exc}")
+    lines.append(f"checkpoint: {checkpoint if checkpoint else 'none saved'}")
+    lines.append(f"training episodes' recent mean return: {recent}")
+    if checkpoint is None or spec.kind == "none":
+        return lines
+    try:
+        if spec.kind == "gym":
+            returns = gym_returns(checkpoint, spec.env, spec.episodes)
+            lines.append(
+                f"evaluation: {spec.env}, {len(returns)} greedy episodes of the final policy: "
+                f"mean return {np.mean(returns):.1f} (min {min(returns):.0f}, "
+                f"max {max(returns):.0f})"
+            )
+        else:
+            from common.evaluation import evaluate
+
+            learned = evaluate(checkpoint, trials=spec.trials, seed=0, seconds=spec.seconds)
+            compliant = evaluate("compliant", trials=spec.trials, seed=0, seconds=spec.seconds)
+            lines.append(
+                f"evaluation: {spec.trials} simulated {spec.seconds:.0f}-s trials, cycles/m "
+                f"(lower is better): learned {learned.mean:.2f} (var {learned.variance:.2f}), "
+                f"compliant {compliant.mean:.2f} (var {compliant.variance:.2f})"
+            )
+    except Exception as exc:  # reported; the session still ends cleanly
+        log.warning("evaluation failed", exc_info=True)
+        lines.append(f"evaluation: not available ({type(exc).__name__}: {exc})")
+    return lines
