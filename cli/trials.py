@@ -135,11 +135,11 @@ def info_command(
         )
 
 
-def _trials(db: Path):
+def _trials(db: Path, names: list[str] | None = None):
     from common.trial_db import TrialDBError, read_trials
 
     try:
-        yield from read_trials(db)
+        yield from read_trials(db, names=names)
     except TrialDBError as error:
         _fail(str(error))
 
@@ -196,7 +196,7 @@ def episode_command(
     """One window's (state, action, reward) episode cut from a stored trial."""
     from common.window_mdp import EpisodeError, cut_episode
 
-    found = next((t for t in _trials(db) if t.name == trial_name), None)
+    found = next(iter(_trials(db, names=[trial_name])), None)
     if found is None:
         _fail(f"{db}: no trial named {trial_name!r}")
     try:

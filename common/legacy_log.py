@@ -64,7 +64,8 @@ class LegacyStruct:
         self.fields = dict(state)
 
     def get(self, name: str, default: Any = None) -> Any:
-        return self.fields.get(name, default)
+        # A pickle may create the object without calling __init__ or __setstate__.
+        return vars(self).get("fields", {}).get(name, default)
 
 
 _ALLOWED_GLOBALS: dict[tuple[str, str], Any] = {

@@ -35,7 +35,7 @@ import json
 import math
 import os
 import struct
-from collections.abc import Iterable, Iterator
+from collections.abc import Collection, Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, BinaryIO, Literal
@@ -410,10 +410,11 @@ def _open(source: Path | str | bytes | BinaryIO) -> tuple[BinaryIO, bool]:
 
 def _messages(
     source: Path | str | bytes | BinaryIO, topics: list[str] | None = None
-) -> Iterator[tuple[str, dict[str, Any]]]:
-    """(topic, decoded JSON) in file order, after checking that this is a trial database."""
+) -> Iterator[tuple[str, bytes]]:
+    """(topic, raw JSON) in file order, after checking that this is a trial database."""
     what = _describe(source)
     stream, owned = _open(source)
+    expected = {TRIAL_TOPIC: TRIAL_SCHEMA_NAME, STEP_TOPIC: STEP_SCHEMA_NAME}
     try:
         try:
             reader = make_reader(stream)
@@ -425,7 +426,6 @@ def _messages(
             for schema, channel, message in reader.iter_messages(
                 topics=topics, log_time_order=False
             ):
-                expected = {TRIAL_TOPIC: TRIAL_SCHEMA_NAME, STEP_TOPIC: STEP_SCHEMA_NAME}
                 if channel.topic not in expected:
                     continue
                 if (
@@ -434,13 +434,7 @@ def _messages(
                     or (schema.name != expected[channel.topic])
                 ):
                     raise TrialDBError(f"{what}: channel {channel.topic} has the wrong schema")
-                try:
-                    decoded = json.loads(message.data)
-                except (UnicodeDecodeError, json.JSONDecodeError) as error:
-                    raise TrialDBError(f"{what}: {channel.topic} message is not JSON") from error
-                if not isinstance(decoded, dict):
-                    raise TrialDBError(f"{what}: {channel.topic} message is not an object")
-                yield channel.topic, decoded
+                yield channel.topic, message.data
         except TrialDBError:
             raise
         except (McapError, struct.error, EOFError, OSError, ValueError, KeyError) as error:
@@ -453,6 +447,16 @@ def _messages(
     finally:
         if owned:
             stream.close()
+
+
+def _decode(topic: str, data: bytes, what: str) -> dict[str, Any]:
+    try:
+        decoded = json.loads(data)
+    except (UnicodeDecodeError, json.JSONDecodeError) as error:
+        raise TrialDBError(f"{what}: {topic} message is not JSON") from error
+    if not isinstance(decoded, dict):
+        raise TrialDBError(f"{what}: {topic} message is not an object")
+    return decoded
 
 
 def _array(values: Any, shape: tuple[int, ...], what: str) -> np.ndarray:
@@ -536,19 +540,27 @@ class _TrialBuilder:
             raise TrialDBError(f"{what}: bad value ({error})") from error
 
 
-def read_trials(source: Path | str | bytes | BinaryIO) -> Iterator[Trial]:
-    """Every trial of a database (a path, its bytes, or a binary stream), in file order.
+def read_trials(
+    source: Path | str | bytes | BinaryIO, names: Collection[str] | None = None
+) -> Iterator[Trial]:
+    """Every trial of a database (a path, its bytes, or a binary stream), in file order;
+    with ``names``, only the trials of those names (the others' steps are not decoded).
 
     Raises :class:`TrialDBError` for a non-trial, truncated or corrupt database.
     """
     what = _describe(source)
+    wanted = None if names is None else set(names)
     current: _TrialBuilder | None = None
-    for topic, decoded in _messages(source):
+    skipping = False
+    for topic, data in _messages(source):
         if topic == TRIAL_TOPIC:
             if current is not None:
                 yield current.build()
-            current = _TrialBuilder(decoded, what)
-        else:
+            meta = _decode(topic, data, what)
+            skipping = wanted is not None and meta.get("name") not in wanted
+            current = None if skipping else _TrialBuilder(meta, what)
+        elif not skipping:
+            decoded = _decode(topic, data, what)
             if current is None or decoded.get("trial") != current.index:
                 raise TrialDBError(f"{what}: step of trial {decoded.get('trial')} out of place")
             current.add(decoded)
@@ -558,11 +570,12 @@ def read_trials(source: Path | str | bytes | BinaryIO) -> Iterator[Trial]:
 
 def trial_infos(source: Path | str | bytes | BinaryIO) -> list[dict[str, Any]]:
     """The metadata of every trial (no steps decoded), in file order."""
+    what = _describe(source)
     infos = []
-    for _, decoded in _messages(source, topics=[TRIAL_TOPIC]):
-        info = dict(decoded)
+    for topic, data in _messages(source, topics=[TRIAL_TOPIC]):
+        info = _decode(topic, data, what)
         for key in ("name", "source", "controller", "steps"):
             if key not in info:
-                raise TrialDBError(f"{_describe(source)}: trial metadata lacks {key!r}")
+                raise TrialDBError(f"{what}: trial metadata lacks {key!r}")
         infos.append(info)
     return infos

@@ -100,6 +100,13 @@ def test_infos_are_metadata_only() -> None:
     assert infos[1]["controller"] == "learned" and infos[0]["source"] == "sim"
 
 
+def test_read_only_named_trials() -> None:
+    data = trials_to_bytes([make_trial("a"), make_trial("b", n=5, seed=3), make_trial("c")])
+    (only,) = read_trials(data, names=["b"])
+    assert_same(only, make_trial("b", n=5, seed=3))
+    assert list(read_trials(data, names=[])) == []
+
+
 def test_digest_tells_trials_apart() -> None:
     assert make_trial(seed=1).content_digest() == make_trial(seed=1).content_digest()
     assert make_trial(seed=1).content_digest() != make_trial(seed=2).content_digest()

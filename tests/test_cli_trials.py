@@ -1,0 +1,186 @@
+"""``seasnake trials`` end to end, as real processes: import, info, score, episode, bad input."""
+
+from __future__ import annotations
+
+import io
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+from test_legacy_log import hostile_snake_bytes, write_snake, write_synthetic_snake
+
+from common.legacy_log import read_legacy_log
+from common.trial_db import read_trials
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def seasnake(*args: str | Path, timeout: float = 120) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "cli.app", *map(str, args)],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
+
+
+@pytest.fixture(scope="module")
+def unseen_logs(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """Logs of the robot's format that no other test has seen (fresh seeds, odd gains)."""
+    folder = tmp_path_factory.mktemp("unseen")
+    write_synthetic_snake(folder / "forward-91001.snake", n_steps=400, seed=101)
+    write_synthetic_snake(folder / "reverse-91002.snake", n_steps=260, seed=102, dropout=None)
+    write_synthetic_snake(
+        folder / "forward-91003.snake", n_steps=220, seed=103, controller="learned"
+    )
+    return folder
+
+
+@pytest.fixture(scope="module")
+def database(hardware_trials: Path, unseen_logs: Path, tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("db") / "trials.mcap"
+    result = seasnake("trials", "import", hardware_trials, unseen_logs, "--out", out)
+    assert result.returncode == 0, result.stderr
+    assert "wrote 19 trials" in result.stderr
+    return out
+
+
+def _info(database: Path) -> list[dict]:
+    result = seasnake("trials", "info", database, "--json")
+    assert result.returncode == 0, result.stderr
+    return json.loads(result.stdout)["trials"]
+
+
+def test_info_lists_every_trial_with_its_reproduction(database: Path) -> None:
+    trials = _info(database)
+    assert len(trials) == 19
+    assert all(
+        set(t) == {"name", "source", "controller", "steps", "reproduction_error"} for t in trials
+    )
+    compliant = [t for t in trials if t["controller"] == "compliant"]
+    assert len(compliant) == 8 + 2
+    assert all(t["reproduction_error"] <= 1e-9 for t in compliant)
+    assert all(t["reproduction_error"] is None for t in trials if t["controller"] == "learned")
+    by_name = {t["name"]: t for t in trials}
+    assert by_name["forward-50444"]["steps"] == 1215 and by_name["forward-91001"]["steps"] == 400
+    assert by_name["forward-91003"]["controller"] == "learned"
+    assert {t["source"] for t in trials} == {"hardware"}
+
+
+def _spec_score(positions: np.ndarray) -> float:
+    """cycles per metre, written out as the spec says it (loop over pairs, NaN pairs skipped)."""
+    distances = []
+    for i in range(len(positions) - 177):
+        a, b = positions[i], positions[i + 177]
+        if np.isnan(a).any() or np.isnan(b).any():
+            continue
+        distances.append(math.sqrt(sum((b[c] - a[c]) ** 2 for c in range(3))))
+    return 1.0 / (sum(distances) / len(distances))
+
+
+def test_score_matches_the_spec(database: Path, hardware_trials: Path, unseen_logs: Path) -> None:
+    result = seasnake("trials", "score", database, "--json")
+    assert result.returncode == 0, result.stderr
+    report = json.loads(result.stdout)
+    assert len(report["trials"]) == 19
+    files = {p.stem: p for p in [*hardware_trials.rglob("*.snake"), *unseen_logs.glob("*.snake")]}
+    scores = []
+    for row in report["trials"]:
+        expected = _spec_score(read_legacy_log(files[row["name"]]).position)
+        assert row["cycles_per_m"] == pytest.approx(expected, abs=1e-6), row["name"]
+        scores.append(expected)
+    assert report["mean"] == pytest.approx(np.mean(scores), abs=1e-6)
+    assert report["variance"] == pytest.approx(np.var(scores), abs=1e-6)
+
+
+def _spec_episode(trial, window: int, start: int, length: int) -> dict:
+    """The spec's episode indexing, written out step by step."""
+    w = 6
+    states = [trial.window_states[start + t, window].tolist() for t in range(length)]
+    if trial.logged_actions is not None:
+        actions = [int(trial.logged_actions[start + t, window]) for t in range(length)]
+    else:
+        before = trial.initial_shape if start == 0 else trial.desired_shape[start - 1]
+        d = [before[window], before[w + window]]
+        actions = []
+        for t in range(length):
+            after = trial.desired_shape[start + t]
+            signs = []
+            for c, (value, size) in enumerate(((after[window], 0.005), (after[w + window], 0.012))):
+                delta = value - d[c]
+                sign = 0 if abs(delta) < size / 2 else (1 if delta > 0 else -1)
+                d[c] += sign * size
+                signs.append(sign)
+            actions.append(3 * (signs[0] + 1) + (signs[1] + 1))
+
+    def dist2(k: int) -> float:
+        p, o = trial.position[k], trial.position[start]
+        return (p[0] - o[0]) ** 2 + (p[2] - o[2]) ** 2
+
+    rewards = [math.tanh(100 * (dist2(start + t + 1) - dist2(start + t))) for t in range(length)]
+    return {"states": states, "actions": actions, "rewards": rewards}
+
+
+@pytest.mark.parametrize(
+    "name, window, start", [("forward-50443", 2, 300), ("forward-91003", 5, 70)]
+)
+def test_episode_matches_the_spec(database: Path, name: str, window: int, start: int) -> None:
+    result = seasnake(
+        "trials", "episode", database, "--trial", name, "--window", window,
+        "--start", start, "--length", 89, "--json",
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    episode = json.loads(result.stdout)
+    (trial,) = read_trials(database, names=[name])
+    expected = _spec_episode(trial, window, start, 89)
+    assert episode["states"] == expected["states"]  # exact, state by state
+    assert episode["actions"] == expected["actions"]
+    np.testing.assert_allclose(episode["rewards"], expected["rewards"], rtol=0, atol=1e-12)
+    assert len(set(episode["actions"])) > 1 or name == "forward-91003"
+
+
+def test_episode_errors_exit_2(database: Path) -> None:
+    result = seasnake("trials", "episode", database, "--trial", "nope", "--window", 0, "--start", 0)
+    assert result.returncode == 2 and "no trial named 'nope'" in result.stderr
+    result = seasnake(
+        "trials", "episode", database, "--trial", "forward-50445", "--window", 0, "--start", 0,
+        "--length", 5000,
+    )  # fmt: skip
+    assert result.returncode == 2 and result.stderr.count("\n") == 1
+
+
+def test_database_opens_with_the_mcap_reader(database: Path) -> None:
+    reader = make_reader(io.BytesIO(database.read_bytes()))
+    summary = reader.get_summary()
+    for channel in summary.channels.values():
+        assert summary.schemas[channel.schema_id].encoding == "jsonschema"
+        assert channel.message_encoding == "json"
+    assert summary.statistics.channel_message_counts  # indexed, with statistics
+
+
+@pytest.mark.parametrize("kind", ["hostile", "truncated", "garbage"])
+def test_bad_logs_exit_2_with_one_line_and_no_output(
+    kind: str, tmp_path: Path, hardware_trials: Path
+) -> None:
+    marker = tmp_path / "payload-ran"
+    good = hardware_trials / "compliant" / "reverse-50639.snake"
+    data = {
+        "hostile": lambda: hostile_snake_bytes(marker),
+        "truncated": lambda: good.read_bytes()[:100_000],
+        "garbage": lambda: np.random.default_rng(7).bytes(50_000),
+    }[kind]()
+    bad = write_snake(tmp_path / f"{kind}.snake", data)
+    out = tmp_path / "out" / "db.mcap"
+    out.parent.mkdir()
+    result = seasnake("trials", "import", good, bad, "--out", out, "--quiet")
+    assert result.returncode == 2
+    lines = result.stderr.splitlines()
+    assert len(lines) == 1 and str(bad) in lines[0], result.stderr
+    assert list(out.parent.iterdir()) == []  # no output file, no temporary left behind
+    assert not marker.exists()
