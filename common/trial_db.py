@@ -140,7 +140,7 @@ class TrialDBError(ValueError):
     stored; the message says which and why."""
 
 
-@dataclass(eq=False)
+@dataclass(eq=False, kw_only=True)
 class Trial:
     """One robot trial: metadata and n steps of per-step arrays (float64 unless noted).
 
