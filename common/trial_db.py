@@ -41,7 +41,7 @@ from pathlib import Path
 from typing import Any, BinaryIO, Literal
 
 import numpy as np
-from mcap.exceptions import McapError
+from mcap.exceptions import InvalidMagic, McapError
 from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer
 from pydantic import ValidationError
@@ -437,6 +437,8 @@ def _messages(
                 yield channel.topic, message.data
         except TrialDBError:
             raise
+        except InvalidMagic:
+            raise TrialDBError(f"{what}: not an MCAP file (wrong magic bytes)") from None
         except (McapError, struct.error, EOFError, OSError, ValueError, KeyError) as error:
             reason = str(error) or type(error).__name__
             raise TrialDBError(f"{what}: corrupt or not an MCAP file ({reason})") from error

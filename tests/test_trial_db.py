@@ -9,6 +9,9 @@ from pathlib import Path
 import jsonschema
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra import numpy as hnp
 from mcap.reader import make_reader
 
 from common.shape_params import ShapeParams
@@ -179,3 +182,19 @@ def test_invalid_trials_are_refused_before_writing(tmp_path: Path) -> None:
 def test_empty_database_reads_as_no_trials() -> None:
     data = trials_to_bytes([])
     assert list(read_trials(data)) == [] and trial_infos(data) == []
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    values=hnp.arrays(
+        np.float64,
+        (3, 16),
+        elements=st.floats(allow_nan=False, allow_infinity=False, allow_subnormal=True),
+    )
+)
+def test_any_finite_float64_round_trips_exactly(values: np.ndarray) -> None:
+    trial = make_trial("h", n=3)
+    trial = Trial(**{**trial.__dict__, "tau_ext": values, "angles": -values})
+    (back,) = read_trials(trials_to_bytes([trial]))
+    np.testing.assert_array_equal(back.tau_ext, values)
+    assert np.signbit(back.angles).tolist() == np.signbit(-values).tolist()  # -0.0 survives
