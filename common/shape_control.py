@@ -23,7 +23,6 @@ Typical loop::
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
@@ -49,27 +48,12 @@ _FREQUENCY_FLOOR = 0.01
 
 def _sigmoid(z: np.ndarray) -> np.ndarray:
     """Numerically stable logistic function (no overflow for the steep window edges)."""
-    out = np.empty_like(z)
-    positive = z >= 0
-    out[positive] = 1.0 / (1.0 + np.exp(-z[positive]))
-    ez = np.exp(z[~positive])
-    out[~positive] = ez / (1.0 + ez)
-    return out
+    e = np.exp(-np.abs(z))
+    return np.where(z >= 0, 1.0 / (1.0 + e), e / (1.0 + e))
 
 
 def _softplus(z: np.ndarray) -> np.ndarray:
     return np.logaddexp(0.0, z)
-
-
-@dataclass(frozen=True)
-class _Body:
-    """The body functions of one controller state, sampled at the modules (shared by the
-    commanded angles and the next step's Jacobian)."""
-
-    g: np.ndarray  # (N, W) amplitude indicators
-    h: np.ndarray  # (N, W) frequency indicators
-    amp: np.ndarray  # (N,)
-    wave: np.ndarray  # (N,)
 
 
 class ShapeController:
@@ -122,18 +106,21 @@ class ShapeController:
         self._refresh_body()
 
     def _refresh_body(self) -> None:
-        """Sample the body functions of the current state; derive angles and Jacobian."""
+        """Sample the body functions (indicators g, h, amp, wave) of the current state at the
+        modules, and derive from them the commanded angles and the next step's Jacobian."""
         p = self.params
         m = p.steepness
         s = self._s[:, None]
-        g = _sigmoid(m * (s - self._P[:, 0])) - _sigmoid(m * (s - self._P[:, 1]))
-        h = _sigmoid(m * (s - self._S[:, 0])) - _sigmoid(m * (s - self._S[:, 1]))
+        w = self._w
+        # one pass over the four window edges: P left/right, S left/right, all (N, W)
+        edges = np.concatenate([self._P[:, 0], self._P[:, 1], self._S[:, 0], self._S[:, 1]])
+        z = m * (s - edges)
+        sig = _sigmoid(z)
+        g = sig[:, :w] - sig[:, w : 2 * w]
+        h = sig[:, 2 * w : 3 * w] - sig[:, 3 * w :]
         amp = g @ self._Ac
-        wave = (
-            (self._Oc / m)
-            * (_softplus(m * (s - self._S[:, 0])) - _softplus(m * (s - self._S[:, 1])))
-        ).sum(axis=1)
-        self._body = _Body(g=g, h=h, amp=amp, wave=wave)
+        ramps = _softplus(z[:, 2 * w : 3 * w]) - _softplus(z[:, 3 * w :])
+        wave = ((self._Oc / m) * ramps).sum(axis=1)
 
         angles = np.clip(-amp * np.sin(wave - self._phi + math.pi / 2), -math.pi / 2, math.pi / 2)
         angles[~self._lateral] = 0.0
@@ -281,9 +268,9 @@ class ShapeController:
         d = self._theta / p.ws0
         self._S = np.stack([a[:-1] + d, a[1:] + d], axis=1)
         P = np.empty((w, 2))
-        P[0] = (a[0] - math.pi / (2 * p.ws0) + d, a[0] + (a[1] - a[0]) / 2 + d)
-        for j in range(1, w):
-            P[j] = (a[j - 1] + (a[j] - a[j - 1]) / 2 + d, a[j] + (a[j + 1] - a[j]) / 2 + d)
+        P[0, 0] = a[0] - math.pi / (2 * p.ws0) + d
+        P[1:, 0] = a[:-2] + (a[1:-1] - a[:-2]) / 2 + d
+        P[:, 1] = a[:-1] + (a[1:] - a[:-1]) / 2 + d
         self._P = P
 
         # 6. commanded angles (and the Jacobian the next step will use)
