@@ -63,6 +63,13 @@ class Episode:
     def __len__(self) -> int:
         return int(self.actions.shape[0])
 
+    @property
+    def dones(self) -> np.ndarray:
+        """(L,) bool: true only at the last step."""
+        done = np.zeros(len(self), dtype=bool)
+        done[-1:] = True
+        return done
+
 
 def action_index(a_sign: int, o_sign: int) -> int:
     """Index of the action with amplitude/frequency increment signs in {-1, 0, +1}."""

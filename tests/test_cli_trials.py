@@ -48,6 +48,7 @@ def database(hardware_trials: Path, unseen_logs: Path, tmp_path_factory) -> Path
     result = seasnake("trials", "import", hardware_trials, unseen_logs, "--out", out)
     assert result.returncode == 0, result.stderr
     assert "wrote 19 trials" in result.stderr
+    assert "\x1b" not in result.stderr  # no progress bar when stderr is not a terminal
     return out
 
 

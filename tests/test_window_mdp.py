@@ -101,7 +101,7 @@ def test_hand_checked_episode() -> None:
     # squared ground-plane distances to p(1): 0, 1e-4, 5e-4, 1e-4
     expected = [math.tanh(100 * 1e-4), math.tanh(100 * 4e-4), math.tanh(-100 * 4e-4)]
     np.testing.assert_allclose(episode.rewards, expected, rtol=1e-12)
-    assert len(episode) == 3
+    assert len(episode) == 3 and episode.dones.tolist() == [False, False, True]
 
 
 def test_first_step_episode_starts_from_the_initial_shape() -> None:
