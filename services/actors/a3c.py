@@ -46,9 +46,9 @@ def discounted_returns(
     The result has shape ``(T,)`` or ``(T, rows)`` (float64).
     """
     rewards = np.asarray(rewards, dtype=np.float64)
-    running = np.broadcast_to(np.asarray(bootstrap, dtype=np.float64), rewards.shape[1:]).copy()
     if rewards.ndim == 1 and np.ndim(bootstrap) == 1:
         raise ValueError("a per-row bootstrap needs (T, rows) rewards")
+    running = np.broadcast_to(np.asarray(bootstrap, dtype=np.float64), rewards.shape[1:]).copy()
     out = np.empty(rewards.shape, dtype=np.float64)
     for t in range(len(rewards) - 1, -1, -1):
         if dones is not None and dones[t]:

@@ -34,11 +34,14 @@ class Snapshot:
 
 
 def _actor_count(status: dict[str, Any]) -> int | None:
+    """Actors alive now: ``actors_alive``, else the alive entries of ``actors``."""
+    if isinstance(status.get("actors_alive"), int):
+        return status["actors_alive"]
     actors = status.get("actors")
     if isinstance(actors, int):
         return actors
-    if isinstance(actors, list | dict):
-        return len(actors)
+    if isinstance(actors, list):
+        return sum(1 for a in actors if not isinstance(a, dict) or a.get("alive", True))
     return None
 
 

@@ -1,0 +1,152 @@
+"""deploy/compose.yaml is a valid compose file, its commands are real entry points, and
+`seasnake up` derives its processes from it."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import jsonschema
+import pytest
+import yaml
+
+from services.launcher.compose import interpolate, load_services
+from services.launcher.plan import build_plan
+from services.launcher.presets import available_presets, load_preset
+
+REPO = Path(__file__).resolve().parents[1]
+COMPOSE = REPO / "deploy" / "compose.yaml"
+ENDPOINT = "tcp/127.0.0.1:17999"  # only written into plans, never bound
+
+
+def test_compose_file_matches_the_compose_spec(shared_dir: Path) -> None:
+    schema = json.loads((shared_dir / "schemas" / "compose-spec.json").read_text())
+    document = yaml.safe_load(COMPOSE.read_text())
+    jsonschema.Draft7Validator(schema).validate(document)
+    for preset in (REPO / "deploy" / "presets").glob("*.yaml"):
+        assert yaml.safe_load(preset.read_text()), preset
+
+
+def test_deployment_has_router_rest_volumes_replicas_and_health_checks() -> None:
+    document = yaml.safe_load(COMPOSE.read_text())
+    services = document["services"]
+    router = services["router"]
+    assert router["image"].startswith("eclipse/zenoh:")
+    assert "8000:8000" in router["ports"] and "--rest-http-port" in router["command"]
+    for name in ("learner", "replay"):
+        test = " ".join(services[name]["healthcheck"]["test"])
+        assert f"router:8000/seasnake/$${{SEASNAKE_NAMESPACE}}/{name}/status" in test
+    assert any(v.startswith("replay-data:") for v in services["replay"]["volumes"])
+    assert services["actor"]["deploy"]["replicas"] >= 1
+    assert {f"window-{j}" for j in range(6)} <= set(services)
+    for name, service in services.items():
+        assert service.get("restart") == "unless-stopped", name
+        if name != "router":
+            env = service["environment"]
+            assert env["SEASNAKE_ZENOH_CONNECT"] == "tcp/router:7447", name
+    assert {services[f"window-{j}"]["environment"]["SEASNAKE_WINDOW"] for j in range(6)} == {
+        str(j) for j in range(6)
+    }
+
+
+def _commands() -> dict[str, list[str]]:
+    services = load_services(COMPOSE, env={})
+    return {name: s.command for name, s in services.items() if not s.is_router}
+
+
+def test_every_service_command_is_a_seasnake_entry_point_that_answers_help() -> None:
+    seen: set[tuple[str, ...]] = set()
+    for name, command in _commands().items():
+        assert command[0] == "seasnake", name
+        entry = tuple(part for part in command[1:] if not part.startswith("-"))[:2]
+        if entry in seen:
+            continue
+        seen.add(entry)
+        result = subprocess.run(
+            [sys.executable, "-m", "cli.app", *command[1:], "--help"],
+            cwd=REPO, capture_output=True, text=True, timeout=60,
+        )  # fmt: skip
+        assert result.returncode == 0, f"{name}: {result.stderr}"
+        assert "Usage:" in result.stdout, name
+    assert len(seen) >= 7  # learner, replay and the five actor kinds
+    result = subprocess.run(
+        [sys.executable, "-m", "services.actors", "window", "--help"],
+        cwd=REPO, capture_output=True, text=True, timeout=60,
+    )  # fmt: skip
+    assert result.returncode == 0 and "--window" in result.stdout
+
+
+def _print_plan(*args: str) -> list[dict]:
+    result = subprocess.run(
+        [sys.executable, "-m", "cli.app", "up", "--print-plan", "--listen", ENDPOINT, *args],
+        cwd=REPO, capture_output=True, text=True, timeout=60,
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    return json.loads(result.stdout)
+
+
+def test_up_runs_the_compose_services_with_their_commands_env_and_replicas(tmp_path: Path) -> None:
+    plan = _print_plan("--preset", "full", "--run-dir", str(tmp_path), "--namespace", "plan1")
+    services = load_services(COMPOSE, env={})
+    expected = {name: s.replicas for name, s in services.items() if not s.is_router and s.replicas}
+    counts: dict[str, int] = {}
+    for process in plan:
+        counts[process["service"]] = counts.get(process["service"], 0) + 1
+        service = services[process["service"]]
+        argv = process["argv"]
+        assert argv[:3] == [sys.executable, "-m", "cli.app"]
+        local = [a.replace(str(tmp_path / "checkpoints"), "/data/checkpoints") for a in argv[3:]]
+        local = [a.replace(str(tmp_path / "replay-data"), "/data/replay") for a in local]
+        assert local == service.command[1:], process["name"]
+        env = process["env"]
+        assert env["SEASNAKE_ZENOH_CONNECT"] == ENDPOINT  # the only rewritten variable
+        assert env["SEASNAKE_NAMESPACE"] == "plan1"
+        for key, value in service.environment.items():
+            if key not in ("SEASNAKE_ZENOH_CONNECT", "SEASNAKE_NAMESPACE"):
+                assert env[key] == value, (process["name"], key)
+    assert counts == expected
+    # dependencies start first
+    order = [p["service"] for p in plan]
+    assert order.index("learner") < order.index("actor") and order.index("replay") < order.index(
+        "body"
+    )
+
+
+def test_scale_and_presets_adjust_the_plan(tmp_path: Path) -> None:
+    plan = _print_plan("--preset", "full", "--scale", "actor=3", "--scale", "offline=0")
+    assert sum(p["service"] == "actor" for p in plan) == 3
+    assert not any(p["service"] == "offline" for p in plan)
+    default = _print_plan("--run-dir", str(tmp_path))
+    assert sorted({p["service"] for p in default}) == ["actor", "learner", "replay"]
+    actor = next(p for p in default if p["service"] == "actor")
+    assert actor["env"]["SEASNAKE_ENV_ID"] == "CartPole-v1"
+    bad = subprocess.run(
+        [sys.executable, "-m", "cli.app", "up", "--print-plan", "--scale", "nosuch=2"],
+        cwd=REPO, capture_output=True, text=True, timeout=60,
+    )  # fmt: skip
+    assert bad.returncode == 2 and "no such service 'nosuch'" in bad.stderr
+
+
+def test_every_preset_plans() -> None:
+    services = load_services(COMPOSE, env={})
+    names = available_presets(COMPOSE)
+    assert {"default", "windows", "paper"} <= set(names)
+    for name in names:
+        preset = load_preset(name, COMPOSE)
+        plan = build_plan(services, preset, router_endpoint=ENDPOINT, run_dir=Path("/tmp/x"))
+        assert plan, name
+        assert preset.duration is not None, name  # every preset ends by itself
+
+
+def test_interpolation_follows_compose_rules() -> None:
+    env = {"A": "1", "EMPTY": ""}
+    assert interpolate("${A}-${B:-two}-${EMPTY:-three}-${EMPTY-four}-$$A-$A", env) == (
+        "1-two-three--$A-1"
+    )
+
+
+def test_unknown_preset_says_which_exist() -> None:
+    with pytest.raises(ValueError, match=r"known: .*default"):
+        load_preset("nosuch", COMPOSE)
