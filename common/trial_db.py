@@ -35,6 +35,7 @@ import json
 import math
 import os
 import struct
+import tempfile
 from collections.abc import Collection, Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -281,8 +282,11 @@ class TrialWriter:
         self._tmp: Path | None = None
         if isinstance(target, str | os.PathLike):
             self._path = Path(target)
-            self._tmp = self._path.with_name(f".{self._path.name}.{os.getpid()}.tmp")
-            self._stream: BinaryIO = open(self._tmp, "wb")  # noqa: SIM115 (closed in close())
+            handle = tempfile.NamedTemporaryFile(  # noqa: SIM115 (closed in close()/abort())
+                dir=self._path.parent, prefix=f".{self._path.name}.", suffix=".tmp", delete=False
+            )
+            self._tmp = Path(handle.name)
+            self._stream: BinaryIO = handle
         else:
             self._stream = target
         self._writer = Writer(self._stream, compression=CompressionType.ZSTD)
@@ -352,6 +356,7 @@ class TrialWriter:
         self._writer.finish()
         if self._path is not None and self._tmp is not None:
             self._stream.close()
+            os.chmod(self._tmp, 0o644)  # the temporary file was private (0600)
             os.replace(self._tmp, self._path)
 
     def abort(self) -> None:
