@@ -199,6 +199,8 @@ class ShapeController:
         tau = np.asarray(tau_ext, dtype=np.float64).reshape(-1)
         if tau.shape != (self.params.n_modules,):
             raise ValueError(f"expected {self.params.n_modules} joint torques, got {tau.shape}")
+        if not np.isfinite(tau).all():
+            raise ValueError("joint torques must be finite (a NaN would corrupt the shape state)")
         return tau
 
     def shape_force(self, tau_ext: np.ndarray) -> np.ndarray:

@@ -130,3 +130,7 @@ def test_other_body_sizes_run() -> None:
     assert ctrl.window_states(np.ones(12)).shape == (4, 7)
     with pytest.raises(ValueError, match="12 joint torques"):
         ctrl.step(np.ones(16))
+    x = ctrl.x
+    with pytest.raises(ValueError, match="finite"):
+        ctrl.step(np.full(12, np.nan))
+    np.testing.assert_array_equal(ctrl.x, x)  # refused before any change
