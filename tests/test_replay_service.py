@@ -5,14 +5,17 @@ from __future__ import annotations
 
 import signal
 import threading
+from collections import Counter
 
 import numpy as np
 import processes
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from replay_helpers import running_server, start_server, transition_arrays
 
 from common.codec import encode
 from common.keys import Keys
-from common.messages.replay import EpisodeRequest, TransitionBatch, TransitionRequest
+from common.messages.replay import EpisodeRequest, InsertAck, TransitionBatch, TransitionRequest
 from services.replay.client import ReplayClient, ReplayUnavailable
 from services.replay.records import TransitionBlock
 from services.replay.recovery import scan_segment
@@ -197,3 +200,33 @@ def test_corrupt_and_torn_files_on_start(bus_env, bus_session, namespace, tmp_pa
         assert replay.insert(transition_arrays(32), actor_id="w", seq=0).status == "duplicate"
         replay.close()
     assert (data / "quarantine" / "transitions-000007.mcap.reason").read_text().strip()
+
+
+def test_random_payloads_are_rejected_and_counted(bus_env, bus_session, namespace, tmp_path):
+    valid = encode(TransitionBatch(actor_id="f", seq=0), transition_arrays(4))
+    mutated = st.tuples(st.integers(0, len(valid) - 1), st.integers(1, 255)).map(
+        lambda change: (
+            valid[: change[0]] + bytes([valid[change[0]] ^ change[1]]) + valid[change[0] + 1 :]
+        )
+    )
+    replies: list[InsertAck] = []
+    with running_server(bus_env, tmp_path / "data"):
+        replay = client(bus_session, namespace)
+        wait_status(replay, lambda s: True, "the replay status")
+
+        @settings(max_examples=60, deadline=None, database=None)
+        @given(st.one_of(st.binary(max_size=200), mutated, st.just(valid[:-3])))
+        def send(payload: bytes) -> None:
+            ack = replay.insert_frame(payload)
+            replies.append(ack)
+            assert ack.status in ("rejected", "stored", "duplicate")
+            assert ack.status != "rejected" or ack.reason
+
+        send()
+        status = replay.status()
+        rejected = [ack.reason for ack in replies if ack.status == "rejected"]
+        assert sum(status["rejected"].values()) == len(rejected) > 30
+        assert status["rejected"] == dict(Counter(rejected))
+        good = replay.insert(transition_arrays(16), actor_id="after", seq=0)
+        assert good.status == "stored"
+        replay.close()

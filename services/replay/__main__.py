@@ -30,6 +30,9 @@ def serve(
     logging.basicConfig(
         level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s", force=True
     )
+    # Requests are handed between threads; a short GIL switch interval keeps that hand-off from
+    # adding up to 5 ms (the default) to a sample's latency.
+    sys.setswitchinterval(0.0005)
     if "torch" in sys.modules:
         sys.modules["torch"].set_num_threads(1)
     stop = threading.Event()

@@ -45,6 +45,15 @@ class RateLimiter:
             self.size = size
             self._condition.notify_all()
 
+    def try_acquire(self, count: int) -> bool:
+        """Count ``count`` sampled items if allowed right now (never waits, never counted as
+        limited: the caller falls back to :meth:`acquire`)."""
+        with self._condition:
+            if not self._allowed(count):
+                return False
+            self.sampled += count
+            return True
+
     def acquire(self, count: int, timeout: float) -> bool:
         """Wait until ``count`` items may be sampled (then count them), or ``timeout`` passes."""
         deadline = time.monotonic() + timeout

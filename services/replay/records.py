@@ -125,7 +125,7 @@ def decode_record(data: bytes) -> TransitionBlock:
             spec = record["arrays"][name]
             if spec["dtype"] not in ALLOWED_DTYPES:
                 raise RecordError(f"{name}: dtype {spec['dtype']!r}")
-            raw = base64.b64decode(spec["base64"], validate=True)
+            raw = base64.b64decode(spec["base64"])
             arrays[name] = np.frombuffer(raw, dtype=np.dtype(spec["dtype"])).reshape(spec["shape"])
         block = TransitionBlock(
             actor_id=str(record["actor_id"]),

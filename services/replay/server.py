@@ -56,6 +56,7 @@ log = logging.getLogger("seasnake.replay")
 
 REQUEST_MAX_BYTES = 1024 * 1024
 QUEUE_LIMIT = 4096
+INLINE_ITEMS = 256  # episodes or transitions a request may have to be answered in the callback
 
 
 @dataclass
@@ -64,6 +65,7 @@ class _Item:
 
     payload: bytes
     query: zenoh.Query | None = None
+    request: EpisodeRequest | TransitionRequest | None = None
 
 
 @dataclass
@@ -125,8 +127,8 @@ class ReplayServer:
         workers = {
             "insert": self._writer_loop,
             "ingest": self._ingest_loop,
-            "episodes": self._episode_loop,
-            "transitions": self._transition_loop,
+            "episodes": lambda: self._sample_loop("episodes"),
+            "transitions": lambda: self._sample_loop("transitions"),
         }
         for name, target in workers.items():
             thread = threading.Thread(target=target, name=f"replay-{name}", daemon=True)
@@ -146,16 +148,14 @@ class ReplayServer:
         self._session = open_session(self.bus)
         session, keys = self._session, self.keys
         routes = {
-            keys.replay_insert: "insert",
-            keys.replay_trials: "ingest",
-            keys.replay_ingest: "ingest",
-            keys.replay_sample_episodes: "episodes",
-            keys.replay_sample_transitions: "transitions",
+            keys.replay_insert: self._enqueuer("insert"),
+            keys.replay_trials: self._enqueuer("ingest"),
+            keys.replay_ingest: self._enqueuer("ingest"),
+            keys.replay_sample_episodes: self._sampler(EpisodeRequest, "episodes"),
+            keys.replay_sample_transitions: self._sampler(TransitionRequest, "transitions"),
         }
-        for key, name in routes.items():
-            self._declarations.append(
-                session.declare_queryable(key, self._enqueuer(name), complete=True)
-            )
+        for key, callback in routes.items():
+            self._declarations.append(session.declare_queryable(key, callback, complete=True))
         self._declarations.append(
             session.declare_queryable(keys.replay_status, self._answer_status, complete=True)
         )
@@ -200,10 +200,54 @@ class ReplayServer:
                 work.put_nowait(_Item(payload, query))
             except queue.Full:
                 self.rejected.add("overloaded")
-                query.reply_err(b"overloaded: the replay server's queue is full")
-                query.drop()
+                detail = "the replay server's queue is full; retry later"
+                if name == "insert":
+                    ack = InsertAck(status="rejected", reason="overloaded", detail=detail)
+                    self._reply(_Item(payload, query), str(query.key_expr), encode(ack))
+                else:
+                    query.reply_err(f"overloaded: {detail}".encode())
+                    query.drop()
 
         return enqueue
+
+    def _sampler(self, message: type[EpisodeRequest] | type[TransitionRequest], name: str):
+        """Small sample requests that may proceed at once are answered in the callback (no
+        thread hand-off on the latency path); large or rate-limited ones go to their thread."""
+        work = self._queues[name]
+        serve = self._serve_episodes if name == "episodes" else self._serve_transitions
+        limiter = self.episode_limiter if name == "episodes" else self.transition_limiter
+        key = (
+            self.keys.replay_sample_episodes
+            if name == "episodes"
+            else (self.keys.replay_sample_transitions)
+        )
+
+        def on_query(query: zenoh.Query) -> None:
+            item = _Item(query.payload.to_bytes() if query.payload is not None else b"", query)
+            try:
+                item.request, _ = decode(item.payload, message, max_bytes=REQUEST_MAX_BYTES)
+            except FrameError as exc:
+                self.rejected.add(exc.reason)
+                self._reply(item, key, self._error_reply(name, f"{exc.reason}: {exc.detail}"))
+                return
+            if _inline_size(item.request) <= INLINE_ITEMS and limiter.try_acquire(
+                item.request.count
+            ):
+                self._reply(item, key, serve(item.request))
+                return
+            try:
+                work.put_nowait(item)
+            except queue.Full:
+                self.rejected.add("overloaded")
+                self._reply(item, key, self._error_reply(name, "overloaded: queue full"))
+
+        return on_query
+
+    @staticmethod
+    def _error_reply(name: str, error: str) -> bytes:
+        if name == "episodes":
+            return encode(EpisodeBatch(error=error))
+        return encode(TransitionBatch(actor_id="replay", seq=0, error=error))
 
     def _on_stream(self, sample: zenoh.Sample) -> None:
         try:
@@ -440,24 +484,34 @@ class ReplayServer:
     def _rng_for(self, seed: int | None) -> np.random.Generator:
         return np.random.default_rng(seed) if seed is not None else self._rng
 
-    def _episode_loop(self) -> None:
-        work = self._queues["episodes"]
+    def _sample_loop(self, name: str) -> None:
+        """Requests that must wait for their rate limiter (or are large): served in order."""
+        work = self._queues[name]
+        if name == "episodes":
+            key, limiter, serve = (
+                self.keys.replay_sample_episodes,
+                self.episode_limiter,
+                self._serve_episodes,
+            )
+        else:
+            key, limiter, serve = (
+                self.keys.replay_sample_transitions,
+                self.transition_limiter,
+                self._serve_transitions,
+            )
         while not (self._stop.is_set() and work.empty()):
             try:
                 item = work.get(timeout=0.1)
             except queue.Empty:
                 continue
-            self._reply(item, self.keys.replay_sample_episodes, self.sample_episodes(item.payload))
+            assert item.request is not None
+            if limiter.acquire(item.request.count, self.settings.sample_timeout_s):
+                self._reply(item, key, serve(item.request))
+            else:
+                self._reply(item, key, self._error_reply(name, limiter.reason(item.request.count)))
 
-    def sample_episodes(self, payload: bytes) -> bytes:
-        """Answer one EpisodeRequest frame with an EpisodeBatch frame (error set on failure)."""
-        try:
-            request, _ = decode(payload, EpisodeRequest, max_bytes=REQUEST_MAX_BYTES)
-        except FrameError as exc:
-            self.rejected.add(exc.reason)
-            return encode(EpisodeBatch(error=f"{exc.reason}: {exc.detail}"))
-        if not self.episode_limiter.acquire(request.count, self.settings.sample_timeout_s):
-            return encode(EpisodeBatch(error=self.episode_limiter.reason(request.count)))
+    def _serve_episodes(self, request: EpisodeRequest) -> bytes:
+        """An EpisodeBatch frame for an admitted request (``error`` set when it cannot be)."""
         try:
             with self._lock:
                 keys = self.episode_sampler.choose(
@@ -476,35 +530,14 @@ class ReplayServer:
         )
         return encode(header, sample.arrays(request.length))
 
-    def _transition_loop(self) -> None:
-        work = self._queues["transitions"]
-        while not (self._stop.is_set() and work.empty()):
-            try:
-                item = work.get(timeout=0.1)
-            except queue.Empty:
-                continue
-            self._reply(
-                item, self.keys.replay_sample_transitions, self.sample_transitions(item.payload)
-            )
-
-    def sample_transitions(self, payload: bytes) -> bytes:
-        """Answer one TransitionRequest frame with a TransitionBatch frame (or its error)."""
-        try:
-            request, _ = decode(payload, TransitionRequest, max_bytes=REQUEST_MAX_BYTES)
-        except FrameError as exc:
-            self.rejected.add(exc.reason)
-            return encode(
-                TransitionBatch(actor_id="replay", seq=0, error=f"{exc.reason}: {exc.detail}")
-            )
+    def _serve_transitions(self, request: TransitionRequest) -> bytes:
+        """A TransitionBatch frame for an admitted request (``error`` set when it cannot be)."""
         header = TransitionBatch(
             actor_id="replay",
             actor_kind=request.actor_kind or "",
             env_id=request.env_id or "",
             seq=self.transition_sample_meter.total,
         )
-        if not self.transition_limiter.acquire(request.count, self.settings.sample_timeout_s):
-            header.error = self.transition_limiter.reason(request.count)
-            return encode(header)
         try:
             with self._lock:
                 arrays = self.transition_sampler.sample(
@@ -567,3 +600,10 @@ def _spec(block: TransitionBlock) -> tuple[Any, ...]:
     """What must agree across one env's batches: obs shape, action dtype and shape."""
     action = block.arrays["action"]
     return tuple(block.arrays["obs"].shape[1:]), action.dtype.str, tuple(action.shape[1:])
+
+
+def _inline_size(request: EpisodeRequest | TransitionRequest) -> int:
+    """Items a request asks for (an all-windows episode request: count * 6 episodes)."""
+    if isinstance(request, EpisodeRequest) and request.window is None:
+        return request.count * 6
+    return request.count

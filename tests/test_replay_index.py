@@ -1,0 +1,74 @@
+"""The sampling index (FIFO capacity, uniform filtered sampling) and the rate limiter."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import numpy as np
+import pytest
+from replay_helpers import transition_arrays
+
+from services.replay.index import SampleError, TransitionIndex
+from services.replay.rate_limiter import RateLimiter
+from services.replay.records import TransitionBlock
+
+
+def block(seq: int, count: int, env_id: str = "e", kind: str = "env") -> TransitionBlock:
+    return TransitionBlock("a", kind, env_id, seq, transition_arrays(count, tag=float(seq)))
+
+
+def test_capacity_evicts_the_oldest_transitions_first():
+    index = TransitionIndex(capacity=250)
+    for seq in range(3):
+        index.add(block(seq, 100))
+    assert index.size == 250 and index.evicted == 50
+    rewards = index.sample(5000, np.random.default_rng(0))["reward"]
+    counts = {tag: int((rewards == tag).sum()) for tag in (0.0, 1.0, 2.0)}
+    assert counts[0.0] == pytest.approx(5000 * 50 / 250, rel=0.15)
+    assert counts[1.0] == pytest.approx(5000 * 100 / 250, rel=0.15)
+    index.add(block(3, 400))
+    assert index.size == 250 and set(
+        np.unique(index.sample(100, np.random.default_rng(1))["reward"])
+    ) == {3.0}
+
+
+def test_filters_and_shapes():
+    index = TransitionIndex(capacity=10_000)
+    index.add(block(0, 30, env_id="e1"))
+    index.add(block(1, 30, env_id="e2", kind="recorder"))
+    index.add(TransitionBlock("b", "env", "e3", 0, transition_arrays(30, obs_dim=4)))
+    rng = np.random.default_rng(0)
+    assert set(np.unique(index.sample(50, rng, env_id="e1")["reward"])) == {0.0}
+    assert set(np.unique(index.sample(50, rng, actor_kind="recorder")["reward"])) == {1.0}
+    assert index.sample(7, rng, env_id="e3")["obs"].shape == (7, 4)
+    with pytest.raises(SampleError, match="filter by env_id"):
+        index.sample(5, rng)
+    with pytest.raises(SampleError, match="no transitions"):
+        index.sample(5, rng, env_id="nope")
+    sample = index.sample(64, np.random.default_rng(5), actor_kind="env", env_id="e1")
+    row = int(np.flatnonzero(sample["reward"] == 0.0)[0])
+    stored = index._select("e1", None)[0].arrays
+    match = np.flatnonzero((stored["obs"] == sample["obs"][row]).all(axis=1))
+    assert len(match) == 1 and (stored["next_obs"][match[0]] == sample["next_obs"][row]).all()
+
+
+def test_rate_limiter_min_size_and_samples_per_insert():
+    limiter = RateLimiter(min_size=10, samples_per_insert=2.0, error_buffer=5)
+    assert not limiter.try_acquire(1) and not limiter.acquire(1, timeout=0.01)
+    assert limiter.limited == 1
+    limiter.inserted_items(20, size=20)
+    assert limiter.try_acquire(25)  # budget 2 * (20 - 10) + 5 = 25
+    assert not limiter.try_acquire(1)
+    assert "samples per insert" in limiter.reason(1)
+
+
+def test_a_waiting_sample_is_released_by_an_insert():
+    limiter = RateLimiter(min_size=100)
+    results = []
+    waiter = threading.Thread(target=lambda: results.append(limiter.acquire(10, timeout=20)))
+    waiter.start()
+    time.sleep(0.05)
+    limiter.inserted_items(100, size=100)
+    waiter.join(timeout=20)
+    assert results == [True] and limiter.sampled == 10
