@@ -7,7 +7,7 @@ reading the database back. Sizes: the MCAP database against the raw ``.snake`` f
 
 Usage::
 
-    .venv/bin/python bench/bench_import.py [--data ../shared/data/hardware-trials] [--repeat 3]
+    .venv/bin/python bench/bench_import.py [--data ../shared/data/hardware-trials] [--repeat 5]
 """
 
 from __future__ import annotations
@@ -27,18 +27,20 @@ DEFAULT_DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "hardwa
 
 
 def _best_of(repeat: int, work: Callable[[], object]) -> float:
+    """Least CPU seconds of this process over ``repeat`` runs (the machine is shared, so
+    wall time mostly measures the other tenants)."""
     times = []
     for _ in range(repeat):
-        start = time.perf_counter()
+        start = time.process_time()
         work()
-        times.append(time.perf_counter() - start)
+        times.append(time.process_time() - start)
     return min(times)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--data", type=Path, default=DEFAULT_DATA)
-    parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--repeat", type=int, default=5)
     args = parser.parse_args()
 
     files = find_snake_files([args.data])
@@ -73,8 +75,8 @@ def main() -> None:
         "read MCAP": _best_of(args.repeat, read),
     }
     baseline = seconds["unpickle (baseline)"]
-    print(f"{len(files)} files, {steps} control steps, best of {args.repeat}")
-    print("| stage | seconds | steps/s | time vs baseline |")
+    print(f"{len(files)} files, {steps} control steps, best of {args.repeat} (CPU seconds)")
+    print("| stage | CPU seconds | steps/s | time vs baseline |")
     print("|---|---|---|---|")
     for stage, value in seconds.items():
         print(f"| {stage} | {value:.3f} | {steps / value:,.0f} | {value / baseline:.2f}x |")
