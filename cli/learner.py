@@ -45,6 +45,14 @@ def learner(
     publish_every: Annotated[
         int | None, typer.Option(help="Publish weights every k updates.")
     ] = None,
+    coalesce_publish: Annotated[
+        bool | None,
+        typer.Option(
+            "--coalesce-publish/--no-coalesce-publish",
+            help="While gradients are queued, publish only once the queue drains (or 32 "
+            "updates pass).",
+        ),
+    ] = None,
     checkpoint_every_updates: Annotated[
         int | None, typer.Option(help="Checkpoint every N updates (0 = off).")
     ] = None,
@@ -86,6 +94,7 @@ def learner(
         "max_grad_norm": max_grad_norm,
         "max_staleness": max_staleness,
         "publish_every": publish_every,
+        "coalesce_publish": coalesce_publish,
         "checkpoint_every_updates": checkpoint_every_updates,
         "checkpoint_every_s": checkpoint_every_s,
         "keep_checkpoints": keep_checkpoints,

@@ -49,6 +49,7 @@ from services.learner.status import LearnerStats
 log = logging.getLogger("seasnake.learner")
 
 TICK_S = 0.5
+COALESCE_MAX = 32  # with a backlog, publish at least every this many updates
 
 
 class LearnerService:
@@ -74,6 +75,7 @@ class LearnerService:
         self._queue: queue.Queue[bytes] = queue.Queue(maxsize=settings.queue_size)
         self._stop = threading.Event()
         self._weights_cache: tuple[int, bytes] | None = None
+        self._published_version = -1
         self._last_checkpoint_version: int | None = None
         self._last_checkpoint_mono = time.monotonic()
         self._tensorboard: Any = None
@@ -137,10 +139,6 @@ class LearnerService:
         try:
             self._publisher = session.declare_publisher(self.keys.learner_weights)
             declared.append(self._publisher)
-            declared.append(session.declare_queryable(self.keys.learner_status, self._on_status))
-            declared.append(
-                session.declare_queryable(self.keys.learner_weights, self._on_weights_query)
-            )
             declared.append(
                 session.declare_subscriber(self.keys.learner_gradients, self._on_gradient)
             )
@@ -149,6 +147,11 @@ class LearnerService:
                     self.keys.actors_alive_all, self._on_liveliness, history=True
                 )
             )
+            declared.append(
+                session.declare_queryable(self.keys.learner_weights, self._on_weights_query)
+            )
+            # Last: a status answer means the learner is ready (its subscriptions are routed).
+            declared.append(session.declare_queryable(self.keys.learner_status, self._on_status))
             log.info(
                 "learner up: namespace %s, %d parameters, version %d, connect %s",
                 self.bus.namespace,
@@ -176,6 +179,8 @@ class LearnerService:
                 frame = None
             if frame is not None:
                 self._handle_safely(frame)
+            if self._queue.empty() and self.applier.version != self._published_version:
+                self._publish()  # idle: the newest weights always go out
             now = time.monotonic()
             if now >= next_tick:
                 next_tick = now + TICK_S
@@ -206,8 +211,7 @@ class LearnerService:
             now = time.time()
             self.stats.record_applied(packet, applied.lag, applied.grad_norm, applied.clipped, now)
             self.actors.packet(packet, applied=True, now=now)
-        if applied.version % self.settings.publish_every == 0:
-            self._publish()
+        self._maybe_publish()
         every = self.settings.checkpoint_every_updates
         if every and applied.version - (self._last_checkpoint_version or 0) >= every:
             self._checkpoint()
@@ -250,11 +254,22 @@ class LearnerService:
     def _weights_frame(self, version: int, params: Any) -> bytes:
         return encode(WeightsMessage(version=version, model=self.spec), {"params": params})
 
+    def _maybe_publish(self) -> None:
+        """Publish after every ``publish_every`` updates, deferring while a backlog drains."""
+        s = self.settings
+        behind = self.applier.version - self._published_version
+        if behind < s.publish_every:
+            return
+        if s.coalesce_publish and behind < COALESCE_MAX and not self._queue.empty():
+            return  # more updates are about to follow; actors only want the newest
+        self._publish()
+
     def _publish(self) -> None:
         """Publish the current weights (learner thread only: it is the only writer)."""
         version = self.applier.version
         frame = self._weights_frame(version, self.applier.theta.detach().numpy())
         self._publisher.put(frame)
+        self._published_version = version
         with self._lock:
             self._weights_cache = (version, frame)
             self.stats.weights_published += 1

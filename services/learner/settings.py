@@ -40,6 +40,11 @@ class LearnerSettings(BaseSettings):
 
     # traffic -------------------------------------------------------------------------------
     publish_every: int = Field(default=1, ge=1, description="publish weights every k updates")
+    coalesce_publish: bool = Field(
+        default=True,
+        description="while gradients are queued, defer publishing until the queue drains "
+        "(or 32 updates pass): actors only use the newest weights",
+    )
     queue_size: int = Field(default=4096, ge=1, description="bound of the incoming frame queue")
     max_frame_bytes: int = Field(default=16 * 1024 * 1024, gt=0)
 

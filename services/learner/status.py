@@ -65,6 +65,7 @@ class LearnerStats:
         self._rate_marks: deque[tuple[float, int]] = deque(maxlen=64)
         self.checkpoint: dict[str, Any] = {"path": None, "time": None, "version": None}
         self.last_error: str | None = None
+        self.last_update_at: float | None = None
 
     # updates -------------------------------------------------------------------------------
     def reject(self, reason: str, detail: str | None = None) -> None:
@@ -76,6 +77,7 @@ class LearnerStats:
         self, packet: GradientPacket, lag: int, grad_norm: float, clipped: bool, now: float
     ) -> None:
         self.applied += 1
+        self.last_update_at = now
         self.env_steps += packet.env_steps
         self.episodes += packet.episodes
         self.lags.append(lag)
@@ -145,6 +147,7 @@ class LearnerStats:
             "version": version,
             "updates": self.applied,
             "updates_per_s": round(self.updates_per_s(self.applied), 3),
+            "last_update_at": self.last_update_at,
             "gradients": {
                 "received": self.received,
                 "applied": self.applied,
