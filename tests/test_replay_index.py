@@ -7,11 +7,14 @@ import time
 
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 from replay_helpers import transition_arrays
 
 from services.replay.index import SampleError, TransitionIndex
 from services.replay.rate_limiter import RateLimiter
 from services.replay.records import TransitionBlock
+from services.replay.seen_keys import SeenKeys
 
 
 def block(seq: int, count: int, env_id: str = "e", kind: str = "env") -> TransitionBlock:
@@ -72,3 +75,25 @@ def test_a_waiting_sample_is_released_by_an_insert():
     limiter.inserted_items(100, size=100)
     waiter.join(timeout=20)
     assert results == [True] and limiter.sampled == 10
+
+
+def test_oversize_samples_are_refused():
+    index = TransitionIndex(capacity=1000)
+    index.add(block(0, 10))
+    with pytest.raises(SampleError, match="exceed"):
+        index.sample(1000, np.random.default_rng(0), max_bytes=1000)
+
+
+@given(
+    st.lists(
+        st.tuples(st.sampled_from(["add", "discard"]), st.sampled_from("ab"), st.integers(0, 30)),
+        max_size=200,
+    )
+)
+def test_seen_keys_behave_like_a_set(operations):
+    seen, reference = SeenKeys(), set()
+    for operation, actor, seq in operations:
+        getattr(seen, operation)((actor, seq))
+        getattr(reference, operation)((actor, seq))
+    assert len(seen) == len(reference)
+    assert all(((a, q) in seen) == ((a, q) in reference) for a in "abc" for q in range(32))

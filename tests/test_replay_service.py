@@ -186,13 +186,16 @@ def test_corrupt_and_torn_files_on_start(bus_env, bus_session, namespace, tmp_pa
         writer.write([TransitionBlock("w", "env", "", seq, transition_arrays(32, tag=seq))])
         writer.commit(fsync=False)  # never finished: a writer that died
     (segments / "transitions-000007.mcap").write_bytes(b"\x89MCAP0\r\n" + b"\xff" * 64)
+    (data / "trials").mkdir()
+    (data / "trials" / "trials-000002.mcap").write_bytes(b"not a trial database")
     with running_server(bus_env, data):
         replay = client(bus_session, namespace)
         status = wait_status(replay, lambda s: True, "the replay status")
         assert status["transitions"] == 96
         recovery = status["recovery"]
         assert [q["file"].rsplit("/", 1)[1] for q in recovery["quarantined"]] == [
-            "transitions-000007.mcap"
+            "transitions-000007.mcap",
+            "trials-000002.mcap",
         ]
         assert recovery["truncated"][0]["messages"] == 3
         ack = replay.insert(transition_arrays(32), actor_id="w", seq=3)

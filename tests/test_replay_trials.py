@@ -95,6 +95,8 @@ def test_ingest_sample_and_restart(bus_env, bus_session, namespace, tmp_path, lo
             np.testing.assert_array_equal(arrays["rewards"][k], expected.rewards)
         header, arrays = replay.sample_episodes(EpisodeRequest(count=3, window=1, source="sim"))
         assert header.error.startswith("bad_sample") and "source=sim" in header.error
+        header, _ = replay.sample_episodes(EpisodeRequest(count=4096))  # 24576 episodes
+        assert header.error.startswith("bad_sample") and "ask for fewer" in header.error
         header, _ = replay.sample_episodes(EpisodeRequest(trial="nope", window=0, start=0))
         assert "no trial named 'nope'" in header.error
         header, _ = replay.sample_episodes(

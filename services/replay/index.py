@@ -64,12 +64,16 @@ class TransitionIndex:
         rng: np.random.Generator,
         env_id: str | None = None,
         actor_kind: str | None = None,
+        max_bytes: int | None = None,
     ) -> dict[str, np.ndarray]:
         """``count`` transitions drawn uniformly (with replacement) from the matching ones."""
         blocks = self._select(env_id, actor_kind)
         if not blocks:
             raise SampleError("no transitions match the filter")
         first = blocks[0].arrays
+        row_bytes = sum(array[:1].nbytes for array in first.values())
+        if max_bytes is not None and count * row_bytes > max_bytes:
+            raise SampleError(f"{count} transitions of {row_bytes} bytes exceed {max_bytes} bytes")
         for block in blocks[1:]:
             for name in ARRAY_NAMES:
                 got, want = block.arrays[name], first[name]

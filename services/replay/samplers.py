@@ -55,6 +55,9 @@ class EpisodeSample:
 class UniformEpisodeSampler:
     """Uniform over trials, then uniform over the trial's valid starts."""
 
+    def __init__(self, max_bytes: int | None = None) -> None:
+        self.max_bytes = max_bytes
+
     def choose(
         self, trials: TrialIndex, request: EpisodeRequest, rng: np.random.Generator
     ) -> list[EpisodeKey]:
@@ -93,10 +96,16 @@ class UniformEpisodeSampler:
             raise SampleError(f"window {request.window} out of range (0..{n_windows - 1})")
         return [request.window]
 
-    @staticmethod
-    def cut(trials: dict[str, Trial], keys: list[EpisodeKey], length: int) -> EpisodeSample:
+    def cut(self, trials: dict[str, Trial], keys: list[EpisodeKey], length: int) -> EpisodeSample:
         """Cut the chosen episodes with the project's one cutter (``common.window_mdp``)."""
         from common.window_mdp import EpisodeError, cut_episode
+
+        reply_bytes = len(keys) * length * (7 + 1 + 1) * 8
+        if self.max_bytes is not None and reply_bytes > self.max_bytes:
+            raise SampleError(
+                f"{len(keys)} episodes of {length} steps ({reply_bytes} bytes) exceed"
+                f" {self.max_bytes} bytes: ask for fewer"
+            )
 
         episodes = []
         for key in keys:
@@ -110,7 +119,12 @@ class UniformEpisodeSampler:
 class UniformTransitionSampler:
     """Uniform transitions with replacement from the (filtered) online index."""
 
+    def __init__(self, max_bytes: int | None = None) -> None:
+        self.max_bytes = max_bytes
+
     def sample(
         self, index: TransitionIndex, request: TransitionRequest, rng: np.random.Generator
     ) -> dict[str, np.ndarray]:
-        return index.sample(request.count, rng, request.env_id, request.actor_kind)
+        return index.sample(
+            request.count, rng, request.env_id, request.actor_kind, max_bytes=self.max_bytes
+        )

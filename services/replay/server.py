@@ -45,6 +45,7 @@ from services.replay.rate_limiter import RateLimiter
 from services.replay.records import TransitionBlock
 from services.replay.recovery import RecoveryReport, recover
 from services.replay.samplers import UniformEpisodeSampler, UniformTransitionSampler
+from services.replay.seen_keys import SeenKeys
 from services.replay.settings import ReplaySettings
 from services.replay.storage import SEGMENT_DIR, TRIAL_DIR, SegmentWriter, TrialFiles
 from services.replay.validation import validate_batch
@@ -89,8 +90,8 @@ class ReplayServer:
             settings.min_transitions, settings.samples_per_insert, settings.spi_error_buffer
         )
         self.episode_limiter = RateLimiter(settings.min_trials)
-        self.episode_sampler = UniformEpisodeSampler()
-        self.transition_sampler = UniformTransitionSampler()
+        self.episode_sampler = UniformEpisodeSampler(settings.max_sample_bytes)
+        self.transition_sampler = UniformTransitionSampler(settings.max_sample_bytes)
         self.rejected = Rejections()
         self.insert_meter = RateMeter()
         self.episode_meter = RateMeter()
@@ -99,7 +100,7 @@ class ReplayServer:
         self.stored_transitions = 0
         self.recovery = RecoveryReport()
         self.ingest_errors: list[str] = []
-        self._seen: set[tuple[str, int]] = set()
+        self._seen = SeenKeys()
         self._env_specs: dict[str, tuple[Any, ...]] = {}
         self._lock = threading.Lock()
         self._rng = np.random.default_rng()

@@ -33,6 +33,9 @@ class ReplaySettings(BaseSettings):
     max_frame_bytes: int = Field(
         default=16 * 1024 * 1024, ge=1024, description="larger frames are rejected (too_large)"
     )
+    max_sample_bytes: int = Field(
+        default=32 * 1024 * 1024, ge=1024, description="larger sample replies are refused"
+    )
     max_batch: int = Field(default=65_536, ge=1, description="most transitions in one batch")
     max_obs_elements: int = Field(
         default=4096, ge=1, description="most numbers in one observation or action"
