@@ -55,12 +55,18 @@ def run_offline(
     settings: A3CSettings | None = None,
     clients: BusClientSettings | None = None,
     max_gradients: int | None = None,
+    max_ahead: int | None = 2,
     log_every_s: float = 10.0,
 ) -> dict[str, Any]:
-    """Learn from replayed trial episodes until stopped; return the counters."""
+    """Learn from replayed trial episodes until stopped; return the counters.
+
+    Sampling is fast, so by default the worker waits for the learner's next version after two
+    gradients on the same weights (``max_ahead``) instead of flooding it with stale ones."""
     settings = settings or A3CSettings()
     clients = clients or BusClientSettings()
-    worker = A3CWorker(ctx, same_shape_check(window_policy_spec()), settings, clients)
+    worker = A3CWorker(
+        ctx, same_shape_check(window_policy_spec()), settings, clients, max_ahead=max_ahead
+    )
     rng = np.random.default_rng(seed)
     errors: Counter[str] = Counter()
     counters: dict[str, Any] = {"gradients": 0, "episodes": 0}

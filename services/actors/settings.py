@@ -32,6 +32,9 @@ class BusClientSettings(BaseModel):
     max_pending_batches: int = Field(default=64, ge=1, description="kept while no replay")
     backoff_initial_s: float = Field(default=0.1, gt=0)
     backoff_max_s: float = Field(default=5.0, gt=0)
+    sync_timeout_s: float = Field(
+        default=0.5, gt=0, description="longest wait for newer weights when a worker is ahead"
+    )
     weights_timeout_s: float = Field(
         default=2.0, gt=0, description="a get for the learner's weights gives up after this"
     )

@@ -40,6 +40,7 @@ class BusVariableSource(VariableSource):
         self._spec: ModelSpec | None = None
         self.rejected: Counter[str] = Counter()
         self.received = 0
+        self.newer = threading.Event()  # set whenever a newer version is taken
         self._subscriber = session.declare_subscriber(self._key, self._on_sample)
 
     # receiving --------------------------------------------------------------------------------
@@ -62,6 +63,7 @@ class BusVariableSource(VariableSource):
             self._version = message.version
             self._params = params.copy()
             self._spec = message.model
+        self.newer.set()
         return True
 
     def fetch(self, timeout: float | None = None) -> bool:

@@ -52,8 +52,13 @@ class A3CWorker:
         check_spec: SpecCheck,
         settings: A3CSettings | None = None,
         clients: BusClientSettings | None = None,
+        max_ahead: int | None = None,
     ) -> None:
+        """``max_ahead``: after this many gradients on one weights version, wait (briefly) for
+        the learner's next version, so a fast worker does not outrun it into stale rejections."""
         self.ctx = ctx
+        self.max_ahead = max_ahead
+        self._seq_at_version = 0
         self.settings = settings or A3CSettings()
         self.clients = clients or BusClientSettings()
         self._check_spec = check_spec
@@ -88,6 +93,7 @@ class A3CWorker:
             log.error("%s: weights v%d rejected: %s", self.ctx.actor_id, version, exc)
             return False
         self.version = version
+        self._seq_at_version = self.pusher.seq
         return True
 
     def wait_ready(self) -> bool:
@@ -127,11 +133,18 @@ class A3CWorker:
         """Gradient on the current copy, pushed with its version, then the newest weights."""
         assert self.model is not None, "wait_ready() first"
         grad, stats = compute_gradient(self.model, obs, actions, returns, self.settings)
+        self.source.newer.clear()
         self.pusher.push(
             grad, self.version, env_steps=env_steps, episode_returns=episode_returns, stats=stats
         )
         self.last_stats = stats
-        self.sync()
+        synced = self.sync()
+        ahead = self.max_ahead is not None and (
+            self.pusher.seq - self._seq_at_version >= self.max_ahead
+        )
+        if not synced and ahead:
+            self.source.newer.wait(self.clients.sync_timeout_s)
+            self.sync()
         return stats
 
     def close(self) -> None:

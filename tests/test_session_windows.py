@@ -1,0 +1,100 @@
+"""A window session over a real router: one `body` (a simulated snake) and its 6 `window`
+workers, with the learner and the replay server. The learner's version advances, transitions
+reach replay, status lists the 7 actors, and killing one window does not stop the session: the
+body gives the missing window "no change" and counts it, and a new window can take its place."""
+
+from __future__ import annotations
+
+import json
+import signal
+from pathlib import Path
+
+from processes import start, stop, wait_until
+
+from common.bus import query_json
+from common.keys import Keys
+
+
+def _alive(status: dict | None) -> dict[str, str]:
+    if not status:
+        return {}
+    return {a["id"]: a.get("kind", "") for a in status.get("actors", []) if a.get("alive")}
+
+
+def _window(index: int, bus_env: dict[str, str]) -> object:
+    return start(
+        ["-m", "services.actors", "window", "--window", str(index), "--actor-id", f"w{index}"],
+        env=bus_env,
+    )
+
+
+def test_window_session_learns_streams_and_survives_a_lost_window(
+    tmp_path: Path, bus_env: dict[str, str], bus_session, namespace: str
+) -> None:
+    keys = Keys(namespace)
+    procs = {
+        "learner": start(
+            ["-m", "cli.app", "learner", "--checkpoint-dir", str(tmp_path / "ck")], env=bus_env
+        ),
+        "replay": start(
+            ["-m", "cli.app", "replay", "--data-dir", str(tmp_path / "rp")], env=bus_env
+        ),
+    }
+    try:
+        wait_until(lambda: query_json(bus_session, keys.learner_status, 1.0), 60, what="learner")
+        wait_until(lambda: query_json(bus_session, keys.replay_status, 1.0), 60, what="replay")
+        procs["body"] = start(
+            ["-m", "services.actors", "body", "--actor-id", "body", "--seed", "3",
+             "--deadline", "0.2"],
+            env=bus_env,
+        )  # fmt: skip
+        for j in range(6):
+            procs[f"w{j}"] = _window(j, bus_env)
+        status = wait_until(
+            lambda: (s := query_json(bus_session, keys.learner_status, 1.0))
+            and len(_alive(s)) == 7 and s,
+            90, interval_s=0.3, what="7 actors in status",
+        )  # fmt: skip
+        assert sorted(_alive(status)) == ["body", "w0", "w1", "w2", "w3", "w4", "w5"]
+        first = wait_until(
+            lambda: (s := query_json(bus_session, keys.learner_status, 1.0))
+            and s["version"] >= 6 and s,
+            90, interval_s=0.3, what="the windows' first gradients applied",
+        )  # fmt: skip
+        wait_until(
+            lambda: (r := query_json(bus_session, keys.replay_status, 1.0))
+            and r["transitions_stored"] > 0,
+            60, interval_s=0.3, what="the body's transitions in replay",
+        )  # fmt: skip
+
+        # one window dies: the body and the other windows go on, the window leaves status
+        procs["w3"].kill()
+        procs["w3"].wait(timeout=10)
+        after = wait_until(
+            lambda: (s := query_json(bus_session, keys.learner_status, 1.0))
+            and "w3" not in _alive(s) and s,
+            30, interval_s=0.3, what="w3 leaving status",
+        )  # fmt: skip
+        assert len(_alive(after)) == 6
+        wait_until(
+            lambda: query_json(bus_session, keys.learner_status, 1.0)["version"]
+            >= after["version"] + 5,
+            90, interval_s=0.3, what="learning to go on without w3",
+        )  # fmt: skip
+        assert procs["body"].poll() is None
+
+        # a window joins again at any time
+        procs["w3"] = _window(3, bus_env)
+        wait_until(
+            lambda: "w3" in _alive(query_json(bus_session, keys.learner_status, 1.0)),
+            60, interval_s=0.3, what="the new w3 in status",
+        )  # fmt: skip
+        assert first["version"] < query_json(bus_session, keys.learner_status, 1.0)["version"]
+    finally:
+        outputs = {name: stop(proc) for name, proc in procs.items()}
+    counters = [line for line in outputs["body"].splitlines() if line.startswith('{"steps"')]
+    body = json.loads(counters[-1])  # what the body printed when it stopped
+    assert body["steps"] > 89
+    assert body["missed"].get("3", 0) > 0, body  # the dead window was counted
+    for name, proc in procs.items():
+        assert proc.returncode in (0, -signal.SIGKILL), (name, outputs[name][-2000:])
