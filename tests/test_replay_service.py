@@ -11,6 +11,7 @@ import numpy as np
 import processes
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from mcap.reader import make_reader
 from replay_helpers import running_server, start_server, transition_arrays
 
 from common.codec import encode
@@ -175,7 +176,11 @@ def test_kill_9_loses_no_acknowledged_insert(bus_env, bus_session, namespace, tm
         status = replay.status()
         assert status["transitions"] == 64 * len(attempted)
         assert status["duplicates"] >= len(acked)
+        assert status["recovery"]["truncated"]  # the killed writer's segment had no footer
         replay.close()
+    for path in sorted((data / SEGMENT_DIR).glob("*.mcap")):  # all complete MCAP files again
+        with open(path, "rb") as stream:
+            assert make_reader(stream).get_summary() is not None
 
 
 def test_corrupt_and_torn_files_on_start(bus_env, bus_session, namespace, tmp_path):

@@ -55,9 +55,12 @@ def test_segment_is_a_complete_mcap_file_with_schema(tmp_path):
         reader = make_reader(stream)
         summary = reader.get_summary()
         assert summary is not None and summary.statistics.message_count == 5
-        schemas = list(summary.schemas.values())
-        assert schemas[0].encoding == "jsonschema"
+        (schema,) = summary.schemas.values()
+        (channel,) = summary.channels.values()
+        assert (schema.encoding, channel.message_encoding) == ("jsonschema", "json")
         messages = [message for _, _, message in reader.iter_messages()]
+    for message in messages:  # self-describing: the file's own schema validates its messages
+        jsonschema.validate(json.loads(message.data), json.loads(schema.data))
     assert [decode_record(m.data).seq for m in messages] == [0, 1, 2, 3, 4]
     scan = scan_segment(path.read_bytes())
     assert scan.complete and scan.lost_bytes == 0 and len(scan.blocks) == 5

@@ -135,17 +135,12 @@ class ReplayServer:
             thread = threading.Thread(target=target, name=f"replay-{name}", daemon=True)
             thread.start()
             self._threads.append(thread)
-        if ingest_paths:
-            self._queues["ingest"].put(
-                _Item(
-                    json.dumps(
-                        {
-                            "paths": [str(p) for p in ingest_paths],
-                            "allow_unverified": allow_unverified,
-                        }
-                    ).encode()
-                )
-            )
+        if ingest_paths:  # the same request `seasnake replay ingest` sends, without a reply
+            request = {
+                "paths": [str(p) for p in ingest_paths],
+                "allow_unverified": allow_unverified,
+            }
+            self._queues["ingest"].put(_Item(json.dumps(request).encode()))
         self._session = open_session(self.bus)
         session, keys = self._session, self.keys
         routes = {
@@ -187,7 +182,8 @@ class ReplayServer:
             self._env_specs.setdefault(block.env_id, _spec(block))
             self.transitions.add(block)
             self.stored_transitions += block.count
-        self.transition_limiter.inserted_items(0, self.transitions.size)
+        # recovered data counts as inserted, so a samples-per-insert budget carries over
+        self.transition_limiter.inserted_items(self.transitions.size, self.transitions.size)
         self._index_trials(report.trials)
         report.blocks = []
 
