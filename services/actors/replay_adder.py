@@ -100,9 +100,14 @@ class ReplayAdder(Adder):
 
     def flush(self) -> None:
         """Seal the current batch and send every pending one if a replay server listens."""
+        present = self.replay_present()
+        if present:
+            self._send_pending()  # make room before sealing, so nothing is dropped needlessly
         self._seal()
-        if not self._pending or not self.replay_present():
-            return
+        if present:
+            self._send_pending()
+
+    def _send_pending(self) -> None:
         while self._pending:
             self._publisher.put(self._pending.popleft())
             self.sent_transitions += self._pending_counts.popleft()

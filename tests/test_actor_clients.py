@@ -1,0 +1,164 @@
+"""The actors' bus clients over a real router: the variable source follows the newest valid
+weights, the gradient pusher and the replay adder keep bounded buffers while their peer is away,
+and an env actor waits for an absent learner and carries on across a learner restart."""
+
+from __future__ import annotations
+
+import json
+import threading
+from pathlib import Path
+
+import numpy as np
+from processes import start, stop, wait_until
+
+from common.bus import query_json
+from common.codec import decode, encode
+from common.keys import Keys
+from common.messages.learner import GradientPacket, WeightsMessage
+from common.messages.replay import TransitionBatch
+from common.model import ActorCritic, ModelSpec
+from services.actors.gradient_pusher import GradientPusher
+from services.actors.replay_adder import ReplayAdder
+from services.actors.settings import BusClientSettings
+from services.actors.variable_source import BusVariableSource
+
+SPEC = ModelSpec(obs_dim=4, action_kind="discrete", n_actions=2)
+
+
+def _weights(version: int, value: float) -> bytes:
+    params = np.full(ActorCritic(SPEC).num_params(), value, dtype=np.float32)
+    return encode(WeightsMessage(version=version, model=SPEC), {"params": params})
+
+
+def test_variable_source_keeps_the_newest_valid_weights(bus_session, namespace: str) -> None:
+    keys = Keys(namespace)
+    source = BusVariableSource(bus_session, keys)
+    try:
+        assert source.get_variables() is None
+        assert not source.fetch(timeout=0.3)  # no learner: nothing, no error
+        stop = threading.Event()
+        stop.set()
+        assert source.wait(stop) is False  # a stopped wait returns at once
+        bad = np.full(ActorCritic(SPEC).num_params(), np.nan, dtype=np.float32)
+        bus_session.put(keys.learner_weights, encode(WeightsMessage(version=9, model=SPEC),
+                                                     {"params": bad}))  # fmt: skip
+        bus_session.put(keys.learner_weights, b"not a frame")
+        for version, value in ((1, 1.0), (3, 3.0), (2, 2.0)):
+            bus_session.put(keys.learner_weights, _weights(version, value))
+        wait_until(lambda: source.received == 3 and sum(source.rejected.values()) == 2, 10)
+        version, params = source.get_variables()
+        assert version == 3 and float(params[0]) == 3.0 and source.spec == SPEC
+        assert source.rejected == {"non_finite": 1, "bad_frame": 1}
+        queryable = bus_session.declare_queryable(
+            keys.learner_weights, lambda q: q.reply(keys.learner_weights, _weights(7, 7.0))
+        )
+        try:
+            assert source.fetch(timeout=2.0) and source.version == 7
+        finally:
+            queryable.undeclare()
+    finally:
+        source.close()
+
+
+def test_gradient_pusher_buffers_a_few_while_no_learner_listens(
+    bus_session, namespace: str
+) -> None:
+    keys = Keys(namespace)
+    pusher = GradientPusher(
+        bus_session, keys, "a1", "env", BusClientSettings(max_pending_gradients=3)
+    )
+    received: list[GradientPacket] = []
+    try:
+        assert not pusher.learner_present()
+        for seq in range(5):
+            pusher.push(np.full(10, seq, dtype=np.float32), weights_version=seq, env_steps=7)
+        assert (pusher.pending, pusher.dropped, pusher.sent) == (3, 2, 0)
+        sub = bus_session.declare_subscriber(
+            keys.learner_gradients, lambda s: received.append(decode(s.payload.to_bytes(),
+                                                                     GradientPacket)[0])
+        )  # fmt: skip
+        try:
+            wait_until(pusher.learner_present, 10, what="matching subscriber")
+            assert pusher.flush() == 3
+            wait_until(lambda: len(received) == 3, 10, what="the buffered packets")
+        finally:
+            sub.undeclare()
+    finally:
+        pusher.close()
+    assert [p.seq for p in received] == [2, 3, 4]  # the oldest were dropped
+    assert [p.weights_version for p in received] == [2, 3, 4]
+    assert all(p.actor_id == "a1" and p.env_steps == 7 for p in received)
+
+
+def test_replay_adder_batches_and_bounds_what_waits_for_replay(bus_session, namespace: str) -> None:
+    keys = Keys(namespace)
+    adder = ReplayAdder(
+        bus_session, keys, "a1", "env", "CartPole-v1",
+        BusClientSettings(transition_batch=4, max_pending_batches=2),
+    )  # fmt: skip
+    frames: list[bytes] = []
+    try:
+        for i in range(13):  # 3 full batches (one dropped) + 1 transition still open
+            adder.add(np.full(4, i), i % 2, 1.0, np.full(4, i + 1), i == 12, False)
+        assert (adder.sent_batches, adder.dropped_batches) == (0, 1)
+        sub = bus_session.declare_subscriber(
+            keys.replay_stream, lambda s: frames.append(s.payload.to_bytes())
+        )
+        try:
+            wait_until(adder.replay_present, 10, what="matching subscriber")
+            adder.close()
+            wait_until(lambda: len(frames) == 3, 10, what="the pending batches")
+        finally:
+            sub.undeclare()
+    finally:
+        if adder.sent_batches == 0:
+            adder.close()
+    decoded = [decode(frame, TransitionBatch) for frame in frames]
+    assert [header.seq for header, _ in decoded] == [1, 2, 3]
+    _, arrays = decoded[-1]
+    assert arrays["obs"].shape == (1, 4) and bool(arrays["terminated"][0])
+    _, arrays = decoded[0]
+    assert arrays["obs"].dtype == np.float32 and arrays["action"].dtype == np.int64
+    np.testing.assert_array_equal(arrays["obs"][:, 0], [4, 5, 6, 7])
+    assert adder.sent_transitions == 9
+
+
+def test_env_actor_waits_for_the_learner_and_survives_its_restart(
+    tmp_path: Path, bus_env: dict[str, str], bus_session, namespace: str
+) -> None:
+    keys = Keys(namespace)
+    learner_args = ["-m", "cli.app", "learner", "--env", "CartPole-v1", "--lr", "0.001",
+                    "--checkpoint-dir", str(tmp_path)]  # fmt: skip
+    actor = start(
+        ["-m", "services.actors", "env", "--env", "CartPole-v1", "--actor-id", "patient"],
+        env=bus_env,
+    )
+    learner = None
+    try:
+        wait_until(
+            lambda: list(bus_session.liveliness().get(keys.actor_alive("patient"), timeout=0.5)),
+            60, what="the actor's liveliness token",
+        )  # fmt: skip
+        assert actor.poll() is None  # no learner yet: it waits, it does not crash
+        learner = start(learner_args, env=bus_env)
+        first = wait_until(
+            lambda: (s := query_json(bus_session, keys.learner_status, 1.0))
+            and s["version"] >= 20 and s,
+            60, interval_s=0.3, what="the waiting actor's gradients applied",
+        )  # fmt: skip
+        assert stop(learner) is not None and learner.returncode == 0
+        assert actor.poll() is None  # the learner left: the actor waits again
+        learner = start(learner_args, env=bus_env)
+        wait_until(
+            lambda: (s := query_json(bus_session, keys.learner_status, 1.0))
+            and s["version"] >= first["version"] + 20,
+            60, interval_s=0.3, what="learning to resume after the learner's restart",
+        )  # fmt: skip
+        assert actor.poll() is None
+    finally:
+        output = stop(actor)
+        if learner is not None:
+            stop(learner)
+    assert actor.returncode == 0, output
+    counters = json.loads([line for line in output.splitlines() if line.startswith("{")][-1])
+    assert counters["gradients"] > 40 and counters["env_steps"] > 0

@@ -1,0 +1,66 @@
+"""Offline and recorder actors against the real replay server and learner: offline workers learn
+from the hardware trials' episodes, the recorder grows the trial database online."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from processes import start, stop, wait_until
+
+from common.bus import query_json
+from common.keys import Keys
+
+
+def test_offline_workers_learn_from_trials_and_the_recorder_adds_trials(
+    tmp_path: Path, bus_env: dict[str, str], bus_session, namespace: str, hardware_trials: Path
+) -> None:
+    keys = Keys(namespace)
+    procs = {
+        "learner": start(["-m", "cli.app", "learner"], env=bus_env),
+        "replay": start(
+            ["-m", "cli.app", "replay", "--data-dir", str(tmp_path / "rp"),
+             "--ingest", str(hardware_trials)],
+            env=bus_env,
+        ),
+    }  # fmt: skip
+    try:
+        ingested = wait_until(
+            lambda: (r := query_json(bus_session, keys.replay_status, 1.0))
+            and r["trials"] >= 16 and r,
+            90, interval_s=0.3, what="the hardware trials ingested",
+        )  # fmt: skip
+        wait_until(lambda: query_json(bus_session, keys.learner_status, 1.0), 60, what="learner")
+        procs["offline"] = start(
+            ["-m", "services.actors", "offline", "--window", "2", "--actor-id", "off-2",
+             "--seed", "1"],
+            env=bus_env,
+        )  # fmt: skip
+        procs["recorder"] = start(
+            ["-m", "services.actors", "recorder", "--seconds", "2", "--max-trials", "1",
+             "--actor-id", "rec"],
+            env=bus_env,
+        )  # fmt: skip
+        status = wait_until(
+            lambda: (s := query_json(bus_session, keys.learner_status, 1.0))
+            and s["version"] >= 50 and s,
+            90, interval_s=0.3, what="offline gradients applied",
+        )  # fmt: skip
+        offline = [a for a in status["actors"] if a["id"] == "off-2"]
+        assert offline and offline[0]["alive"] and offline[0]["kind"] == "offline"
+        assert status["gradients"]["rejected_total"] <= status["updates"] // 10
+        assert status["episodes"] >= 50  # one 89-step trial episode per gradient
+        procs["recorder"].wait(timeout=120)
+        assert procs["recorder"].returncode == 0, stop(procs["recorder"])
+        wait_until(
+            lambda: query_json(bus_session, keys.replay_status, 1.0)["trials"]
+            == ingested["trials"] + 1,
+            30, interval_s=0.3, what="the recorded trial in replay",
+        )  # fmt: skip
+    finally:
+        outputs = {name: stop(proc) for name, proc in procs.items()}
+    recorder = [line for line in outputs["recorder"].splitlines() if line.startswith("{")]
+    assert json.loads(recorder[-1]) == {"stored": 1}
+    counters = [line for line in outputs["offline"].splitlines() if line.startswith("{")]
+    offline_counters = json.loads(counters[-1])
+    assert offline_counters["errors"] == {} and offline_counters["gradients"] >= 50
