@@ -124,6 +124,8 @@ def test_ingest_sample_and_restart(bus_env, bus_session, namespace, tmp_path, lo
 def test_cli_sample_prints_what_trials_episode_prints(bus_env, tmp_path, logs, trials):
     database = tmp_path / "db.mcap"
     write_trials(database, [trials["forward-50443"]])
+    away = seasnake("replay", "ingest", str(database), env=bus_env)  # no server yet
+    assert away.returncode == 3 and "no replay server answered" in away.stderr
     with running_server(bus_env, tmp_path / "data", "--ingest", str(database)):
         args = ["--trial", "forward-50443", "--window", "3", "--start", "211", "--length", "40"]
         local = seasnake("trials", "episode", str(database), *args, "--json", env=bus_env)
