@@ -25,7 +25,11 @@ def serve(
     allow_unverified: bool = False,
 ) -> None:
     """Run a replay server in this process until a termination signal arrives."""
+    import zenoh
+
     from services.replay.server import ReplayServer
+
+    log = logging.getLogger("seasnake.replay")
 
     logging.basicConfig(
         level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s", force=True
@@ -39,7 +43,18 @@ def serve(
     for signum in (signal.SIGTERM, signal.SIGINT):
         signal.signal(signum, lambda *_: stop.set())
     server = ReplayServer(settings, bus)
-    server.start(ingest_paths=ingest, allow_unverified=allow_unverified)
+    try:
+        server.start(ingest_paths=ingest, allow_unverified=allow_unverified)
+    except OSError as exc:
+        server.stop()
+        log.error("cannot use the data directory %s: %s (pick another with --data-dir)",
+                  settings.data_dir, exc)  # fmt: skip
+        raise SystemExit(2) from None
+    except zenoh.ZError as exc:
+        server.stop()
+        log.error("cannot reach the Zenoh router %s: %s (start one, e.g. `seasnake up`, or set"
+                  " SEASNAKE_ZENOH_CONNECT)", ",".join(server.bus.zenoh_connect), exc)  # fmt: skip
+        raise SystemExit(3) from None
     try:
         stop.wait()
     finally:
