@@ -38,7 +38,8 @@ def test_capacity_evicts_the_oldest_transitions_first():
 
 def test_filters_and_shapes():
     index = TransitionIndex(capacity=10_000)
-    index.add(block(0, 30, env_id="e1"))
+    first = block(0, 30, env_id="e1")
+    index.add(first)
     index.add(block(1, 30, env_id="e2", kind="recorder"))
     index.add(TransitionBlock("b", "env", "e3", 0, transition_arrays(30, obs_dim=4)))
     rng = np.random.default_rng(0)
@@ -51,7 +52,7 @@ def test_filters_and_shapes():
         index.sample(5, rng, env_id="nope")
     sample = index.sample(64, np.random.default_rng(5), actor_kind="env", env_id="e1")
     row = int(np.flatnonzero(sample["reward"] == 0.0)[0])
-    stored = index._select("e1", None)[0].arrays
+    stored = first.arrays
     match = np.flatnonzero((stored["obs"] == sample["obs"][row]).all(axis=1))
     assert len(match) == 1 and (stored["next_obs"][match[0]] == sample["next_obs"][row]).all()
 
@@ -97,3 +98,31 @@ def test_seen_keys_behave_like_a_set(operations):
         getattr(reference, operation)((actor, seq))
     assert len(seen) == len(reference)
     assert all(((a, q) in seen) == ((a, q) in reference) for a in "abc" for q in range(32))
+
+
+def test_groups_evict_in_global_order_and_idle_groups_are_freed():
+    index = TransitionIndex(capacity=300)
+    index.add(block(0, 200, env_id="old"))
+    for seq in range(1, 5):
+        index.add(block(seq, 100, env_id="new"))
+    assert index.size == 300 and index.matching_size(env_id="old") == 0
+    assert list(index._groups) == [("new", "env")]
+    rewards = index.sample(3000, np.random.default_rng(2))["reward"]
+    assert set(np.unique(rewards)) == {2.0, 3.0, 4.0}
+    for tag in (2.0, 3.0, 4.0):
+        assert (rewards == tag).sum() == pytest.approx(1000, rel=0.15)
+
+
+@given(st.lists(st.integers(1, 700), min_size=1, max_size=30), st.integers(1, 1500))
+def test_the_ring_holds_exactly_the_newest_rows(sizes, capacity):
+    index = TransitionIndex(capacity=capacity)
+    rows = []
+    for seq, size in enumerate(sizes):
+        arrays = transition_arrays(size, tag=float(seq))
+        arrays["obs"][:, 0] = np.arange(len(rows), len(rows) + size)  # a global row number
+        rows.extend(range(len(rows), len(rows) + size))
+        index.add(TransitionBlock("a", "env", "e", seq, arrays))
+    (group,) = index._groups.values()
+    held = group.take(np.arange(group.size))["obs"][:, 0].astype(int).tolist()
+    assert held == rows[-capacity:] and index.size == len(held)
+    assert index.evicted == max(0, len(rows) - capacity)

@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from services.replay.records import ARRAY_NAMES, TransitionBlock
+from services.replay.records import TransitionBlock
 
 if TYPE_CHECKING:
     from common.trial_db import Trial
@@ -23,40 +23,105 @@ class SampleError(ValueError):
     """A sample request that the index cannot serve (the reason goes into the reply)."""
 
 
+class RingColumns:
+    """The transitions of one (env id, actor kind): one growable ring buffer per array.
+
+    Rows are appended at the tail and leave from the head; sampling is one fancy-index per
+    array, whatever the number of inserts the rows came from.
+    """
+
+    def __init__(self, first: TransitionBlock) -> None:
+        self.spec = {name: (a.shape[1:], a.dtype) for name, a in first.arrays.items()}
+        self.head = 0
+        self.size = 0
+        self._columns = {
+            name: np.empty((0, *shape), dtype=dtype) for name, (shape, dtype) in self.spec.items()
+        }
+
+    @property
+    def allocated(self) -> int:
+        return len(self._columns["reward"])
+
+    def _grow(self, needed: int) -> None:
+        rows = max(needed, 2 * self.allocated, 1024)
+        in_order = self._rows(np.arange(self.size))
+        for name, column in self._columns.items():
+            grown = np.empty((rows, *column.shape[1:]), dtype=column.dtype)
+            grown[: self.size] = column[in_order]
+            self._columns[name] = grown
+        self.head = 0
+
+    def _rows(self, positions: np.ndarray) -> np.ndarray:
+        return (self.head + positions) % max(self.allocated, 1)
+
+    def append(self, block: TransitionBlock) -> None:
+        count = block.count
+        if self.size + count > self.allocated:
+            self._grow(self.size + count)
+        rows = self._rows(np.arange(self.size, self.size + count))
+        for name, column in self._columns.items():
+            column[rows] = block.arrays[name]
+        self.size += count
+
+    def drop_oldest(self, count: int) -> None:
+        self.head = (self.head + count) % max(self.allocated, 1)
+        self.size -= count
+
+    def take(self, positions: np.ndarray) -> dict[str, np.ndarray]:
+        rows = self._rows(positions)
+        return {name: column[rows] for name, column in self._columns.items()}
+
+
 class TransitionIndex:
-    """The online transitions available for sampling, oldest first, at most ``capacity``."""
+    """The online transitions available for sampling, oldest first, at most ``capacity``.
+
+    Rows live in one :class:`RingColumns` per (env id, actor kind); a FIFO of (group, count)
+    remembers the global insertion order, so the oldest rows leave first across groups.
+    """
 
     def __init__(self, capacity: int) -> None:
         self.capacity = capacity
-        self._blocks: deque[TransitionBlock] = deque()
+        self._groups: dict[tuple[str, str], RingColumns] = {}
+        self._order: deque[list] = deque()  # [group key, rows still indexed], oldest first
         self.size = 0
         self.evicted = 0
 
     def add(self, block: TransitionBlock) -> None:
-        self._blocks.append(block)
+        key = (block.env_id, block.actor_kind)
+        group = self._groups.get(key)
+        if group is None:
+            group = self._groups[key] = RingColumns(block)
+        elif any(
+            block.arrays[name].shape[1:] != shape or block.arrays[name].dtype != dtype
+            for name, (shape, dtype) in group.spec.items()
+        ):
+            raise SampleError(f"batch shapes differ from the stored ones of {key}")
+        group.append(block)
+        self._order.append([key, block.count])
         self.size += block.count
         while self.size > self.capacity:
-            oldest = self._blocks[0]
-            excess = self.size - self.capacity
-            if oldest.count <= excess:
-                self._blocks.popleft()
-                self.size -= oldest.count
-                self.evicted += oldest.count
-            else:
-                oldest.arrays = {name: array[excess:] for name, array in oldest.arrays.items()}
-                self.size -= excess
-                self.evicted += excess
+            oldest = self._order[0]
+            drop = min(oldest[1], self.size - self.capacity)
+            self._groups[oldest[0]].drop_oldest(drop)
+            oldest[1] -= drop
+            if oldest[1] == 0:
+                self._order.popleft()
+                if self._groups[oldest[0]].size == 0 and oldest[0] != key:
+                    del self._groups[oldest[0]]  # free the memory of a group that went idle
+            self.size -= drop
+            self.evicted += drop
+
+    def _select(self, env_id: str | None, actor_kind: str | None) -> list[RingColumns]:
+        return [
+            group
+            for (group_env, group_kind), group in self._groups.items()
+            if group.size
+            and (env_id is None or group_env == env_id)
+            and (actor_kind is None or group_kind == actor_kind)
+        ]
 
     def matching_size(self, env_id: str | None = None, actor_kind: str | None = None) -> int:
-        return sum(block.count for block in self._select(env_id, actor_kind))
-
-    def _select(self, env_id: str | None, actor_kind: str | None) -> list[TransitionBlock]:
-        return [
-            block
-            for block in self._blocks
-            if (env_id is None or block.env_id == env_id)
-            and (actor_kind is None or block.actor_kind == actor_kind)
-        ]
+        return sum(group.size for group in self._select(env_id, actor_kind))
 
     def sample(
         self,
@@ -67,31 +132,31 @@ class TransitionIndex:
         max_bytes: int | None = None,
     ) -> dict[str, np.ndarray]:
         """``count`` transitions drawn uniformly (with replacement) from the matching ones."""
-        blocks = self._select(env_id, actor_kind)
-        if not blocks:
+        groups = self._select(env_id, actor_kind)
+        if not groups:
             raise SampleError("no transitions match the filter")
-        first = blocks[0].arrays
-        row_bytes = sum(array[:1].nbytes for array in first.values())
+        if any(group.spec != groups[0].spec for group in groups[1:]):
+            raise SampleError("matching transitions differ in shape or dtype; filter by env_id")
+        row_bytes = sum(
+            int(np.prod(shape, dtype=np.int64)) * dtype.itemsize
+            for shape, dtype in groups[0].spec.values()
+        )
         if max_bytes is not None and count * row_bytes > max_bytes:
             raise SampleError(f"{count} transitions of {row_bytes} bytes exceed {max_bytes} bytes")
-        for block in blocks[1:]:
-            for name in ARRAY_NAMES:
-                got, want = block.arrays[name], first[name]
-                if got.shape[1:] != want.shape[1:] or got.dtype != want.dtype:
-                    raise SampleError(
-                        f"matching transitions differ in {name} shape or dtype; filter by env_id"
-                    )
-        ends = np.cumsum([block.count for block in blocks])
-        picks = np.sort(rng.integers(0, int(ends[-1]), size=count))
+        ends = np.cumsum([group.size for group in groups])
+        picks = rng.integers(0, int(ends[-1]), size=count)
         which = np.searchsorted(ends, picks, side="right")
-        starts = ends - np.array([block.count for block in blocks])
-        parts: dict[str, list[np.ndarray]] = {name: [] for name in ARRAY_NAMES}
-        for block_number in np.unique(which):
-            rows = picks[which == block_number] - starts[block_number]
-            for name in ARRAY_NAMES:
-                parts[name].append(blocks[block_number].arrays[name][rows])
-        order = rng.permutation(count)
-        return {name: np.concatenate(parts[name])[order] for name in ARRAY_NAMES}
+        starts = ends - np.array([group.size for group in groups])
+        out = {
+            name: np.empty((count, *shape), dtype=dtype)
+            for name, (shape, dtype) in groups[0].spec.items()
+        }
+        for number, group in enumerate(groups):
+            mask = which == number
+            if mask.any():
+                for name, rows in group.take(picks[mask] - starts[number]).items():
+                    out[name][mask] = rows
+        return out
 
 
 @dataclass

@@ -178,8 +178,12 @@ class ReplayServer:
         for block in report.blocks:
             if block.key in self._seen:
                 continue
+            if self._env_specs.setdefault(block.env_id, _spec(block)) != _spec(block):
+                log.warning("recovered batch %s does not match its env's shapes; not indexed",
+                            block.key)  # fmt: skip
+                self.rejected.add("recovered_bad_shape")
+                continue
             self._seen.add(block.key)
-            self._env_specs.setdefault(block.env_id, _spec(block))
             self.transitions.add(block)
             self.stored_transitions += block.count
         # recovered data counts as inserted, so a samples-per-insert budget carries over
