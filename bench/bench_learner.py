@@ -7,6 +7,9 @@ actor would be). The baseline is the same work done in-process in the same run: 
 ``GradientApplier`` steps (decode + checks + fused Adam), with and without encoding the weights
 frame the learner publishes after each update. The ratio is the price of distribution.
 
+CPU: the learner process's user+system time over the burst (all threads, from /proc) per packet,
+against ``time.process_time`` per packet in-process; robust to the machine being shared.
+
 Throughput: a burst of ``--packets`` frames put as fast as the sender can (congestion control
 BLOCK, so nothing is dropped in transit); packets/s = packets / (last applied - first sent).
 Latency: a paced run at ``--rate`` packets/s; the learner measures ``applied time - sent_at``
@@ -52,8 +55,8 @@ def _free_port() -> int:
         return sock.getsockname()[1]
 
 
-def in_process(packets: int, publish: bool) -> float:
-    """Packets/s of decode + check + Adam (+ weights frame encode) in this process."""
+def in_process(packets: int, publish: bool) -> tuple[float, float]:
+    """Packets/s (wall) and CPU us per packet of decode + check + Adam (+ weights encode)."""
     spec = window_policy_spec()
     applier = GradientApplier(spec, max_staleness=BIG)
     grad = np.random.default_rng(0).standard_normal(applier.num_params).astype(np.float32) * 0.01
@@ -61,7 +64,7 @@ def in_process(packets: int, publish: bool) -> float:
         encode(GradientPacket(actor_id="bench", seq=i, weights_version=0), {"grad": grad})
         for i in range(packets)
     ]
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     for frame in frames:
         header, arrays = decode(frame, GradientPacket)
         applier.apply(header, arrays)
@@ -70,7 +73,14 @@ def in_process(packets: int, publish: bool) -> float:
                 WeightsMessage(version=applier.version, model=spec),
                 {"params": applier.theta.detach().numpy()},
             )
-    return packets / (time.perf_counter() - start)
+    wall = time.perf_counter() - start
+    return packets / wall, (time.process_time() - cpu) / packets * 1e6
+
+
+def _cpu_seconds(pid: int) -> float:
+    """User + system CPU time of a process (all its threads), from /proc."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
 def _status(session: zenoh.Session, keys: Keys) -> dict:
@@ -155,12 +165,15 @@ def distributed(args: argparse.Namespace) -> dict:
 
         bursts = []
         for _ in range(args.repeats):
+            cpu = _cpu_seconds(learner.pid)
             first = send(args.packets, None)
             doc = _wait_applied(session, keys, seq, 120)
+            cpu = _cpu_seconds(learner.pid) - cpu  # includes ~20 status polls
             elapsed = doc["last_update_at"] - first  # the learner's clock (same machine)
             bursts.append(
                 {
                     "packets_per_s": args.packets / elapsed,
+                    "learner_cpu_us_per_packet": cpu / args.packets * 1e6,
                     "latency_ms_p50": doc["latency_ms"]["p50"],
                     "latency_ms_p99": doc["latency_ms"]["p99"],
                 }
@@ -208,17 +221,24 @@ def main() -> None:
     baseline = [in_process(args.packets, publish=False) for _ in range(args.repeats)]
     baseline_pub = [in_process(args.packets, publish=True) for _ in range(args.repeats)]
     result = distributed(args)
+    baseline += [in_process(args.packets, publish=False) for _ in range(args.repeats)]
     rate = statistics.median(b["packets_per_s"] for b in result["bursts"])
-    p50 = statistics.median(p["p50"] for p in result["paced"])
-    p99 = statistics.median(p["p99"] for p in result["paced"])
+    cpu = statistics.median(b["learner_cpu_us_per_packet"] for b in result["bursts"])
+    in_rate = statistics.median(b[0] for b in baseline)
+    in_cpu = statistics.median(b[1] for b in baseline)
     summary = {
-        "in_process_adam_packets_per_s": statistics.median(baseline),
-        "in_process_adam_and_weights_encode_packets_per_s": statistics.median(baseline_pub),
+        "in_process_packets_per_s": in_rate,
+        "in_process_cpu_us_per_packet": in_cpu,
+        "in_process_with_weights_encode_packets_per_s": statistics.median(
+            b[0] for b in baseline_pub
+        ),
         "distributed_packets_per_s": rate,
-        "ratio_distributed_to_in_process": rate / statistics.median(baseline_pub),
+        "distributed_learner_cpu_us_per_packet": cpu,
+        "ratio_packets_per_s_distributed_to_in_process": rate / in_rate,
+        "ratio_cpu_per_packet_distributed_to_in_process": cpu / in_cpu,
         "paced_rate": args.rate,
-        "paced_latency_ms_p50": p50,
-        "paced_latency_ms_p99": p99,
+        "paced_latency_ms_p50": statistics.median(p["p50"] for p in result["paced"]),
+        "paced_latency_ms_p99": statistics.median(p["p99"] for p in result["paced"]),
         "burst_latency_ms_p99": statistics.median(b["latency_ms_p99"] for b in result["bursts"]),
         "publish_every": args.publish_every,
         "coalesce_publish": args.coalesce,

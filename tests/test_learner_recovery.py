@@ -66,6 +66,7 @@ def test_kill_9_then_restart_resumes_from_the_checkpoint(
             "12 updates and the checkpoint of version 10",
         )
         assert doc["checkpoint"]["path"].endswith(".pt")
+        first_run = doc["learner_id"]
     finally:
         os.killpg(proc.pid, signal.SIGKILL)
         proc.wait(timeout=20)
@@ -82,6 +83,7 @@ def test_kill_9_then_restart_resumes_from_the_checkpoint(
         assert doc["resumed_from"] == str(checkpoint)
         header, arrays = decode(query_bytes(bus_session, keys.learner_weights)[0], WeightsMessage)
         assert header.version == 10
+        assert header.learner_id == doc["learner_id"] != first_run  # actors can see the restart
         assert arrays["params"].tobytes() == expected.tobytes()
 
         # The seen sequences survived too: seq 3 again is a duplicate; 12..14 are new.

@@ -40,3 +40,9 @@ class WeightsMessage(Message):
 
     version: int = Field(ge=0)
     model: ModelSpec
+    learner_id: str = Field(
+        default="",
+        max_length=64,
+        description="one learner run; when it changes the learner restarted from a checkpoint "
+        "and `version` may have gone back: take these weights even if the version is lower",
+    )

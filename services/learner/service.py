@@ -22,6 +22,7 @@ import queue
 import signal
 import threading
 import time
+import uuid
 from pathlib import Path
 from typing import Any
 
@@ -71,6 +72,7 @@ class LearnerService:
         self.stats = LearnerStats()
         self.actors = ActorRegistry()
         self.resumed_from: Path | None = None
+        self.learner_id = uuid.uuid4().hex[:16]  # this run; actors see restarts through it
         self._lock = threading.Lock()
         self._queue: queue.Queue[bytes] = queue.Queue(maxsize=settings.queue_size)
         self._stop = threading.Event()
@@ -252,7 +254,8 @@ class LearnerService:
 
     # weights -------------------------------------------------------------------------------
     def _weights_frame(self, version: int, params: Any) -> bytes:
-        return encode(WeightsMessage(version=version, model=self.spec), {"params": params})
+        message = WeightsMessage(version=version, model=self.spec, learner_id=self.learner_id)
+        return encode(message, {"params": params})
 
     def _maybe_publish(self) -> None:
         """Publish after every ``publish_every`` updates, deferring while a backlog drains."""
@@ -295,6 +298,7 @@ class LearnerService:
                 config=self.settings.model_dump(mode="json"),
                 extra={
                     "namespace": self.bus.namespace,
+                    "learner_id": self.learner_id,
                     "num_params": self.applier.num_params,
                     "model": self.spec.model_dump(mode="json"),
                     "resumed_from": str(self.resumed_from) if self.resumed_from else None,
