@@ -36,6 +36,7 @@ from common.codec import decode, encode  # noqa: E402
 from common.keys import Keys  # noqa: E402
 from common.messages.replay import EpisodeRequest, InsertAck, TransitionBatch  # noqa: E402
 from services.replay.client import ReplayClient  # noqa: E402
+from services.replay.index import TransitionIndex  # noqa: E402
 from services.replay.records import (  # noqa: E402
     SCHEMA_BYTES,
     SCHEMA_NAME,
@@ -44,6 +45,7 @@ from services.replay.records import (  # noqa: E402
     encode_record,
 )
 from services.replay.recovery import recover  # noqa: E402
+from services.replay.seen_keys import SeenKeys  # noqa: E402
 from services.replay.storage import SEGMENT_DIR, SegmentWriter  # noqa: E402
 
 BATCH = 256
@@ -211,6 +213,12 @@ def recovery_bench(directory: Path, transitions: int) -> dict[str, float]:
     complete_s = time.perf_counter() - started
     assert not complete.truncated and len(complete.blocks) == batches
     started = time.perf_counter()
+    index, seen = TransitionIndex(transitions), SeenKeys()
+    for block in complete.blocks:  # what the server does next with the recovered batches
+        seen.add(block.key)
+        index.add(block)
+    index_s = time.perf_counter() - started
+    started = time.perf_counter()
     count = 0
     for path in sorted((directory / SEGMENT_DIR).glob("*.mcap")):
         with open(path, "rb") as stream:
@@ -223,6 +231,7 @@ def recovery_bench(directory: Path, transitions: int) -> dict[str, float]:
         "transitions": batches * BATCH,
         "torn_s": torn_s,
         "complete_s": complete_s,
+        "index_s": index_s,
         "raw_s": raw_s,
     }
 
@@ -328,6 +337,8 @@ def report(r: dict, args: argparse.Namespace) -> None:
         (f"recovery of {rec['transitions']:,} tr, torn segment (s)", rec["torn_s"],
          rec["raw_s"], "raw make_reader + json.loads"),
         (f"recovery of {rec['transitions']:,} tr, complete (s)", rec["complete_s"],
+         rec["raw_s"], "raw make_reader + json.loads"),
+        ("  + rebuilding the index and seen-set (s)", rec["complete_s"] + rec["index_s"],
          rec["raw_s"], "raw make_reader + json.loads"),
     ]  # fmt: skip
     print("| measure | replay | baseline | ratio | baseline is |")
