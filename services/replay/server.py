@@ -13,6 +13,7 @@ The status (``replay/status``) is answered in the callback from counters.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import os
@@ -277,25 +278,24 @@ class ReplayServer:
     def _writer_loop(self) -> None:
         work = self._queues["insert"]
         last_sync = time.monotonic()
-        dirty = False
+        dirty = False  # fire-and-forget data flushed to the OS but not yet fsynced
         while not (self._stop.is_set() and work.empty()):
-            try:
-                group = [work.get(timeout=0.05)]
-            except queue.Empty:
-                if dirty and time.monotonic() - last_sync >= self.settings.stream_fsync_s:
-                    self._commit(fsync=True)
-                    dirty, last_sync = False, time.monotonic()
-                continue
-            while len(group) < self.settings.group_commit_max:
+            group: list[_Item] = []
+            with contextlib.suppress(queue.Empty):
+                group.append(work.get(timeout=0.05))
+            while group and len(group) < self.settings.group_commit_max:
                 try:
                     group.append(work.get_nowait())
                 except queue.Empty:
                     break
-            synced = self._write_group(group)
-            if synced:
+            if group:
+                written, synced = self._write_group(group)
+                dirty = (dirty or written) and not synced
+                if synced:
+                    last_sync = time.monotonic()
+            if dirty and time.monotonic() - last_sync >= self.settings.stream_fsync_s:
+                self._commit(fsync=True)
                 dirty, last_sync = False, time.monotonic()
-            else:
-                dirty = True
 
     def _commit(self, fsync: bool) -> None:
         assert self._segments is not None
@@ -320,8 +320,8 @@ class ReplayServer:
             )
         return block
 
-    def _write_group(self, group: list[_Item]) -> bool:
-        """Write one group; returns whether it was fsynced. Replies only after the commit."""
+    def _write_group(self, group: list[_Item]) -> tuple[bool, bool]:
+        """Write one group; returns (anything written, fsynced). Replies after the commit."""
         assert self._segments is not None
         accepted: list[TransitionBlock] = []
         acks: list[tuple[_Item, InsertAck, TransitionBlock | None]] = []
@@ -368,7 +368,7 @@ class ReplayServer:
             self.transition_limiter.inserted_items(count, self.transitions.size)
         for item, ack, _ in acks:
             self._reply(item, self.keys.replay_insert, encode(ack))
-        return synced
+        return bool(accepted), synced
 
     # ------------------------------------------------------------------ trials
     def _ingest_loop(self) -> None:
