@@ -12,5 +12,6 @@ Small parts, each in its own module:
 - ``samplers``: uniform episodes (trial, then start) and uniform transitions;
 - ``rate_limiter``: Reverb-style min size and samples-per-insert;
 - ``ingest``: paths (``.mcap`` databases, ``.snake`` logs, folders) to trials;
+- ``metrics``: counters and rates for the status;
 - ``client``: the calls other processes make; ``settings``: ``SEASNAKE_REPLAY_*``.
 """
