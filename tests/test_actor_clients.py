@@ -40,15 +40,15 @@ def test_variable_source_keeps_the_newest_valid_weights(bus_session, namespace: 
         stop.set()
         assert source.wait(stop) is False  # a stopped wait returns at once
         bad = np.full(ActorCritic(SPEC).num_params(), np.nan, dtype=np.float32)
-        bus_session.put(keys.learner_weights, encode(WeightsMessage(version=9, model=SPEC),
-                                                     {"params": bad}))  # fmt: skip
-        bus_session.put(keys.learner_weights, b"not a frame")
+        assert not source.offer(encode(WeightsMessage(version=9, model=SPEC), {"params": bad}))
+        assert not source.offer(b"not a frame")
         for version, value in ((1, 1.0), (3, 3.0), (2, 2.0)):
-            bus_session.put(keys.learner_weights, _weights(version, value))
-        wait_until(lambda: source.received == 3 and sum(source.rejected.values()) == 2, 10)
+            source.offer(_weights(version, value))
         version, params = source.get_variables()
         assert version == 3 and float(params[0]) == 3.0 and source.spec == SPEC
         assert source.rejected == {"non_finite": 1, "bad_frame": 1}
+        bus_session.put(keys.learner_weights, _weights(5, 5.0))  # the subscription path
+        wait_until(lambda: source.version == 5, 10, what="published weights")
         queryable = bus_session.declare_queryable(
             keys.learner_weights, lambda q: q.reply(keys.learner_weights, _weights(7, 7.0))
         )

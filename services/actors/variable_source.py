@@ -40,12 +40,23 @@ class BusVariableSource(VariableSource):
         self._spec: ModelSpec | None = None
         self.rejected: Counter[str] = Counter()
         self.received = 0
-        self.newer = threading.Event()  # set whenever a newer version is taken
+        self.newer = threading.Event()  # set whenever a newer version may be there
+        self._latest_frame: bytes | None = None
         self._subscriber = session.declare_subscriber(self._key, self._on_sample)
 
     # receiving --------------------------------------------------------------------------------
     def _on_sample(self, sample: zenoh.Sample) -> None:
-        self.offer(sample.payload.to_bytes())
+        # Keep only the newest frame; it is decoded when the actor next asks (most versions are
+        # superseded before the actor's rollout ends, and decoding each would cost CPU).
+        with self._lock:
+            self._latest_frame = sample.payload.to_bytes()
+        self.newer.set()
+
+    def _take_latest(self) -> None:
+        with self._lock:
+            frame, self._latest_frame = self._latest_frame, None
+        if frame is not None:
+            self.offer(frame)
 
     def offer(self, frame: bytes) -> bool:
         """Take a weights frame if it is valid and newer than what we hold."""
@@ -82,6 +93,7 @@ class BusVariableSource(VariableSource):
 
     # the role -----------------------------------------------------------------------------
     def get_variables(self) -> tuple[int, np.ndarray] | None:
+        self._take_latest()
         with self._lock:
             if self._params is None:
                 return None
@@ -89,6 +101,7 @@ class BusVariableSource(VariableSource):
 
     @property
     def version(self) -> int:
+        self._take_latest()
         return self._version
 
     @property
@@ -100,10 +113,10 @@ class BusVariableSource(VariableSource):
         delay = self._settings.backoff_initial_s
         warned = False
         while not stop.is_set():
-            if self._version > newer_than:
+            if self.version > newer_than:
                 return True
             self.fetch()
-            if self._version > newer_than:
+            if self.version > newer_than:
                 return True
             if not warned and delay >= 1.0:
                 log.info("waiting for the learner's weights on %s", self._key)
