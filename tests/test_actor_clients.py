@@ -68,6 +68,7 @@ def test_gradient_pusher_buffers_a_few_while_no_learner_listens(
         bus_session, keys, "a1", "env", BusClientSettings(max_pending_gradients=3)
     )
     received: list[GradientPacket] = []
+    first = pusher.seq
     try:
         assert not pusher.learner_present()
         for seq in range(5):
@@ -85,7 +86,7 @@ def test_gradient_pusher_buffers_a_few_while_no_learner_listens(
             sub.undeclare()
     finally:
         pusher.close()
-    assert [p.seq for p in received] == [2, 3, 4]  # the oldest were dropped
+    assert [p.seq - first for p in received] == [2, 3, 4]  # the oldest were dropped
     assert [p.weights_version for p in received] == [2, 3, 4]
     assert all(p.actor_id == "a1" and p.env_steps == 7 for p in received)
 
@@ -97,6 +98,7 @@ def test_replay_adder_batches_and_bounds_what_waits_for_replay(bus_session, name
         BusClientSettings(transition_batch=4, max_pending_batches=2),
     )  # fmt: skip
     frames: list[bytes] = []
+    first = adder.seq
     try:
         for i in range(13):  # 3 full batches (one dropped) + 1 transition still open
             adder.add(np.full(4, i), i % 2, 1.0, np.full(4, i + 1), i == 12, False)
@@ -114,7 +116,7 @@ def test_replay_adder_batches_and_bounds_what_waits_for_replay(bus_session, name
         if adder.sent_batches == 0:
             adder.close()
     decoded = [decode(frame, TransitionBatch) for frame in frames]
-    assert [header.seq for header, _ in decoded] == [1, 2, 3]
+    assert [header.seq - first for header, _ in decoded] == [1, 2, 3]
     _, arrays = decoded[-1]
     assert arrays["obs"].shape == (1, 4) and bool(arrays["terminated"][0])
     _, arrays = decoded[0]

@@ -21,6 +21,10 @@ def _alive(status: dict | None) -> dict[str, str]:
     return {a["id"]: a.get("kind", "") for a in status.get("actors", []) if a.get("alive")}
 
 
+def _record(status: dict, actor_id: str) -> dict:
+    return next(a for a in status["actors"] if a["id"] == actor_id)
+
+
 def _window(index: int, bus_env: dict[str, str]) -> object:
     return start(
         ["-m", "services.actors", "window", "--window", str(index), "--actor-id", f"w{index}"],
@@ -83,13 +87,21 @@ def test_window_session_learns_streams_and_survives_a_lost_window(
         )  # fmt: skip
         assert procs["body"].poll() is None
 
-        # a window joins again at any time
+        # a window joins again at any time (same id: its packets must not look like repeats)
+        applied_before = _record(query_json(bus_session, keys.learner_status, 1.0), "w3")
         procs["w3"] = _window(3, bus_env)
         wait_until(
             lambda: "w3" in _alive(query_json(bus_session, keys.learner_status, 1.0)),
             60, interval_s=0.3, what="the new w3 in status",
         )  # fmt: skip
-        assert first["version"] < query_json(bus_session, keys.learner_status, 1.0)["version"]
+        wait_until(
+            lambda: _record(query_json(bus_session, keys.learner_status, 1.0), "w3")["applied"]
+            > applied_before["applied"],
+            60, interval_s=0.3, what="the new w3's gradients applied",
+        )  # fmt: skip
+        final = query_json(bus_session, keys.learner_status, 1.0)
+        assert _record(final, "w3")["rejected"] == applied_before["rejected"]
+        assert first["version"] < final["version"]
     finally:
         outputs = {name: stop(proc) for name, proc in procs.items()}
     counters = [line for line in outputs["body"].splitlines() if line.startswith('{"steps"')]

@@ -20,6 +20,7 @@ from common.codec import encode
 from common.keys import Keys
 from common.messages.learner import GradientPacket
 from services.actors.a3c import LossStats
+from services.actors.runtime import sequence_start
 from services.actors.settings import BusClientSettings
 
 log = logging.getLogger("seasnake.actors.gradients")
@@ -42,7 +43,7 @@ class GradientPusher:
         self._publisher = session.declare_publisher(keys.learner_gradients)
         self._pending: deque[bytes] = deque()
         self._max_pending = settings.max_pending_gradients
-        self.seq = 0
+        self.seq = sequence_start()
         self.sent = 0
         self.dropped = 0
 

@@ -18,7 +18,7 @@ import zenoh
 
 from common.codec import FrameError, decode, encode
 from common.messages.replay import InsertAck, TrialUpload
-from services.actors.runtime import ActorContext
+from services.actors.runtime import ActorContext, sequence_start
 from services.actors.settings import BusClientSettings
 
 log = logging.getLogger("seasnake.actors.recorder")
@@ -59,12 +59,12 @@ def run_recorder(
 
     clients = clients or BusClientSettings()
     counters: Counter[str] = Counter()
-    seq = 0
+    first = seq = sequence_start()
     while not ctx.stop.is_set() and (
         max_trials is None or counters["stored"] + counters["duplicate"] < max_trials
     ):
         trial = run_compliant_trial(
-            seed=seed + seq, seconds=seconds, randomize_gains=randomize_gains
+            seed=seed + seq - first, seconds=seconds, randomize_gains=randomize_gains
         )
         frame = trial_frame(ctx.actor_id, seq, trial)
         delay = clients.backoff_initial_s

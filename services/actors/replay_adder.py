@@ -17,6 +17,7 @@ from common.codec import encode
 from common.keys import Keys
 from common.messages.replay import TransitionBatch
 from common.roles import Adder
+from services.actors.runtime import sequence_start
 from services.actors.settings import BusClientSettings
 
 log = logging.getLogger("seasnake.actors.replay")
@@ -46,7 +47,7 @@ class ReplayAdder(Adder):
         }
         self._pending: deque[bytes] = deque()
         self._pending_counts: deque[int] = deque()
-        self.seq = 0
+        self.seq = sequence_start()
         self.sent_batches = 0
         self.sent_transitions = 0
         self.dropped_batches = 0

@@ -12,6 +12,7 @@ import os
 import signal
 import socket
 import threading
+import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -23,6 +24,15 @@ from common.bus_settings import BusSettings
 from common.keys import Keys
 
 log = logging.getLogger("seasnake.actors")
+
+
+def sequence_start() -> int:
+    """First sequence number of a process's packets: microseconds since the epoch.
+
+    Receivers deduplicate by ``(actor_id, seq)`` (also across their own restarts), so an actor
+    restarted under the same id must continue above its previous numbers, not from 0.
+    """
+    return time.time_ns() // 1000
 
 
 def default_actor_id(kind: str) -> str:

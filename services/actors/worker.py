@@ -58,12 +58,12 @@ class A3CWorker:
         the learner's next version, so a fast worker does not outrun it into stale rejections."""
         self.ctx = ctx
         self.max_ahead = max_ahead
-        self._seq_at_version = 0
         self.settings = settings or A3CSettings()
         self.clients = clients or BusClientSettings()
         self._check_spec = check_spec
         self.source = BusVariableSource(ctx.session, ctx.keys, self.clients)
         self.pusher = GradientPusher(ctx.session, ctx.keys, ctx.actor_id, ctx.kind, self.clients)
+        self._seq_at_version = self.pusher.seq
         self.model: ActorCritic | None = None
         self.version = -1
         self.errors: Counter[str] = Counter()
