@@ -75,13 +75,16 @@ def learner(
         str | None, typer.Option(help="Zenoh endpoints to connect to (comma-separated).")
     ] = None,
     namespace: Annotated[str | None, typer.Option(help="Training namespace.")] = None,
+    connect_timeout: Annotated[
+        float | None, typer.Option(help="Seconds to keep retrying the router at start.")
+    ] = None,
     log_level: Annotated[str, typer.Option(help="Logging level.")] = "INFO",
 ) -> None:
     """Run the learner until SIGTERM / Ctrl-C (a final checkpoint is written)."""
     from pydantic import ValidationError
 
     from common.bus_settings import BusSettings
-    from services.learner.service import run_learner
+    from services.learner.service import RouterUnreachableError, run_learner
     from services.learner.settings import LearnerSettings
 
     logging.basicConfig(
@@ -103,6 +106,7 @@ def learner(
         "actor_hidden": _widths(actor_hidden),
         "critic_hidden": critic_hidden,
         "seed": seed,
+        "connect_timeout_s": connect_timeout,
     }
     bus_given = {"zenoh_connect": connect, "namespace": namespace}
     try:
@@ -113,6 +117,9 @@ def learner(
         raise typer.Exit(2) from None
     try:
         run_learner(settings, bus)
+    except RouterUnreachableError as exc:
+        typer.echo(f"error: {exc}", err=True)
+        raise typer.Exit(3) from None
     except ValueError as exc:  # a model mismatch with the checkpoints, an unknown --env
         typer.echo(f"error: {exc}", err=True)
         raise typer.Exit(2) from None

@@ -159,10 +159,11 @@ def status(
     namespace: Annotated[str | None, typer.Option(help="Training namespace.")] = None,
 ) -> None:
     """Show learner and replay status (exit code 1 when neither answers)."""
+    import zenoh
     from rich.console import Console
     from rich.live import Live
 
-    from common.bus import session_scope
+    from common.bus import open_session
     from common.bus_settings import BusSettings
     from common.keys import Keys
 
@@ -177,7 +178,17 @@ def status(
         "SEASNAKE_NAMESPACE (or --connect / --namespace)."
     )
     console = Console()
-    with session_scope(bus) as session:
+    try:
+        session = open_session(bus)
+    except zenoh.ZError as exc:
+        typer.echo(
+            f"error: cannot reach the Zenoh router at {','.join(bus.zenoh_connect)} "
+            f"({str(exc).split(' at ')[0]}). Is `seasnake up` running? Check "
+            "SEASNAKE_ZENOH_CONNECT (or --connect).",
+            err=True,
+        )
+        raise typer.Exit(1) from None
+    try:
         if not watch:
             found = fetch_status(session, bus.namespace, timeout)
             if json_output:
@@ -193,14 +204,19 @@ def status(
                 while True:
                     typer.echo(json.dumps(fetch_status(session, bus.namespace, timeout)))
                     time.sleep(interval)
+            if not console.is_terminal:  # piped: one full view per refresh
+                while True:
+                    console.print(render(fetch_status(session, bus.namespace, timeout), where))
+                    time.sleep(interval)
             with Live(console=console, auto_refresh=False) as live:
                 while True:
                     found = fetch_status(session, bus.namespace, timeout)
-                    view = render(found, where)
-                    live.update(view, refresh=True)
+                    live.update(render(found, where), refresh=True)
                     time.sleep(interval)
         except KeyboardInterrupt:
             return
+    finally:
+        session.close()
 
 
 def register(app: typer.Typer) -> None:

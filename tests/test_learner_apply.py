@@ -141,3 +141,14 @@ def test_actor_registry_counts_applied_packets_only() -> None:
     registry.joined("w1")
     registry.joined("w2")
     assert [a["id"] for a in registry.snapshot()] == ["w1", "w2"]  # the departed one evicted
+
+
+def test_env_flag_builds_the_model_from_the_env_spaces() -> None:
+    from services.learner.settings import LearnerSettings
+
+    cartpole = LearnerSettings(env="CartPole-v1", actor_hidden=(16, 16)).model_spec()
+    assert (cartpole.obs_dim, cartpole.n_actions, cartpole.rows) == (4, 2, 0)
+    assert cartpole.actor_hidden == (16, 16)
+    assert LearnerSettings(env="seasnake/SnakeWindows-v0").model_spec() == window_policy_spec()
+    with pytest.raises(ValueError, match="cannot build environment"):
+        LearnerSettings(env="NoSuchEnv-v9").model_spec()

@@ -313,3 +313,17 @@ def test_random_payloads_never_crash_the_learner(learner) -> None:
     assert "internal_error" not in after["gradients"]["rejected"]
     assert "queue_full" not in after["gradients"]["rejected"]
     assert np.isfinite(weights(session, keys)[1]).all()
+
+
+def test_no_router_is_a_clear_error_not_a_traceback() -> None:
+    from conftest import free_port
+    from typer.testing import CliRunner
+
+    from cli.app import app
+
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    result = CliRunner().invoke(
+        app, ["learner", "--connect-timeout", "0"], env={"SEASNAKE_ZENOH_CONNECT": endpoint}
+    )
+    assert result.exit_code == 3, result.output
+    assert "cannot reach the Zenoh router" in result.output and endpoint in result.output

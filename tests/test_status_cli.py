@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import os
+import signal
 import subprocess
 import sys
 import threading
@@ -10,7 +12,7 @@ import threading
 import numpy as np
 import pytest
 import zenoh
-from processes import REPO, wait_until
+from processes import REPO, start, stop, wait_until
 
 from common.bus import query_json
 from common.codec import encode
@@ -96,3 +98,50 @@ def test_nothing_answering_exits_1_with_a_clear_message(bus_env, namespace: str)
     assert json.loads(result.stdout) == {"learner": None, "replay": None}
     assert "nothing answered" in result.stderr and namespace in result.stderr
     assert "SEASNAKE_ZENOH_CONNECT" in result.stderr
+
+
+def test_watch_refreshes_until_interrupted(services, bus_env, tmp_path) -> None:
+    out = tmp_path / "watch.txt"
+    with out.open("wb") as handle:
+        proc = start(
+            ["-m", "cli.app", "status", "--watch", "--interval", "0.2"],
+            env=bus_env,
+            stdout=handle,
+        )
+        try:
+            wait_until(lambda: out.read_text().count("Learner") >= 2, what="two refreshes")
+        finally:
+            stop(proc, signal.SIGINT)
+    assert proc.returncode == 0
+    assert "Replay" in out.read_text()
+
+
+def test_learner_writes_tensorboard_scalars(bus_settings, tmp_path) -> None:
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    learner = LearnerService(
+        LearnerSettings(tensorboard_dir=tmp_path, tensorboard_every_s=0.1), bus_settings
+    )
+    thread = threading.Thread(target=learner.run, daemon=True)
+    thread.start()
+
+    def tags() -> list[str]:
+        events = EventAccumulator(str(tmp_path))
+        events.Reload()
+        return events.Tags()["scalars"]
+
+    try:
+        found = wait_until(lambda: "learner/updates_per_s" in tags() and tags(), what="scalars")
+    finally:
+        learner.stop()
+        thread.join(timeout=20)
+    assert {"learner/received", "learner/rejected", "learner/actors_alive"} <= set(found)
+
+
+def test_no_router_is_a_clear_error() -> None:
+    from conftest import free_port
+
+    env = dict(os.environ, SEASNAKE_ZENOH_CONNECT=f"tcp/127.0.0.1:{free_port()}")
+    result = _seasnake("status", env=env)
+    assert result.returncode == 1
+    assert "cannot reach the Zenoh router" in result.stderr and "Traceback" not in result.stderr

@@ -20,6 +20,7 @@ import logging
 import os
 import queue
 import signal
+import sys
 import threading
 import time
 import uuid
@@ -51,6 +52,10 @@ log = logging.getLogger("seasnake.learner")
 
 TICK_S = 0.5
 COALESCE_MAX = 32  # with a backlog, publish at least every this many updates
+
+
+class RouterUnreachableError(ConnectionError):
+    """No Zenoh router answered at the configured endpoints within the connect timeout."""
 
 
 class LearnerService:
@@ -136,7 +141,7 @@ class LearnerService:
 
     def run(self) -> None:
         """Serve until :meth:`stop`; then write a final checkpoint and close the session."""
-        session = open_session(self.bus)
+        session = self._connect()
         declared: list[Any] = []
         try:
             self._publisher = session.declare_publisher(self.keys.learner_weights)
@@ -171,6 +176,23 @@ class LearnerService:
                 self._tensorboard.close()
             session.close()
             log.info("learner stopped at version %d", self.applier.version)
+
+    def _connect(self) -> zenoh.Session:
+        """Open the session, retrying while the router is not up yet (deployments start in any
+        order); raise :class:`RouterUnreachableError` after ``connect_timeout_s``."""
+        deadline = time.monotonic() + self.settings.connect_timeout_s
+        while True:
+            try:
+                return open_session(self.bus)
+            except zenoh.ZError as exc:
+                if time.monotonic() >= deadline or self._stop.is_set():
+                    raise RouterUnreachableError(
+                        f"cannot reach the Zenoh router at {','.join(self.bus.zenoh_connect)} "
+                        f"({str(exc).split(' at ')[0]}); start one (e.g. `seasnake up`) or set "
+                        "SEASNAKE_ZENOH_CONNECT / --connect"
+                    ) from None
+                log.warning("router not reachable yet, retrying: %s", str(exc).split(" at ")[0])
+                self._stop.wait(0.5)
 
     def _loop(self) -> None:
         next_tick = 0.0
@@ -399,6 +421,9 @@ class LearnerService:
 def run_learner(settings: LearnerSettings, bus: BusSettings | None = None) -> LearnerService:
     """Run a learner in this process until SIGTERM or SIGINT (then checkpoint and exit)."""
     torch.set_num_threads(1)
+    # Frames are handed from Zenoh's threads to the learner thread; a short GIL switch interval
+    # keeps that hand-off from adding up to the default 5 ms to a packet's latency.
+    sys.setswitchinterval(0.0005)
     service = LearnerService(settings, bus)
     service.resume()
 

@@ -48,6 +48,10 @@ class LearnerSettings(BaseSettings):
     queue_size: int = Field(default=4096, ge=1, description="bound of the incoming frame queue")
     max_frame_bytes: int = Field(default=16 * 1024 * 1024, gt=0)
 
+    connect_timeout_s: float = Field(
+        default=30.0, ge=0, description="keep retrying the router this long at start"
+    )
+
     # persistence and logs ------------------------------------------------------------------
     checkpoint_dir: Path | None = None
     checkpoint_every_updates: int = Field(default=1000, ge=0, description="0 = never by count")
