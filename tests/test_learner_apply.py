@@ -152,3 +152,25 @@ def test_env_flag_builds_the_model_from_the_env_spaces() -> None:
     assert LearnerSettings(env="seasnake/SnakeWindows-v0").model_spec() == window_policy_spec()
     with pytest.raises(ValueError, match="cannot build environment"):
         LearnerSettings(env="NoSuchEnv-v9").model_spec()
+
+
+def test_restore_keeps_adam_state_but_takes_the_new_learning_rate(tmp_path) -> None:
+    from common.checkpoints import load_checkpoint, save_checkpoint
+
+    applier = GradientApplier(window_policy_spec(), lr=1e-4)
+    grad = np.full(applier.num_params, 0.5, np.float32)
+    applier.apply(_packet(0), {"grad": grad})
+    path = save_checkpoint(
+        tmp_path / "c.pt",
+        model=applier.synced_model(),
+        optimizer=applier.optimizer,
+        version=applier.version,
+        counters={"seen_sequences": applier.seen.state_dict()},
+    )
+    resumed = GradientApplier(window_policy_spec(), lr=1e-3)
+    resumed.restore(load_checkpoint(path))
+    assert resumed.version == 1 and np.array_equal(resumed.params(), applier.params())
+    assert resumed.optimizer.param_groups[0]["lr"] == 1e-3
+    assert resumed.seen.seen("a", 0)
+    state = resumed.optimizer.state_dict()["state"][0]
+    assert torch.equal(state["exp_avg"], applier.optimizer.state_dict()["state"][0]["exp_avg"])

@@ -163,7 +163,10 @@ class GradientApplier:
             self.theta.copy_(torch.from_numpy(self.model.flat_params()))
         optimizer_state = payload.get("optimizer_state") or {}
         if optimizer_state:
+            hyper = {k: self.optimizer.param_groups[0][k] for k in ("lr", "eps")}
             self.optimizer.load_state_dict(optimizer_state)
+            for group in self.optimizer.param_groups:
+                group.update(hyper)  # today's flags win over the checkpoint's
         self.theta.grad = self._grad
         self.version = int(payload["version"])
         self.seen.load_state_dict(payload.get("counters", {}).get("seen_sequences", {}))

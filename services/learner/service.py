@@ -43,6 +43,7 @@ from common.checkpoints import (
 from common.codec import FrameError, decode, encode
 from common.keys import Keys
 from common.messages.learner import GradientPacket, WeightsMessage
+from common.roles import Learner, Saveable
 from services.learner.actor_registry import ActorRegistry
 from services.learner.apply import GradientApplier, ModelMismatchError, Rejected
 from services.learner.settings import LearnerSettings
@@ -58,14 +59,14 @@ class RouterUnreachableError(ConnectionError):
     """No Zenoh router answered at the configured endpoints within the connect timeout."""
 
 
-class LearnerService:
+class LearnerService(Learner, Saveable):
     """One learner: owns the weights, applies gradients from the bus, answers status.
 
     Usage::
 
         service = LearnerService(LearnerSettings(checkpoint_dir=Path("runs/ckpt")))
-        service.resume()          # newest checkpoint, if any
-        service.run()             # until service.stop() (e.g. from a signal handler)
+        service.resume()          # restore(checkpoint_dir): the newest checkpoint, if any
+        service.run()             # step() until service.stop() (e.g. from a signal handler)
     """
 
     def __init__(self, settings: LearnerSettings, bus: BusSettings | None = None) -> None:
@@ -87,6 +88,7 @@ class LearnerService:
         self._last_checkpoint_mono = time.monotonic()
         self._tensorboard: Any = None
         self._tensorboard_next = 0.0
+        self._next_tick = 0.0
 
     def _new_applier(self) -> GradientApplier:
         s = self.settings
@@ -101,14 +103,17 @@ class LearnerService:
 
     # lifecycle -----------------------------------------------------------------------------
     def resume(self) -> Path | None:
-        """Load the newest loadable checkpoint of ``checkpoint_dir``; return its path.
+        """Restore from ``checkpoint_dir`` (if set); return the checkpoint used."""
+        if self.settings.checkpoint_dir is not None:
+            self.restore(Path(self.settings.checkpoint_dir))
+        return self.resumed_from
+
+    def restore(self, directory: Path) -> bool:
+        """Load the newest loadable checkpoint in ``directory``; ``False`` when there is none.
 
         Unreadable files are skipped (newest first) with a warning; a checkpoint of another
         network raises :class:`ModelMismatchError`.
         """
-        directory = self.settings.checkpoint_dir
-        if directory is None:
-            return None
         for path in reversed(list_checkpoints(directory)):
             try:
                 payload = load_checkpoint(path)
@@ -122,25 +127,27 @@ class LearnerService:
             except (ValueError, RuntimeError, KeyError, TypeError) as exc:
                 log.warning("skipping checkpoint %s: %s", path, str(exc).splitlines()[0])
                 continue
-            self.applier = applier
-            self.stats.restore(payload["counters"])
-            self.stats.checkpoint = {
-                "path": str(path),
-                "time": float(payload.get("saved_at", 0.0)),
-                "version": applier.version,
-            }
+            with self._lock:
+                self.applier = applier
+                self.stats.restore(payload["counters"])
+                self.stats.checkpoint = {
+                    "path": str(path),
+                    "time": float(payload.get("saved_at", 0.0)),
+                    "version": applier.version,
+                }
             self._last_checkpoint_version = applier.version
             self.resumed_from = path
             log.info("resumed from %s at version %d", path, applier.version)
-            return path
-        return None
+            return True
+        return False
 
     def stop(self) -> None:
         """Ask :meth:`run` to finish (safe from signal handlers and other threads)."""
         self._stop.set()
 
-    def run(self) -> None:
-        """Serve until :meth:`stop`; then write a final checkpoint and close the session."""
+    def run(self, num_steps: int | None = None) -> None:
+        """Serve until :meth:`stop` (or ``num_steps`` steps); then write a final checkpoint and
+        close the session."""
         session = self._connect()
         declared: list[Any] = []
         try:
@@ -167,7 +174,10 @@ class LearnerService:
                 ",".join(self.bus.zenoh_connect),
             )
             self._publish()
-            self._loop()
+            steps = 0
+            while not self._stop.is_set() and (num_steps is None or steps < num_steps):
+                self.step()
+                steps += 1
         finally:
             for entity in reversed(declared):
                 entity.undeclare()
@@ -194,21 +204,21 @@ class LearnerService:
                 log.warning("router not reachable yet, retrying: %s", str(exc).split(" at ")[0])
                 self._stop.wait(0.5)
 
-    def _loop(self) -> None:
-        next_tick = 0.0
-        while not self._stop.is_set():
-            try:
-                frame = self._queue.get(timeout=TICK_S / 2)
-            except queue.Empty:
-                frame = None
-            if frame is not None:
-                self._handle_safely(frame)
-            if self._queue.empty() and self.applier.version != self._published_version:
-                self._publish()  # idle: the newest weights always go out
-            now = time.monotonic()
-            if now >= next_tick:
-                next_tick = now + TICK_S
-                self._tick(now)
+    def step(self) -> None:
+        """Apply the next queued gradient (waiting up to a tick for one), then do what is due:
+        publish when idle, sample the update rate, checkpoint, log scalars."""
+        try:
+            frame = self._queue.get(timeout=TICK_S / 2)
+        except queue.Empty:
+            frame = None
+        if frame is not None:
+            self._handle_safely(frame)
+        if self._queue.empty() and self.applier.version != self._published_version:
+            self._publish()  # idle: the newest weights always go out
+        now = time.monotonic()
+        if now >= self._next_tick:
+            self._next_tick = now + TICK_S
+            self._tick(now)
 
     def _tick(self, now: float) -> None:
         with self._lock:
@@ -359,25 +369,31 @@ class LearnerService:
         )
         if not due:
             return None
-        with self._lock:
-            counters = self.stats.counters()
-        counters["seen_sequences"] = self.applier.seen.state_dict()
-        path = Path(s.checkpoint_dir) / checkpoint_name(version)
         try:
-            save_checkpoint(
-                path,
-                model=self.applier.synced_model(),
-                optimizer=self.applier.optimizer,
-                version=version,
-                counters=counters,
-            )
+            return self.save(Path(s.checkpoint_dir))
         except OSError as exc:
-            log.error("checkpoint to %s failed: %s", path, exc)
+            log.error("checkpoint to %s failed: %s", s.checkpoint_dir, exc)
             with self._lock:
                 self.stats.reject("checkpoint_failed", str(exc))
             self._last_checkpoint_mono = time.monotonic()
             return None
-        prune_checkpoints(s.checkpoint_dir, s.keep_checkpoints)
+
+    def save(self, directory: Path) -> Path:
+        """Checkpoint now into ``directory`` (learner thread, or while not running); keep the
+        newest ``keep_checkpoints``. Raises ``OSError`` when the directory is unusable."""
+        version = self.applier.version
+        with self._lock:
+            counters = self.stats.counters()
+        counters["seen_sequences"] = self.applier.seen.state_dict()
+        path = Path(directory) / checkpoint_name(version)
+        save_checkpoint(
+            path,
+            model=self.applier.synced_model(),
+            optimizer=self.applier.optimizer,
+            version=version,
+            counters=counters,
+        )
+        prune_checkpoints(directory, self.settings.keep_checkpoints)
         self._last_checkpoint_version = version
         self._last_checkpoint_mono = time.monotonic()
         with self._lock:
