@@ -174,3 +174,20 @@ def test_restore_keeps_adam_state_but_takes_the_new_learning_rate(tmp_path) -> N
     assert resumed.seen.seen("a", 0)
     state = resumed.optimizer.state_dict()["state"][0]
     assert torch.equal(state["exp_avg"], applier.optimizer.state_dict()["state"][0]["exp_avg"])
+
+
+def test_a_flood_is_counted_as_queue_full_not_buffered() -> None:
+    from common.codec import encode
+    from services.learner.service import LearnerService
+    from services.learner.settings import LearnerSettings
+
+    service = LearnerService(LearnerSettings(queue_size=4))
+    grad = np.zeros(service.applier.num_params, np.float32)
+    frames = [encode(_packet(seq, version=seq), {"grad": grad}) for seq in range(10)]
+    accepted = [service.submit(frame) for frame in frames]
+    assert accepted == [True] * 4 + [False] * 6
+    # Not running (no bus): the queued frames can still be applied in-process.
+    assert service.process_pending() == 4
+    doc = service.status()
+    assert doc["gradients"]["received"] == 10 and doc["gradients"]["applied"] == 4
+    assert doc["gradients"]["rejected"] == {"queue_full": 6} and doc["version"] == 4

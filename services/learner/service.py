@@ -89,6 +89,7 @@ class LearnerService(Learner, Saveable):
         self._tensorboard: Any = None
         self._tensorboard_next = 0.0
         self._next_tick = 0.0
+        self._publisher: zenoh.Publisher | None = None  # set while running
 
     def _new_applier(self) -> GradientApplier:
         s = self.settings
@@ -181,6 +182,7 @@ class LearnerService(Learner, Saveable):
         finally:
             for entity in reversed(declared):
                 entity.undeclare()
+            self._publisher = None
             self._checkpoint(force=True)
             if self._tensorboard is not None:
                 self._tensorboard.close()
@@ -301,6 +303,8 @@ class LearnerService(Learner, Saveable):
 
     def _publish(self) -> None:
         """Publish the current weights (learner thread only: it is the only writer)."""
+        if self._publisher is None:
+            return
         version = self.applier.version
         frame = self._weights_frame(version, self.applier.theta.detach().numpy())
         self._publisher.put(frame)
