@@ -1,8 +1,9 @@
 """Actors and sessions: what the bus costs an A3C worker, and how the session scales.
 
-1. env steps/s of a CartPole-v1 ``env`` actor pushing every gradient to a real learner and
-   streaming every transition to a real replay server, against the same environment loop
-   (same policy, same rollouts, same gradient computation) without any networking.
+1. env steps/s of an ``env`` actor (CartPole-v1, then seasnake/SnakeWindows-v0) pushing every
+   gradient to a real learner and streaming every transition to a real replay server, against
+   the same environment loop (same policy, same rollouts, same gradient computation) without
+   any networking.
 2. control steps/s of a window session (``body`` + 6 ``window`` processes + learner) against
    the in-process environment loop (one process choosing the 6 windows' actions itself).
 3. aggregate env steps/s with 1, 2 and 4 CartPole actor processes.
@@ -97,7 +98,9 @@ def local_loop(
     return rate
 
 
-def bench_env_actor(bus: BusSettings, steps: int, rounds: int) -> dict[str, float]:
+def bench_env_actor(
+    bus: BusSettings, steps: int, rounds: int, env_id: str = "CartPole-v1"
+) -> dict[str, float]:
     keys = Keys(bus.namespace)
     session = open_session(bus)
     stop = threading.Event()
@@ -110,26 +113,27 @@ def bench_env_actor(bus: BusSettings, steps: int, rounds: int) -> dict[str, floa
         model = worker.model
         worker.close()
         for _ in range(rounds):
-            wall, cpu = local_loop(model, "CartPole-v1", steps, settings)
+            wall, cpu = local_loop(model, env_id, steps, settings)
             local.append(wall)
             local_cpu.append(cpu)
             start, cpu_start = time.perf_counter(), time.process_time()
-            counters = run_env_actor(ctx, "CartPole-v1", seed=0, settings=settings, max_steps=steps)
+            counters = run_env_actor(ctx, env_id, seed=0, settings=settings, max_steps=steps)
             networked.append(counters["env_steps"] / (time.perf_counter() - start))
             networked_cpu.append(counters["env_steps"] / (time.process_time() - cpu_start))
             assert counters["pushed"] == counters["gradients"], counters
             assert counters["transitions"] == counters["env_steps"], counters
     finally:
         session.close()
+    # best of the rounds: on a shared machine the least-disturbed round is the closest to the
+    # code's own cost; the rounds alternate so both sides see the same background
     return {
-        "local": statistics.median(local),
-        "networked": statistics.median(networked),
-        "ratio": statistics.median(n / b for n, b in zip(networked, local, strict=True)),
-        "local_cpu": statistics.median(local_cpu),
-        "networked_cpu": statistics.median(networked_cpu),
-        "ratio_cpu": statistics.median(
-            n / b for n, b in zip(networked_cpu, local_cpu, strict=True)
-        ),
+        "local": max(local),
+        "networked": max(networked),
+        "ratio": max(networked) / max(local),
+        "local_cpu": max(local_cpu),
+        "networked_cpu": max(networked_cpu),
+        "ratio_cpu": max(networked_cpu) / max(local_cpu),
+        "ratio_median": statistics.median(n / b for n, b in zip(networked, local, strict=True)),
     }
 
 
@@ -213,6 +217,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=15.0)
     parser.add_argument("--steps", type=int, default=20_000, help="env steps per round")
+    parser.add_argument("--snake-steps", type=int, default=500, help="snake env steps per round")
     parser.add_argument("--rounds", type=int, default=3)
     args = parser.parse_args()
     torch.set_num_threads(1)
@@ -222,10 +227,8 @@ def main() -> None:
     env = {**os.environ, "SEASNAKE_ZENOH_CONNECT": endpoint, "SEASNAKE_NAMESPACE": bus.namespace}
     load = os.getloadavg()[0]
     replay_dir = Path(f"/tmp/seasnake-bench-actors-{os.getpid()}")
-    services = [
-        spawn(["-m", "cli.app", "learner", "--env", "CartPole-v1", "--lr", FROZEN_LR], env),
-        spawn(["-m", "cli.app", "replay", "--data-dir", str(replay_dir)], env),
-    ]
+    replay = spawn(["-m", "cli.app", "replay", "--data-dir", str(replay_dir)], env)
+    learner = spawn(["-m", "cli.app", "learner", "--env", "CartPole-v1", "--lr", FROZEN_LR], env)
     try:
         session = open_session(bus)
         wait_for_json(session, Keys(bus.namespace).learner_status, 60)
@@ -233,16 +236,15 @@ def main() -> None:
         session.close()
         env_result = bench_env_actor(bus, args.steps, args.rounds)
         scaling = bench_scaling(bus, env, args.seconds)
-    finally:
-        halt(services)
-    services = [spawn(["-m", "cli.app", "learner", "--lr", FROZEN_LR], env)]
-    try:
+        halt([learner])
+        learner = spawn(["-m", "cli.app", "learner", "--lr", FROZEN_LR], env)  # window policy
         session = open_session(bus)
         wait_for_json(session, Keys(bus.namespace).learner_status, 60)
         session.close()
+        snake = bench_env_actor(bus, args.snake_steps, args.rounds, "seasnake/SnakeWindows-v0")
         windows = bench_windows(bus, env, args.seconds)
     finally:
-        halt(services)
+        halt([learner, replay])
         router.close()
         subprocess.run(["rm", "-rf", str(replay_dir)], check=False)
     print(f"load average at start: {load:.1f}")
@@ -259,6 +261,15 @@ def main() -> None:
         f"{env_result['ratio_cpu']:.2f} |"
     )
     print(
+        f"| env actor, seasnake/SnakeWindows-v0 env steps/s (same streaming) | "
+        f"{snake['networked']:,.1f} | {snake['local']:,.1f} (same loop, no bus) | "
+        f"{snake['ratio']:.2f} |"
+    )
+    print(
+        f"| same, env steps per CPU second of the actor process | "
+        f"{snake['networked_cpu']:,.1f} | {snake['local_cpu']:,.1f} | {snake['ratio_cpu']:.2f} |"
+    )
+    print(
         f"| window session control steps/s (body + 6 window processes) | "
         f"{windows['session']:,.1f} | {windows['local']:,.1f} (in-process env loop) | "
         f"{windows['ratio']:.2f} |"
@@ -269,7 +280,7 @@ def main() -> None:
             f"| {count} CartPole actor process(es), aggregate env steps/s | {rate:,.0f} | "
             f"{base:,.0f} (1 actor) | {rate / base:.2f} |"
         )
-    print(f"raw: env {env_result}, windows {windows}, scaling {scaling}")
+    print(f"raw: env {env_result}, snake {snake}, windows {windows}, scaling {scaling}")
     sys.stdout.flush()
 
 

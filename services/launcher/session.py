@@ -19,6 +19,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+import zenoh
 from pydantic import BaseModel, Field
 
 from common.bus import open_session, query_json, start_router
@@ -83,14 +84,14 @@ def run_session(options: SessionOptions, echo: Callable[[str], None] = print) ->
         reason[0] = signal.Signals(signum).name
         stop.set()
 
-    previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
         router = start_router([options.listen])
-    except Exception as exc:  # zenoh.ZError: the endpoint is taken
+    except zenoh.ZError as exc:  # the endpoint is taken, or not a valid endpoint
         raise SessionError(
             f"cannot listen on {options.listen} ({exc}); is another session running? "
             "Try --listen tcp/127.0.0.1:PORT with a free port."
         ) from None
+    previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
     run_dir.mkdir(parents=True, exist_ok=True)
     supervisor = Supervisor(run_dir / "logs", cwd=Path.cwd())
     session = open_session(BusSettings(zenoh_connect=[options.listen], namespace=namespace))

@@ -28,10 +28,13 @@ PR_SET_PDEATHSIG = 1
 MAX_RESTARTS = 5
 
 
+_prctl = ctypes.CDLL(None, use_errno=True).prctl  # resolved here, not in the forked child
+
+
 def _die_with_parent() -> None:
-    """Runs in the child between fork and exec: SIGTERM when the launcher goes away."""
-    libc = ctypes.CDLL(None, use_errno=True)
-    libc.prctl(PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
+    """Runs in the child between fork and exec (so it only calls the pre-resolved function):
+    SIGTERM when the launcher goes away. The setting survives the exec."""
+    _prctl(PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
 
 
 @dataclass
