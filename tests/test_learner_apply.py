@@ -191,3 +191,8 @@ def test_a_flood_is_counted_as_queue_full_not_buffered() -> None:
     doc = service.status()
     assert doc["gradients"]["received"] == 10 and doc["gradients"]["applied"] == 4
     assert doc["gradients"]["rejected"] == {"queue_full": 6} and doc["version"] == 4
+    assert doc["gradients"]["queued"] == 0 and doc["gradients"]["queued_bytes"] == 0
+
+    by_bytes = LearnerService(LearnerSettings(queue_max_bytes=3 * len(frames[0]) + 10))
+    assert [by_bytes.submit(frame) for frame in frames[:5]] == [True] * 3 + [False] * 2
+    assert by_bytes.status()["gradients"]["queued_bytes"] == 3 * len(frames[0])

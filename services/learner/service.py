@@ -90,6 +90,7 @@ class LearnerService(Learner, Saveable):
         self._tensorboard_next = 0.0
         self._next_tick = 0.0
         self._publisher: zenoh.Publisher | None = None  # set while running
+        self._queued_bytes = 0
 
     def _new_applier(self) -> GradientApplier:
         s = self.settings
@@ -209,10 +210,7 @@ class LearnerService(Learner, Saveable):
     def step(self) -> None:
         """Apply the next queued gradient (waiting up to a tick for one), then do what is due:
         publish when idle, sample the update rate, checkpoint, log scalars."""
-        try:
-            frame = self._queue.get(timeout=TICK_S / 2)
-        except queue.Empty:
-            frame = None
+        frame = self._take(timeout=TICK_S / 2)
         if frame is not None:
             self._handle_safely(frame)
         if self._queue.empty() and self.applier.version != self._published_version:
@@ -263,27 +261,46 @@ class LearnerService(Learner, Saveable):
     def process_pending(self) -> int:
         """Apply every queued frame now (for in-process use and benchmarks); return the count."""
         count = 0
-        while True:
-            try:
-                frame = self._queue.get_nowait()
-            except queue.Empty:
-                return count
+        while (frame := self._take(timeout=0)) is not None:
             self._handle_safely(frame)
             count += 1
+        return count
 
     def submit(self, frame: bytes) -> bool:
-        """Queue one frame as the bus callback does; ``False`` (and counted) when full."""
+        """Queue one frame as the bus callback does; ``False`` (and counted) when the queue is
+        full, by count (``queue_size``) or by bytes (``queue_max_bytes``)."""
+        size = len(frame)
         with self._lock:
             self.stats.received += 1
+            if self._queued_bytes + size > self.settings.queue_max_bytes:
+                self.stats.reject("queue_full", "the learner's queue is over its byte budget")
+                return False
+            self._queued_bytes += size
         try:
             self._queue.put_nowait(frame)
         except queue.Full:
             with self._lock:
+                self._queued_bytes -= size
                 self.stats.reject("queue_full", "the learner's queue is full")
             return False
         return True
 
+    def _take(self, timeout: float | None) -> bytes | None:
+        """The next queued frame (``None`` when none came within ``timeout``; 0 = no wait)."""
+        try:
+            frame = self._queue.get(timeout=timeout) if timeout else self._queue.get_nowait()
+        except queue.Empty:
+            return None
+        with self._lock:
+            self._queued_bytes -= len(frame)
+        return frame
+
     def _on_gradient(self, sample: zenoh.Sample) -> None:
+        if len(sample.payload) > self.settings.max_frame_bytes:  # refuse before copying it
+            with self._lock:
+                self.stats.received += 1
+                self.stats.reject("too_large", f"{len(sample.payload)} bytes")
+            return
         self.submit(sample.payload.to_bytes())
 
     # weights -------------------------------------------------------------------------------
@@ -325,7 +342,7 @@ class LearnerService(Learner, Saveable):
     def status(self) -> dict[str, Any]:
         """The status document (see :mod:`services.learner.status`)."""
         with self._lock:
-            return self.stats.document(
+            doc = self.stats.document(
                 version=self.applier.version,
                 max_staleness=self.applier.max_staleness,
                 queued=self._queue.qsize(),
@@ -341,6 +358,8 @@ class LearnerService(Learner, Saveable):
                     "pid": os.getpid(),
                 },
             )
+            doc["gradients"]["queued_bytes"] = self._queued_bytes
+        return doc
 
     def _on_status(self, query: zenoh.Query) -> None:
         body = json.dumps(self.status()).encode()

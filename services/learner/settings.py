@@ -46,6 +46,9 @@ class LearnerSettings(BaseSettings):
         "(or 32 updates pass): actors only use the newest weights",
     )
     queue_size: int = Field(default=4096, ge=1, description="bound of the incoming frame queue")
+    queue_max_bytes: int = Field(
+        default=256 * 1024 * 1024, gt=0, description="byte budget of the incoming queue"
+    )
     max_frame_bytes: int = Field(default=16 * 1024 * 1024, gt=0)
 
     connect_timeout_s: float = Field(
