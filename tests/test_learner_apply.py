@@ -196,3 +196,16 @@ def test_a_flood_is_counted_as_queue_full_not_buffered() -> None:
     by_bytes = LearnerService(LearnerSettings(queue_max_bytes=3 * len(frames[0]) + 10))
     assert [by_bytes.submit(frame) for frame in frames[:5]] == [True] * 3 + [False] * 2
     assert by_bytes.status()["gradients"]["queued_bytes"] == 3 * len(frames[0])
+
+
+def test_an_unusable_checkpoint_dir_is_counted_not_fatal(bus_settings, tmp_path) -> None:
+    from services.learner.service import LearnerService
+    from services.learner.settings import LearnerSettings
+
+    not_a_dir = tmp_path / "file"
+    not_a_dir.write_text("in the way")
+    service = LearnerService(LearnerSettings(checkpoint_dir=not_a_dir), bus_settings)
+    service.run(num_steps=2)  # ends with the shutdown checkpoint, which cannot be written
+    checkpoint = service.status()["checkpoint"]
+    assert checkpoint["failures"] == 1 and checkpoint["path"] is None
+    assert str(not_a_dir) in checkpoint["last_error"]

@@ -10,7 +10,13 @@ import numpy as np
 from processes import start, stop, wait_until
 
 from common.bus import query_bytes, query_json
-from common.checkpoints import latest_checkpoint, list_checkpoints, load_checkpoint, load_policy
+from common.checkpoints import (
+    checkpoint_name,
+    latest_checkpoint,
+    list_checkpoints,
+    load_checkpoint,
+    load_policy,
+)
 from common.codec import decode, encode
 from common.messages.learner import GradientPacket, WeightsMessage
 
@@ -75,12 +81,16 @@ def test_kill_9_then_restart_resumes_from_the_checkpoint(
     checkpoint = latest_checkpoint(tmp_path)
     assert checkpoint is not None
     expected = load_policy(checkpoint).flat_params()
+    # A damaged newer file (disk corruption; our own writes are atomic) is set aside, not used.
+    damaged = tmp_path / checkpoint_name(11)
+    damaged.write_bytes(b"PK\x03\x04 torn")
 
     proc = _start(bus_env, tmp_path)
     try:
         doc = _status(bus_session, keys, lambda d: True, "the restarted learner")
         assert doc["version"] == 10 and doc["updates"] == 10
         assert doc["resumed_from"] == str(checkpoint)
+        assert not damaged.exists() and damaged.with_name(damaged.name + ".corrupt").exists()
         header, arrays = decode(query_bytes(bus_session, keys.learner_weights)[0], WeightsMessage)
         assert header.version == 10
         assert header.learner_id == doc["learner_id"] != first_run  # actors can see the restart

@@ -113,8 +113,8 @@ class LearnerService(Learner, Saveable):
     def restore(self, directory: Path) -> bool:
         """Load the newest loadable checkpoint in ``directory``; ``False`` when there is none.
 
-        Unreadable files are skipped (newest first) with a warning; a checkpoint of another
-        network raises :class:`ModelMismatchError`.
+        Unloadable files are set aside as ``*.corrupt`` with a warning and the next older one is
+        tried; a checkpoint of another network raises :class:`ModelMismatchError`.
         """
         for path in reversed(list_checkpoints(directory)):
             try:
@@ -123,25 +123,35 @@ class LearnerService(Learner, Saveable):
                 applier.restore(payload)
             except ModelMismatchError as exc:
                 raise ModelMismatchError(f"{path}: {exc}") from None
-            except CheckpointError as exc:
-                log.warning("skipping checkpoint: %s", exc)
-                continue
-            except (ValueError, RuntimeError, KeyError, TypeError) as exc:
-                log.warning("skipping checkpoint %s: %s", path, str(exc).splitlines()[0])
+            except (CheckpointError, ValueError, RuntimeError, KeyError, TypeError) as exc:
+                self._quarantine(path, str(exc).splitlines()[0])
                 continue
             with self._lock:
                 self.applier = applier
                 self.stats.restore(payload["counters"])
-                self.stats.checkpoint = {
-                    "path": str(path),
-                    "time": float(payload.get("saved_at", 0.0)),
-                    "version": applier.version,
-                }
+                self.stats.checkpoint.update(
+                    path=str(path),
+                    time=float(payload.get("saved_at", 0.0)),
+                    version=applier.version,
+                )
             self._last_checkpoint_version = applier.version
             self.resumed_from = path
             log.info("resumed from %s at version %d", path, applier.version)
             return True
         return False
+
+    def _quarantine(self, path: Path, reason: str) -> None:
+        """Set an unloadable checkpoint aside (``*.corrupt``) so it is neither used nor kept in
+        place of a good one."""
+        target = path.with_name(path.name + ".corrupt")
+        try:
+            path.replace(target)
+        except OSError as exc:
+            log.warning(
+                "unloadable checkpoint %s (%s); cannot move it aside: %s", path, reason, exc
+            )
+            return
+        log.warning("unloadable checkpoint set aside as %s: %s", target, reason)
 
     def stop(self) -> None:
         """Ask :meth:`run` to finish (safe from signal handlers and other threads)."""
@@ -397,7 +407,7 @@ class LearnerService(Learner, Saveable):
         except OSError as exc:
             log.error("checkpoint to %s failed: %s", s.checkpoint_dir, exc)
             with self._lock:
-                self.stats.reject("checkpoint_failed", str(exc))
+                self.stats.checkpoint_failed(f"{s.checkpoint_dir}: {exc}")
             self._last_checkpoint_mono = time.monotonic()
             return None
 
@@ -420,7 +430,7 @@ class LearnerService(Learner, Saveable):
         self._last_checkpoint_version = version
         self._last_checkpoint_mono = time.monotonic()
         with self._lock:
-            self.stats.checkpoint = {"path": str(path), "time": time.time(), "version": version}
+            self.stats.checkpoint.update(path=str(path), time=time.time(), version=version)
         log.info("checkpoint %s", path)
         return path
 

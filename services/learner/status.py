@@ -63,7 +63,13 @@ class LearnerStats:
         self.value_loss: deque[float] = deque(maxlen=100)
         self.entropy: deque[float] = deque(maxlen=100)
         self._rate_marks: deque[tuple[float, int]] = deque(maxlen=64)
-        self.checkpoint: dict[str, Any] = {"path": None, "time": None, "version": None}
+        self.checkpoint: dict[str, Any] = {
+            "path": None,
+            "time": None,
+            "version": None,
+            "failures": 0,
+            "last_error": None,
+        }
         self.last_error: str | None = None
         self.last_update_at: float | None = None
 
@@ -72,6 +78,10 @@ class LearnerStats:
         self.rejected[reason] += 1
         if detail:
             self.last_error = f"{reason}: {detail}"[:300]
+
+    def checkpoint_failed(self, error: str) -> None:
+        self.checkpoint["failures"] += 1
+        self.checkpoint["last_error"] = error[:300]
 
     def record_applied(
         self, packet: GradientPacket, lag: int, grad_norm: float, clipped: bool, now: float
