@@ -124,20 +124,31 @@ def valid_starts(trial: Trial, length: int = EPISODE_LENGTH) -> np.ndarray:
     return np.flatnonzero(counts == 0).astype(np.int64)
 
 
+def _grid_signs(start_value: float, targets: list[float], step: float) -> list[int]:
+    """Per step, the sign of the one grid increment that tracks ``targets`` (0 within step/2).
+
+    Plain Python floats: the same IEEE arithmetic as numpy, without its per-call overhead on
+    this short sequential loop (it runs once per sampled episode in the replay server).
+    """
+    half = step / 2
+    d = start_value
+    signs = []
+    for target in targets:
+        delta = target - d
+        sign = 0 if abs(delta) < half else (1 if delta > 0 else -1)
+        d = d + sign * step
+        signs.append(sign)
+    return signs
+
+
 def _discretized_actions(trial: Trial, window: int, start: int, length: int) -> np.ndarray:
     """a_t from the change of x_j made by step start+t, tracked on the discrete grid."""
     w = trial.params.n_windows
     before = trial.initial_shape if start == 0 else trial.desired_shape[start - 1]
-    d = np.array([before[window], before[w + window]])
-    targets = trial.desired_shape[start : start + length][:, [window, w + window]]
-    steps = np.array([A_STEP, O_STEP])
-    actions = np.empty(length, dtype=np.int64)
-    for t in range(length):
-        delta = targets[t] - d
-        signs = np.where(np.abs(delta) < steps / 2, 0.0, np.sign(delta))
-        d = d + signs * steps
-        actions[t] = action_index(int(signs[0]), int(signs[1]))
-    return actions
+    targets = trial.desired_shape[start : start + length]
+    sign_a = _grid_signs(float(before[window]), targets[:, window].tolist(), A_STEP)
+    sign_o = _grid_signs(float(before[w + window]), targets[:, w + window].tolist(), O_STEP)
+    return np.array([action_index(a, o) for a, o in zip(sign_a, sign_o, strict=True)], np.int64)
 
 
 def cut_episode(
