@@ -20,6 +20,13 @@ ENV_STEP_BUDGET = 200_000  # CartPole steps (all actors) to reach a mean return 
 GOAL = 195.0
 
 
+def _replica_pids(namespace: str, replica: str) -> list[int]:
+    """Pids of the session's compose actor of this replica index (``SEASNAKE_REPLICA``)."""
+    ours = set(processes_with_env("SEASNAKE_NAMESPACE", namespace))
+    actors = set(processes_with_env("SEASNAKE_ENV_ID", "CartPole-v1"))
+    return sorted(ours & actors & set(processes_with_env("SEASNAKE_REPLICA", replica)))
+
+
 def _alive(status: dict | None) -> set[str]:
     if not status:
         return set()
@@ -81,6 +88,17 @@ def test_cartpole_session_learns_lets_an_actor_join_and_stops_cleanly(
             assert len(_alive(after)) == 2
             replay = query_json(session, keys.replay_status, 2.0)
             assert replay is not None
+
+            # a compose actor that dies is restarted (restart: unless-stopped)
+            victim = _replica_pids(namespace, "1")
+            assert len(victim) == 1
+            os.kill(victim[0], signal.SIGKILL)
+            wait_until(
+                lambda: (pids := _replica_pids(namespace, "1")) and pids != victim
+                and len(_alive(query_json(session, keys.learner_status, 1.0))) == 2,
+                60, interval_s=0.3, what="the killed actor restarted by the launcher",
+            )  # fmt: skip
+            assert up.poll() is None
         finally:
             log.close()
             session.close()
