@@ -9,6 +9,7 @@ import threading
 from pathlib import Path
 
 import numpy as np
+import pytest
 from processes import start, stop, wait_until
 
 from common.bus import query_json
@@ -164,3 +165,39 @@ def test_env_actor_waits_for_the_learner_and_survives_its_restart(
     assert actor.returncode == 0, output
     counters = json.loads([line for line in output.splitlines() if line.startswith("{")][-1])
     assert counters["gradients"] > 40 and counters["env_steps"] > 0
+
+
+@pytest.mark.parametrize(
+    ("env_id", "learner_env"),
+    [("Pendulum-v1", ["--env", "Pendulum-v1"]), ("seasnake/SnakeWindows-v0", [])],
+    ids=["continuous", "window-rows"],
+)
+def test_env_actor_trains_continuous_and_row_policies(
+    env_id: str, learner_env: list[str], bus_env: dict[str, str], bus_session, namespace: str
+) -> None:
+    """Continuous actions (Gaussian policy) and the snake's 6 rows sharing the window policy."""
+    keys = Keys(namespace)
+    learner = start(["-m", "cli.app", "learner", *learner_env], env=bus_env)
+    actor = None
+    try:
+        wait_until(lambda: query_json(bus_session, keys.learner_status, 1.0), 60, what="learner")
+        actor = start(
+            ["-m", "services.actors", "env", "--env", env_id, "--max-steps", "400",
+             "--actor-id", "a"],
+            env=bus_env,
+        )  # fmt: skip
+        actor.wait(timeout=120)
+        output = stop(actor)
+        assert actor.returncode == 0, output
+        counters = json.loads([line for line in output.splitlines() if line.startswith("{")][-1])
+        assert counters["env_steps"] == 400 and counters["gradients"] >= 2
+        status = wait_until(
+            lambda: (s := query_json(bus_session, keys.learner_status, 1.0))
+            and s["updates"] >= counters["gradients"] and s,
+            30, interval_s=0.2, what="every gradient applied",
+        )  # fmt: skip
+        assert status["gradients"]["rejected_total"] == 0
+    finally:
+        if actor is not None:
+            stop(actor)
+        stop(learner)
