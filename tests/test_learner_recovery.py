@@ -7,6 +7,7 @@ import signal
 from pathlib import Path
 
 import numpy as np
+import zenoh
 from processes import start, stop, wait_until
 
 from common.bus import query_bytes, query_json
@@ -19,6 +20,10 @@ from common.checkpoints import (
 )
 from common.codec import decode, encode
 from common.messages.learner import GradientPacket, WeightsMessage
+
+# Back-to-back 23 KB puts with the default congestion control (DROP) can be lost in
+# transit; a sender that must not lose gradients blocks instead.
+BLOCK = {"congestion_control": zenoh.CongestionControl.BLOCK}
 
 
 def _start(bus_env: dict[str, str], directory: Path):
@@ -52,7 +57,7 @@ def _send(session, keys, seqs: range, version: int) -> None:
     for seq in seqs:
         grad = rng.standard_normal(5834).astype(np.float32)
         packet = GradientPacket(actor_id="crash-test", seq=seq, weights_version=version)
-        session.put(keys.learner_gradients, encode(packet, {"grad": grad}))
+        session.put(keys.learner_gradients, encode(packet, {"grad": grad}), **BLOCK)
 
 
 def test_kill_9_then_restart_resumes_from_the_checkpoint(

@@ -23,6 +23,10 @@ from services.learner.settings import LearnerSettings
 
 REPLAY_STATUS = {"service": "replay", "episodes": 3, "tables": {"online": 5, "offline": 2}}
 
+# Back-to-back 23 KB puts with the default congestion control (DROP) can be lost in
+# transit; a sender that must not lose gradients blocks instead.
+BLOCK = {"congestion_control": zenoh.CongestionControl.BLOCK}
+
 
 def _seasnake(*args: str, env: dict[str, str]) -> subprocess.CompletedProcess:
     return subprocess.run(
@@ -50,7 +54,9 @@ def services(bus_settings, bus_session):
         n = learner.applier.num_params
         for seq in range(2):
             packet = GradientPacket(actor_id="cli", seq=seq, weights_version=0)
-            bus_session.put(keys.learner_gradients, encode(packet, {"grad": np.ones(n, "f4")}))
+            bus_session.put(
+                keys.learner_gradients, encode(packet, {"grad": np.ones(n, "f4")}), **BLOCK
+            )
         wait_until(lambda: learner.status()["updates"] == 2, what="two updates")
         yield keys
     finally:
