@@ -45,6 +45,8 @@ def _fmt(value: Any, digits: int = 3) -> str:
     if isinstance(value, dict):
         return ", ".join(f"{k}={_fmt(v)}" for k, v in value.items()) or "-"
     if isinstance(value, list):
+        if not value:
+            return "-"
         return f"[{len(value)} items]" if len(value) > 4 else ", ".join(_fmt(v) for v in value)
     return str(value)
 
