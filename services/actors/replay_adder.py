@@ -42,9 +42,8 @@ class ReplayAdder(Adder):
         self._publisher = session.declare_publisher(keys.replay_stream)
         self._batch_size = settings.transition_batch
         self._max_pending = settings.max_pending_batches
-        self._rows: dict[str, list[np.ndarray]] = {
-            k: [] for k in ("obs", "action", "reward", "next_obs", "terminated", "truncated")
-        }
+        self._buffers: dict[str, np.ndarray] = {}  # one batch, preallocated at its first add
+        self._count = 0
         self._pending: deque[bytes] = deque()
         self._pending_counts: deque[int] = deque()
         self.seq = sequence_start()
@@ -61,39 +60,49 @@ class ReplayAdder(Adder):
         terminated: bool,
         truncated: bool,
     ) -> None:
-        rows = self._rows
-        rows["obs"].append(np.asarray(obs, dtype=np.float32))
-        rows["action"].append(np.asarray(action))
-        rows["reward"].append(np.float32(reward))
-        rows["next_obs"].append(np.asarray(next_obs, dtype=np.float32))
-        rows["terminated"].append(np.bool_(terminated))
-        rows["truncated"].append(np.bool_(truncated))
-        if len(rows["reward"]) >= self._batch_size:
+        obs = np.asarray(obs, dtype=np.float32)
+        action = np.asarray(action)
+        buffers = self._buffers
+        if buffers and (
+            buffers["obs"].shape[1:] != obs.shape or buffers["action"].shape[1:] != action.shape
+        ):
+            self._seal()  # the shapes changed (a new environment): start a new batch
+            buffers.clear()
+        if not buffers:
+            size = self._batch_size
+            kind = np.int64 if action.dtype.kind in "iub" else np.float32
+            buffers.update(
+                obs=np.empty((size, *obs.shape), np.float32),
+                action=np.empty((size, *action.shape), kind),
+                reward=np.empty(size, np.float32),
+                next_obs=np.empty((size, *obs.shape), np.float32),
+                terminated=np.empty(size, bool),
+                truncated=np.empty(size, bool),
+            )
+        i = self._count
+        buffers["obs"][i] = obs
+        buffers["action"][i] = action
+        buffers["reward"][i] = reward
+        buffers["next_obs"][i] = next_obs
+        buffers["terminated"][i] = terminated
+        buffers["truncated"][i] = truncated
+        self._count += 1
+        if self._count >= self._batch_size:
             self.flush()
 
     def _seal(self) -> None:
         """Turn the collected transitions into one frame in the pending queue."""
-        rows = self._rows
-        if not rows["reward"]:
+        count = self._count
+        if not count:
             return
-        action = np.stack(rows["action"])
-        action = action.astype(np.int64 if action.dtype.kind in "iub" else np.float32)
-        arrays = {
-            "obs": np.stack(rows["obs"]),
-            "action": action,
-            "reward": np.asarray(rows["reward"], dtype=np.float32),
-            "next_obs": np.stack(rows["next_obs"]),
-            "terminated": np.asarray(rows["terminated"], dtype=bool),
-            "truncated": np.asarray(rows["truncated"], dtype=bool),
-        }
+        arrays = {name: buffer[:count] for name, buffer in self._buffers.items()}
         header = TransitionBatch(
             actor_id=self.actor_id, actor_kind=self.actor_kind, env_id=self.env_id, seq=self.seq
         )
         self.seq += 1
-        self._pending.append(encode(header, arrays))
-        self._pending_counts.append(len(rows["reward"]))
-        for values in rows.values():
-            values.clear()
+        self._pending.append(encode(header, arrays))  # encode copies: the buffers are reused
+        self._pending_counts.append(count)
+        self._count = 0
         while len(self._pending) > self._max_pending:
             self._pending.popleft()
             self._pending_counts.popleft()
