@@ -1,0 +1,183 @@
+"""The paper's evaluation in simulation: gait cycles per metre over seeded peg arrays.
+
+Every controller evaluated with the same ``seed`` meets the same arrays from identical starts
+(trial ``i`` uses arena ``evaluation_seeds(seed, trials)[i]``, the body resting in the pose of the
+controller's first command): the compliant controller in compliant mode with the robot's gains,
+a learned policy through ``seasnake/SnakeWindows-v0``, each window choosing its increment from
+its own state row (greedy by default). Scores are :func:`common.window_mdp.cycles_per_metre`
+(lower is better); ``variance`` is the population variance over the trials, as the paper's
+Figure 4 reports mean and variance.
+
+Arena seeds live in their own stream, apart from :func:`common.sim_trials.trial_seed`, so an
+evaluation never reuses the arrays of a training database generated with the same seed.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from common.window_mdp import cycles_per_metre
+
+if TYPE_CHECKING:
+    from common.model import ActorCritic
+
+COMPLIANT = "compliant"
+
+
+def evaluation_seeds(seed: int, trials: int) -> list[int]:
+    """Arena seeds of an evaluation: the same for every controller compared."""
+    return [
+        int(np.random.SeedSequence([int(seed), i, 0xE7A1]).generate_state(1)[0] & 0x7FFFFFFF)
+        for i in range(trials)
+    ]
+
+
+@dataclass
+class EvalResult:
+    """Per-trial cycles per metre of one controller, with their mean and variance."""
+
+    name: str
+    trials: list[float]
+    arena_seeds: list[int] = field(default_factory=list)
+    progress: list[float] = field(default_factory=list)  # ground-plane metres per trial
+
+    @property
+    def mean(self) -> float:
+        finite = [v for v in self.trials if math.isfinite(v)]
+        return float(np.mean(finite)) if finite else math.nan
+
+    @property
+    def variance(self) -> float:
+        finite = [v for v in self.trials if math.isfinite(v)]
+        return float(np.var(finite)) if finite else math.nan
+
+    def to_json(self) -> dict[str, object]:
+        """The ``--json`` shape: trials, mean, variance (NaN as null), and the arena seeds."""
+
+        def clean(value: float) -> float | None:
+            return float(value) if math.isfinite(value) else None
+
+        return {
+            "trials": [clean(v) for v in self.trials],
+            "mean": clean(self.mean),
+            "variance": clean(self.variance),
+            "arena_seeds": list(self.arena_seeds),
+            "progress": [clean(v) for v in self.progress],
+        }
+
+
+def _load(policy: str | Path | ActorCritic) -> tuple[str, ActorCritic | None]:
+    if isinstance(policy, str) and policy == COMPLIANT:
+        return COMPLIANT, None
+    if isinstance(policy, str | Path):
+        path = Path(policy)
+        if not path.is_file():
+            raise FileNotFoundError(f"{path}: no such checkpoint (or use 'compliant')")
+        from common.checkpoints import load_policy
+
+        return path.name, load_policy(path)
+    return "policy", policy
+
+
+def _ground_progress(positions: np.ndarray) -> float:
+    delta = positions[-1, [0, 2]] - positions[0, [0, 2]]
+    return float(math.hypot(*delta))
+
+
+def _compliant_positions(arena_seed: int, seconds: float) -> np.ndarray:
+    from common.sim_trials import run_compliant_trial
+
+    trial = run_compliant_trial(arena_seed, seconds, randomize_gains=False)
+    return trial.position
+
+
+def _policy_positions(
+    model: ActorCritic, arena_seed: int, seconds: float, greedy: bool
+) -> np.ndarray:
+    import torch
+
+    from common.envs.snake_windows import SnakeWindowsEnv
+
+    torch.manual_seed(arena_seed)
+    env = SnakeWindowsEnv(episode_seconds=seconds)
+    try:
+        obs, info = env.reset(options={"arena_seed": arena_seed})
+        positions = [info["position"]]
+        done = False
+        while not done:
+            actions = model.act(obs, greedy=greedy)
+            obs, _, terminated, truncated, info = env.step(actions)
+            positions.append(info["position"])
+            done = terminated or truncated
+    finally:
+        env.close()
+    # Position when each step began, as a trial database stores it.
+    return np.array(positions[:-1])
+
+
+def evaluate(
+    policy: str | Path | ActorCritic,
+    trials: int = 15,
+    seed: int = 0,
+    greedy: bool = True,
+    seconds: float = 15.0,
+) -> EvalResult:
+    """Score ``policy`` ("compliant", a checkpoint path or a model) over ``trials`` arenas."""
+    if trials < 1:
+        raise ValueError(f"trials must be >= 1, got {trials}")
+    if not seconds > 0:
+        raise ValueError(f"seconds must be positive, got {seconds}")
+    name, model = _load(policy)
+    if model is not None:
+        model.eval()
+    seeds = evaluation_seeds(seed, trials)
+    scores: list[float] = []
+    progress: list[float] = []
+    for arena_seed in seeds:
+        if model is None:
+            positions = _compliant_positions(arena_seed, seconds)
+        else:
+            positions = _policy_positions(model, arena_seed, seconds, greedy)
+        scores.append(cycles_per_metre(positions))
+        progress.append(_ground_progress(positions))
+    return EvalResult(name=name, trials=scores, arena_seeds=seeds, progress=progress)
+
+
+def plot_results(results: list[EvalResult], out: Path | str) -> None:
+    """The paper's Figure 4 as a PNG: one bar per trial and controller, then each controller's
+    mean with its standard deviation."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    n = max(len(r.trials) for r in results)
+    width = 0.8 / len(results)
+    fig, (ax_trials, ax_mean) = plt.subplots(
+        1, 2, figsize=(10, 3.6), gridspec_kw={"width_ratios": [4, 1]}
+    )
+    for k, result in enumerate(results):
+        x = np.arange(len(result.trials)) + k * width
+        values = np.nan_to_num(np.array(result.trials, dtype=float), nan=0.0)
+        ax_trials.bar(x, values, width=width, label=result.name)
+        ax_mean.bar(
+            [k],
+            [result.mean],
+            yerr=[math.sqrt(max(result.variance, 0.0))],
+            capsize=4,
+            label=result.name,
+        )
+    ax_trials.set_xticks(np.arange(n) + 0.4 - width / 2, [str(i + 1) for i in range(n)])
+    ax_trials.set_xlabel("trial")
+    ax_trials.set_ylabel("cycles per metre (lower is better)")
+    ax_trials.legend()
+    ax_mean.set_xticks(range(len(results)), [r.name for r in results])
+    ax_mean.set_title("mean ± std")
+    fig.tight_layout()
+    fig.savefig(out, dpi=100)
+    plt.close(fig)

@@ -1,0 +1,206 @@
+"""The simulated trial database: the compliant controller run in randomized peg arrays.
+
+This is the paper's 310-trial database made in simulation: each trial is one seeded arena and,
+with ``randomize_gains``, the diagonals of M, B and K drawn uniformly from [0.5, 5]. Trials are
+:class:`~common.trial_db.Trial` records with ``source="sim"``, so everything that reads hardware
+imports (``seasnake trials info/score/episode``, the replay server) reads them unchanged.
+
+Determinism: a trial depends only on its seed (the arena, the gains and the physics are all
+derived from it, and each trial rebuilds its simulation from scratch), so
+:func:`generate_trials` gives the same trials for the same seed whatever the number of workers.
+Trial ``i`` of a run with seed ``S`` uses trial seed ``trial_seed(S, i)``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import multiprocessing
+import os
+import shutil
+import signal
+import threading
+from collections.abc import Callable, Iterator
+from pathlib import Path
+
+import numpy as np
+
+from common.shape_control import ShapeController
+from common.shape_params import ShapeParams
+from common.sim.peg_array import PegArraySpec, sample_arena
+from common.sim.robot import SimulatedSnake, start_angles
+from common.sim.world import SnakeWorld, WorldSpec
+from common.trial_db import Trial, TrialWriter, write_trials
+
+#: The paper's range for the randomized admittance diagonals.
+GAIN_RANGE = (0.5, 5.0)
+
+
+def trial_seed(run_seed: int, index: int) -> int:
+    """Seed of trial ``index`` in a generation run seeded ``run_seed`` (stable, spread out)."""
+    sequence = np.random.SeedSequence([int(run_seed), int(index)])
+    return int(sequence.generate_state(1, dtype=np.uint32)[0] & 0x7FFFFFFF)
+
+
+def randomized_params(seed: int, base: ShapeParams | None = None) -> ShapeParams:
+    """``base`` with every diagonal element of M, B and K drawn from U[0.5, 5] (seeded)."""
+    base = base if base is not None else ShapeParams()
+    rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0x6A1]))
+    width = base.shape_size
+    low, high = GAIN_RANGE
+    draws = rng.uniform(low, high, size=(3, width))
+    return base.with_diagonals(
+        M=tuple(draws[0].tolist()), B=tuple(draws[1].tolist()), K=tuple(draws[2].tolist())
+    )
+
+
+def run_compliant_trial(
+    seed: int,
+    seconds: float = 15.0,
+    params: ShapeParams | None = None,
+    randomize_gains: bool = True,
+    *,
+    world: WorldSpec | None = None,
+    pegs: PegArraySpec | None = None,
+    name: str | None = None,
+) -> Trial:
+    """Run the compliant controller for ``seconds`` in the arena of ``seed``; return the trial.
+
+    ``params`` are the controller's constants (defaults: the robot's); with ``randomize_gains``
+    the diagonals of M, B and K are replaced by seeded draws from [0.5, 5].
+    """
+    if not seconds > 0:
+        raise ValueError(f"seconds must be positive, got {seconds}")
+    base = params if params is not None else ShapeParams()
+    trial_params = randomized_params(seed, base) if randomize_gains else base
+    world_spec = world if world is not None else WorldSpec()
+    peg_spec = pegs if pegs is not None else PegArraySpec()
+    steps = max(1, round(seconds / trial_params.dt))
+    controller = ShapeController(trial_params, mode="compliant")
+    arena = sample_arena(seed, peg_spec, world_spec.body, start_angles(trial_params))
+    with SnakeWorld(world_spec) as sim_world:
+        snake = SimulatedSnake(sim_world, controller)
+        snake.reset(arena)
+        initial_shape = controller.x
+        records = [snake.record_step() for _ in range(steps)]
+    return Trial(
+        name=name if name is not None else f"sim-{seed}",
+        source="sim",
+        controller="compliant",
+        params=trial_params,
+        tau_ext=np.array([r.tau_ext for r in records]),
+        shape_force=np.array([r.shape_force for r in records]),
+        angles=np.array([r.angles for r in records]),
+        phase=np.array([r.phase for r in records]),
+        position=np.array([r.position for r in records]),
+        desired_shape=np.array([r.desired_shape for r in records]),
+        initial_shape=initial_shape,
+        window_states=np.array([r.window_states for r in records]),
+        verified=False,
+        seed=int(seed),
+        extra={
+            "simulator": "pybullet",
+            "seconds": float(seconds),
+            "randomized_gains": bool(randomize_gains),
+            "peg_density": peg_spec.peg_density,
+            "pegs": len(arena.pegs),
+            "heading": arena.heading,
+        },
+    )
+
+
+def _generate_one(job: tuple[int, int, float]) -> tuple[int, Trial]:
+    """Worker-process entry: trial ``index`` of the run (module-level for spawn)."""
+    run_seed, index, seconds = job
+    seed = trial_seed(run_seed, index)
+    return index, run_compliant_trial(seed, seconds, name=f"sim-{run_seed}-{index:04d}")
+
+
+def parts_dir(out: Path | str) -> Path:
+    """Where a generation run keeps each finished trial as its own small database until the
+    run completes (``DB.mcap`` -> ``DB.mcap.parts/``): what a killed run leaves behind."""
+    out = Path(out)
+    return out.with_name(out.name + ".parts")
+
+
+def generate_trials(
+    n: int,
+    seconds: float,
+    workers: int,
+    seed: int,
+    out: Path | str,
+    on_trial: Callable[[int, Trial], None] | None = None,
+) -> int:
+    """Generate ``n`` compliant trials into the database ``out`` with ``workers`` processes.
+
+    Each finished trial is written as it arrives (in arrival order; trial names carry their
+    index): to ``out``'s writer, and to its own one-trial database in :func:`parts_dir`. After an
+    interruption that Python sees (Ctrl-C, SIGTERM, an error) ``out`` is closed properly with
+    every finished trial (and the parts folder is removed); after a kill (SIGKILL, power loss)
+    the parts folder holds them, each a readable database. ``on_trial`` is called with
+    (index, trial) after each write (e.g. a progress bar). Returns the number of trials written.
+    """
+    if n < 0:
+        raise ValueError(f"the number of trials must be >= 0, got {n}")
+    if workers < 1:
+        raise ValueError(f"workers must be >= 1, got {workers}")
+    out = Path(out)
+    parts = parts_dir(out)
+    parts.mkdir(parents=True, exist_ok=True)
+    jobs = [(int(seed), i, float(seconds)) for i in range(n)]
+    writer = TrialWriter(out)
+
+    def keep(index: int, trial: Trial) -> None:
+        with _interrupts_deferred():
+            write_trials(parts / f"{index:05d}.mcap", [trial])
+            writer.add(trial)
+        if on_trial is not None:
+            on_trial(index, trial)
+
+    try:
+        if workers == 1 or n <= 1:
+            for job in jobs:
+                keep(*_generate_one(job))
+        else:
+            context = multiprocessing.get_context(
+                "forkserver" if "forkserver" in multiprocessing.get_all_start_methods() else "spawn"
+            )
+            with context.Pool(min(workers, n), initializer=_worker_init) as pool:
+                for index, trial in pool.imap_unordered(_generate_one, jobs):
+                    keep(index, trial)
+    finally:
+        # Keep what finished, also when interrupted: close (not abort) the writer; once the
+        # database is complete, the parts are redundant.
+        writer.close()
+        shutil.rmtree(parts, ignore_errors=True)
+    return writer.count
+
+
+@contextlib.contextmanager
+def _interrupts_deferred() -> Iterator[None]:
+    """Hold SIGINT/SIGTERM while a trial is being written, so an interruption never leaves half
+    a trial in the database; the held signal's handler runs right after."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    held: list[int] = []
+    previous = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
+    for sig in previous:
+        signal.signal(sig, lambda signum, frame: held.append(signum))
+    try:
+        yield
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+        for signum in held[:1]:
+            handler = previous[signum]
+            if callable(handler):
+                handler(signum, None)
+            elif handler == signal.SIG_DFL and signum == signal.SIGINT:
+                raise KeyboardInterrupt
+            elif handler == signal.SIG_DFL:
+                signal.raise_signal(signum)
+
+
+def _worker_init() -> None:
+    """Worker processes: one thread each (the machine's cores are shared)."""
+    os.environ.setdefault("OMP_NUM_THREADS", "1")

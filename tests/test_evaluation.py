@@ -1,0 +1,99 @@
+"""The evaluation: seeded arrays, identical starts for every controller, the CLI and its plot."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import torch
+from processes import REPO
+
+from common.envs.snake_windows import SnakeWindowsEnv
+from common.evaluation import evaluate, evaluation_seeds
+from common.model import ActorCritic, window_policy_spec
+from common.sim_trials import run_compliant_trial
+
+
+def test_every_controller_starts_identically_in_the_same_arrays() -> None:
+    seeds = evaluation_seeds(3, 2)
+    assert seeds == evaluation_seeds(3, 2) and seeds != evaluation_seeds(4, 2)
+    env = SnakeWindowsEnv(episode_seconds=0.2)
+    _, info = env.reset(options={"arena_seed": seeds[0]})
+    env.close()
+    trial = run_compliant_trial(seeds[0], seconds=0.2, randomize_gains=False)
+    np.testing.assert_array_equal(info["position"], trial.position[0])
+
+
+def test_compliant_and_learned_policy_scores(tmp_path: Path) -> None:
+    torch.manual_seed(0)
+    model = ActorCritic(window_policy_spec())
+    compliant = evaluate("compliant", trials=2, seed=1, seconds=4.0)
+    learned = evaluate(model, trials=2, seed=1, seconds=4.0)
+    assert compliant.arena_seeds == learned.arena_seeds
+    for result in (compliant, learned):
+        assert len(result.trials) == 2 and all(math.isfinite(v) and v > 0 for v in result.trials)
+        assert result.mean == np.mean(result.trials)
+        assert result.variance == np.var(result.trials)
+    assert evaluate("compliant", trials=2, seed=1, seconds=4.0).trials == compliant.trials
+
+
+def run_eval(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "cli.app", "eval", *args],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+
+
+def test_cli_eval_json_compare_and_plot(tmp_path: Path) -> None:
+    from common.checkpoints import save_checkpoint
+
+    model = ActorCritic(window_policy_spec())
+    checkpoint = save_checkpoint(
+        tmp_path / "policy.pt", model=model, optimizer=None, version=1, counters={}
+    )
+    plot = tmp_path / "figure4.png"
+    result = run_eval(
+        "--policy",
+        str(checkpoint),
+        "--compare",
+        "compliant",
+        "--trials",
+        "2",
+        "--seconds",
+        "4",
+        "--seed",
+        "2",
+        "--json",
+        "--plot",
+        str(plot),
+        "--sample",
+    )
+    assert result.returncode == 0, result.stderr
+    controllers = json.loads(result.stdout)["controllers"]
+    assert set(controllers) == {"policy.pt", "compliant"}
+    for entry in controllers.values():
+        assert len(entry["trials"]) == 2
+        assert all(v is not None and v > 0 for v in entry["trials"])
+        assert entry["mean"] > 0 and entry["variance"] >= 0
+    assert plot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_cli_eval_compliant_three_trials_and_bad_checkpoint(tmp_path: Path) -> None:
+    result = run_eval("--policy", "compliant", "--trials", "3", "--seconds", "4", "--json")
+    assert result.returncode == 0, result.stderr
+    trials = json.loads(result.stdout)["controllers"]["compliant"]["trials"]
+    assert len(trials) == 3 and all(math.isfinite(v) and v > 0 for v in trials)
+    bad = tmp_path / "bad.pt"
+    bad.write_bytes(b"not a checkpoint")
+    failed = run_eval("--policy", str(bad), "--trials", "1", "--seconds", "4")
+    assert failed.returncode == 2 and "error:" in failed.stderr
+    assert "Traceback" not in failed.stderr
+    missing = run_eval("--policy", str(tmp_path / "nope.pt"), "--trials", "1")
+    assert missing.returncode == 2 and "no such checkpoint" in missing.stderr
