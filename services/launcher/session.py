@@ -103,14 +103,14 @@ def run_session(options: SessionOptions, echo: Callable[[str], None] = print) ->
     )
     end = None if duration is None else time.monotonic() + duration
     try:
-        started: set[str] = set()
+        healthy: set[str] = set()
         for spec in plan:
             if stop.is_set():
                 break
             for dep, condition in spec.depends_on.items():
-                if condition == "service_healthy" and dep not in started:
+                if condition == "service_healthy" and dep not in healthy:
                     _wait_healthy(session, keys, plan, dep, supervisor, stop, options)
-                    started.add(dep)
+                    healthy.add(dep)
             supervisor.start(spec)
         tty = sys.stdout.isatty()
         while not stop.is_set():
