@@ -32,8 +32,8 @@ def up(
         typer.Option(
             "--preset",
             "-p",
-            help="preset name (deploy/presets/) or YAML path; "
-            "'full' runs the compose file unchanged",
+            help="default (CartPole, 90 s), windows (body + 6 windows), paper (offline + "
+            "recorder), full (the compose file unchanged), or a preset YAML file",
         ),
     ] = "default",
     scale: Annotated[

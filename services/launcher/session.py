@@ -129,6 +129,8 @@ def run_session(options: SessionOptions, echo: Callable[[str], None] = print) ->
             sys.stdout.write("\n")
         final = monitor.poll(timeout=1.0)
         echo(f"stopping ({reason[0]}): {status_line(final, duration)}")
+        if final.status is not None:
+            echo(_learner_summary(final.status))
     finally:
         codes = supervisor.stop_all(timeout=options.stop_timeout_s)
         monitor.close()
@@ -145,6 +147,17 @@ def run_session(options: SessionOptions, echo: Callable[[str], None] = print) ->
     for line in summarize(checkpoint_dir, preset.evaluation, monitor.mean_return):
         echo(line)
     return 0
+
+
+def _learner_summary(status: dict) -> str:
+    """The learner's own account: updates, env steps, rejected gradients by reason."""
+    gradients = status.get("gradients") if isinstance(status.get("gradients"), dict) else {}
+    rejected = gradients.get("rejected") or {}
+    reasons = ", ".join(f"{k} {v}" for k, v in rejected.items()) if rejected else "none"
+    return (
+        f"learner: version {status.get('version')}, {status.get('updates')} updates, "
+        f"{status.get('env_steps')} env steps, rejected gradients: {reasons}"
+    )
 
 
 def _wait_healthy(
