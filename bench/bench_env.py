@@ -2,8 +2,8 @@
 and of simulated trials generated per minute.
 
 Same arena (default peg array), same run, CPU time of this process (the machine is shared, so
-wall time mostly measures the other tenants), least of ``--repeat`` runs of ``--steps`` control
-steps each:
+wall time mostly measures the other tenants), least of ``--repeat`` interleaved runs of
+``--steps`` control steps each:
 
 - ``physics``: only ``pybullet.stepSimulation`` x substeps per control step, the bodies holding
   a recorded gait (the physical limit: what any controller must at least pay);
@@ -87,9 +87,12 @@ def main() -> None:
     args = parser.parse_args()
 
     angles = _recorded_angles(args.steps)
-    physics = min(_time_world(angles, raw=True) for _ in range(args.repeat))
-    world = min(_time_world(angles, raw=False) for _ in range(args.repeat))
-    env = min(_time_env(args.steps) for _ in range(args.repeat))
+    times: dict[str, list[float]] = {"physics": [], "world": [], "env": []}
+    for _ in range(args.repeat):  # interleaved, so load swings hit every mode alike
+        times["physics"].append(_time_world(angles, raw=True))
+        times["world"].append(_time_world(angles, raw=False))
+        times["env"].append(_time_env(args.steps))
+    physics, world, env = (min(times[mode]) for mode in ("physics", "world", "env"))
     with tempfile.TemporaryDirectory() as tmp:
         start = time.perf_counter()
         generate_trials(args.trials, 15.0, 2, seed=0, out=Path(tmp) / "bench.mcap")

@@ -39,7 +39,9 @@ def main() -> None:
             snake.step()
             path.append(world.ground_position())
         path = np.array(path)
-        centre = (path.min(axis=0) + path.max(axis=0)) / 2
+        body = world.body.link_positions()[:, :2]  # type: ignore[union-attr]
+        seen = np.concatenate([path, body])
+        centre = (seen.min(axis=0) + seen.max(axis=0)) / 2
         frame = world.render_top_view(width, height, span=span, centre=tuple(centre))
     scale = width / span  # pixels per metre (near-orthographic camera, +y up in the image)
     px = (path[:, 0] - centre[0]) * scale + width / 2

@@ -107,8 +107,13 @@ class SnakeWindowsEnv(gym.Env):
         return self._observation(), self._info()
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        actions = np.asarray(action, dtype=np.int64).reshape(-1)
-        if not self.action_space.contains(actions):
+        actions = np.asarray(action).reshape(-1)
+        if (
+            actions.shape != self.action_space.shape
+            or not np.issubdtype(actions.dtype, np.integer)
+            or actions.min() < 0
+            or actions.max() > 8
+        ):
             raise ValueError(
                 f"action must be {self.params.n_windows} integers in 0..8, got {action!r}"
             )

@@ -97,7 +97,7 @@ class SnakeBody:
         self._kd = [self.spec.velocity_gain] * self.spec.n_modules
         lateral = self.spec.is_lateral()
         self._sleeve_joints = [j for j in self.joints if lateral[j]]
-        self._angles_now = np.zeros(self.spec.n_modules)
+        self._angles_now = [0.0] * self.spec.n_modules
 
     def _build(self) -> int:
         s = self.spec
@@ -225,7 +225,7 @@ class SnakeBody:
         pb.resetBaseVelocity(self.body_id, [0, 0, 0], [0, 0, 0], physicsClientId=c)
         for joint, angle in zip(self.joints, angles, strict=True):
             pb.resetJointState(self.body_id, joint, float(angle), 0.0, physicsClientId=c)
-        self._angles_now = np.asarray(angles, dtype=np.float64).copy()
+        self._angles_now = [float(a) for a in angles]
         self.command(angles)
 
     # -------------------------------------------------------------- control
@@ -253,25 +253,24 @@ class SnakeBody:
         k = self.spec.sleeve_stiffness
         if k == 0:
             return
-        c = self.client
+        c, body, angles = self.client, self.body_id, self._angles_now
+        apply, frame = pb.applyExternalTorque, pb.LINK_FRAME
         for joint in self._sleeve_joints:
-            torque = -k * float(self._angles_now[joint])
-            pb.applyExternalTorque(
-                self.body_id, joint, [0.0, 0.0, torque], pb.LINK_FRAME, physicsClientId=c
-            )
-            pb.applyExternalTorque(
-                self.body_id, joint - 1, [0.0, 0.0, -torque], pb.LINK_FRAME, physicsClientId=c
-            )
+            torque = -k * angles[joint]
+            apply(body, joint, (0.0, 0.0, torque), frame, physicsClientId=c)
+            apply(body, joint - 1, (0.0, 0.0, -torque), frame, physicsClientId=c)
 
-    def read_joints(self) -> np.ndarray:
-        """Read the joints after a physics step; return the motors' torques (N,)."""
+    def read_joints(self) -> list[float]:
+        """Read the joints after a physics step; return the motors' torques (N floats).
+
+        Plain lists, not arrays: this runs every physics sub-step."""
         states = pb.getJointStates(self.body_id, self.joints, physicsClientId=self.client)
-        self._angles_now = np.array([state[0] for state in states])
-        return np.array([state[3] for state in states])
+        self._angles_now = [state[0] for state in states]
+        return [state[3] for state in states]
 
     def measured_torques(self) -> np.ndarray:
         """(N,) ``tau_ext``: the torque each joint transmits to its load (see the module doc)."""
-        return self.read_joints()
+        return np.array(self.read_joints())
 
     def joint_angles(self) -> np.ndarray:
         states = pb.getJointStates(self.body_id, self.joints, physicsClientId=self.client)

@@ -164,13 +164,14 @@ class SnakeWorld:
         """Command ``angles`` for one control step; return the mean measured ``tau_ext`` (N,)."""
         body = self._require_body()
         body.command(angles)
-        total = np.zeros(body.spec.n_modules)
-        for _ in range(self.spec.substeps):
+        client, substeps = self.client, self.spec.substeps
+        total = [0.0] * body.spec.n_modules
+        for _ in range(substeps):
             body.apply_sleeve()
-            pb.stepSimulation(physicsClientId=self.client)
-            total += body.read_joints()
-        self.physics_steps += self.spec.substeps
-        return total / self.spec.substeps
+            pb.stepSimulation(physicsClientId=client)
+            total = [a + b for a, b in zip(total, body.read_joints(), strict=True)]
+        self.physics_steps += substeps
+        return np.array(total) / substeps
 
     def _require_body(self) -> SnakeBody:
         if self.body is None:
