@@ -150,3 +150,21 @@ def test_interpolation_follows_compose_rules() -> None:
 def test_unknown_preset_says_which_exist() -> None:
     with pytest.raises(ValueError, match=r"known: .*default"):
         load_preset("nosuch", COMPOSE)
+
+
+def test_volumes_become_run_folders_and_bind_mounts_their_host_paths(
+    tmp_path: Path, hardware_trials: Path
+) -> None:
+    services = load_services(COMPOSE, env={"SEASNAKE_SHARED": str(hardware_trials.parents[1])})
+    plan = build_plan(
+        services, load_preset("paper", COMPOSE), router_endpoint=ENDPOINT, run_dir=tmp_path
+    )
+    replay = next(p for p in plan if p.service == "replay")
+    argv = replay.argv
+    assert argv[argv.index("--data-dir") + 1] == str(tmp_path / "replay-data")
+    ingest = Path(argv[argv.index("--ingest") + 1])
+    assert ingest == hardware_trials.resolve() and ingest.is_dir()
+    learner = next(p for p in plan if p.service == "learner")
+    assert learner.argv[learner.argv.index("--checkpoint-dir") + 1] == str(tmp_path / "checkpoints")
+    assert {p.stop_order for p in plan if p.service in ("offline", "recorder", "actor")} == {0}
+    assert learner.stop_order < replay.stop_order
