@@ -14,6 +14,7 @@ whose ``reason`` is a short counter label.
 from __future__ import annotations
 
 import json
+import math
 import struct
 from collections.abc import Mapping
 from typing import Any, ClassVar, TypeVar
@@ -25,6 +26,8 @@ MAGIC = b"SSNK"
 CODEC_VERSION = 1
 DEFAULT_MAX_BYTES = 64 * 1024 * 1024
 _PREFIX = struct.Struct("<4sBI")
+#: More dimensions than any bus array needs (numpy itself stops at 64).
+MAX_NDIM = 32
 ALLOWED_DTYPES = frozenset({"<f4", "<f8", "<i4", "<i8", "<u4", "<u8", "|u1", "|i1", "|b1"})
 
 
@@ -140,12 +143,17 @@ def decode(
     for spec in envelope.arrays:
         if spec.dtype not in ALLOWED_DTYPES:
             raise FrameError("bad_array", f"{spec.name}: dtype {spec.dtype!r} not allowed")
-        if any(dim < 0 for dim in spec.shape) or spec.name in arrays:
+        if (
+            len(spec.shape) > MAX_NDIM
+            or any(not 0 <= dim <= len(frame) for dim in spec.shape)
+            or spec.name in arrays
+        ):
             raise FrameError("bad_array", f"{spec.name}: bad shape or duplicate name")
         dtype = np.dtype(spec.dtype)
-        count = int(np.prod(spec.shape, dtype=np.int64)) if spec.shape else 1
-        nbytes = count * dtype.itemsize
-        if count < 0 or offset + nbytes > len(frame):
+        # Python ints: a hostile shape such as (2**32, 2**32) must not wrap around in int64;
+        # no real dimension exceeds the frame's length (numpy refuses even empty giant arrays)
+        nbytes = math.prod(spec.shape) * dtype.itemsize
+        if offset + nbytes > len(frame):
             raise FrameError("bad_array", f"{spec.name}: data runs past the end of the frame")
         arrays[spec.name] = np.frombuffer(view[offset : offset + nbytes], dtype=dtype).reshape(
             spec.shape

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -41,6 +43,29 @@ def test_bad_frames_are_rejected_with_reason(mutate, reason: str) -> None:
     with pytest.raises(FrameError) as info:
         decode(mutate(frame), GradientPacket)
     assert info.value.reason == reason
+
+
+def _with_array_shape(frame: bytes, shape: list[int]) -> bytes:
+    """``frame`` with its one array's declared shape replaced (the data left as it is)."""
+    header_len = int.from_bytes(frame[5:9], "little")
+    header = json.loads(frame[9 : 9 + header_len])
+    header["arrays"][0]["shape"] = shape
+    raw = json.dumps(header).encode()
+    return frame[:5] + len(raw).to_bytes(4, "little") + raw + frame[9 + header_len :]
+
+
+@pytest.mark.parametrize(
+    "shape",
+    [[2**32, 2**32], [2**62, 4], [10**20], [0, 2**62], [1] * 40, [-1, -4]],
+)
+def test_hostile_array_shapes_are_rejected_with_reason(shape: list[int]) -> None:
+    """Shapes whose element count overflows int64 or that numpy cannot build are refused."""
+    frame = _with_array_shape(encode(_packet(), {"grad": np.zeros(4, np.float32)}), shape)
+    with pytest.raises(FrameError) as info:
+        decode(frame, GradientPacket)
+    assert info.value.reason == "bad_array"
+    header, arrays = decode(_with_array_shape(frame, [2, 2]), GradientPacket)
+    assert arrays["grad"].shape == (2, 2) and header == _packet()
 
 
 def test_size_limit_and_checks() -> None:
