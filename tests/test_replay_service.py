@@ -3,6 +3,7 @@ rate limiting, capacity, and recovery after kill -9 and from a corrupt file."""
 
 from __future__ import annotations
 
+import json
 import signal
 import threading
 from collections import Counter
@@ -203,6 +204,7 @@ def test_corrupt_and_torn_files_on_start(bus_env, bus_session, namespace, tmp_pa
             "trials-000002.mcap",
         ]
         assert recovery["truncated"][0]["messages"] == 3
+        assert recovery["transitions"] == 96  # reported after the server indexed and dropped them
         ack = replay.insert(transition_arrays(32), actor_id="w", seq=3)
         assert ack.status == "stored"
         assert replay.insert(transition_arrays(32), actor_id="w", seq=0).status == "duplicate"
@@ -235,6 +237,15 @@ def test_random_payloads_are_rejected_and_counted(bus_env, bus_session, namespac
         rejected = [ack.reason for ack in replies if ack.status == "rejected"]
         assert sum(status["rejected"].values()) == len(rejected) > 30
         assert status["rejected"] == dict(Counter(rejected))
+        # a header declaring an array too big to build (2**32 x 2**32 wraps to 0 elements in
+        # int64) is refused like any other bad frame, and the writer keeps serving inserts
+        header_len = int.from_bytes(valid[5:9], "little")
+        header = json.loads(valid[9 : 9 + header_len])
+        header["arrays"][0]["shape"] = [2**32, 2**32]
+        raw = json.dumps(header).encode()
+        giant = valid[:5] + len(raw).to_bytes(4, "little") + raw + valid[9 + header_len :]
+        ack = replay.insert_frame(giant)
+        assert (ack.status, ack.reason) == ("rejected", "bad_array")
         good = replay.insert(transition_arrays(16), actor_id="after", seq=0)
         assert good.status == "stored"
         replay.close()

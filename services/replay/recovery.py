@@ -181,6 +181,8 @@ class RecoveryReport:
     trials: list[Trial] = field(default_factory=list)
     segments: int = 0
     trial_files: int = 0
+    #: transitions found in the segments (kept when the server drops ``blocks`` after indexing)
+    transitions: int = 0
     truncated: list[dict[str, Any]] = field(default_factory=list)
     quarantined: list[dict[str, str]] = field(default_factory=list)
     removed: list[str] = field(default_factory=list)
@@ -191,7 +193,7 @@ class RecoveryReport:
         return {
             "segments": self.segments,
             "trial_files": self.trial_files,
-            "transitions": sum(block.count for block in self.blocks),
+            "transitions": self.transitions,
             "trials": len(self.trials),
             "truncated": self.truncated,
             "quarantined": self.quarantined,
@@ -231,6 +233,7 @@ def _recover_segments(data_dir: Path, report: RecoveryReport) -> None:
             rewrite_segment(path, scan.messages)
         report.segments += 1
         report.blocks.extend(scan.blocks)
+        report.transitions += sum(block.count for block in scan.blocks)
 
 
 def _recover_trials(data_dir: Path, report: RecoveryReport) -> None:

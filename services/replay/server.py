@@ -333,6 +333,14 @@ class ReplayServer:
                 ack = InsertAck(status="rejected", reason=exc.reason, detail=exc.detail[:500])
                 acks.append((item, ack, None))
                 continue
+            except Exception:  # a bug on one batch must not stop the writer (and every insert)
+                log.exception("internal error while validating a transition batch")
+                self.rejected.add("internal_error")
+                ack = InsertAck(
+                    status="rejected", reason="internal_error", detail="see the replay's log"
+                )
+                acks.append((item, ack, None))
+                continue
             if block.key in self._seen:
                 self.duplicates += 1
                 ack = InsertAck(status="duplicate", actor_id=block.actor_id, seq=block.seq, count=0)
