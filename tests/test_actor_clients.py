@@ -5,6 +5,7 @@ and an env actor waits for an absent learner and carries on across a learner res
 from __future__ import annotations
 
 import json
+import signal
 import threading
 from pathlib import Path
 
@@ -197,6 +198,65 @@ def test_env_actor_trains_continuous_and_row_policies(
             30, interval_s=0.2, what="every gradient applied",
         )  # fmt: skip
         assert status["gradients"]["rejected_total"] == 0
+    finally:
+        if actor is not None:
+            stop(actor)
+        stop(learner)
+
+
+def test_variable_source_takes_a_restarted_learners_lower_version(bus_session, namespace) -> None:
+    """After kill -9 a learner resumes from an older checkpoint under a new learner_id: its
+    lower version must be taken, or every actor would push gradients on a version it lacks."""
+    source = BusVariableSource(bus_session, Keys(namespace))
+
+    def frame(version: int, learner_id: str) -> bytes:
+        params = np.full(ActorCritic(SPEC).num_params(), version, dtype=np.float32)
+        message = WeightsMessage(version=version, model=SPEC, learner_id=learner_id)
+        return encode(message, {"params": params})
+
+    try:
+        assert source.offer(frame(30, "run-1"))
+        assert not source.offer(frame(29, "run-1"))  # same run, older: ignored
+        generation = source.generation
+        assert source.offer(frame(20, "run-2"))  # restarted run, lower version: taken
+        assert source.generation == generation + 1
+        version, params = source.get_variables()
+        assert version == 20 and params[0] == 20.0
+    finally:
+        source.close()
+
+
+def test_env_actor_follows_a_learner_killed_and_resumed_from_an_older_checkpoint(
+    tmp_path: Path, bus_env: dict[str, str], bus_session, namespace: str
+) -> None:
+    keys = Keys(namespace)
+    learner_args = ["-m", "cli.app", "learner", "--env", "CartPole-v1", "--lr", "0.001",
+                    "--checkpoint-dir", str(tmp_path), "--checkpoint-every-updates", "10",
+                    "--checkpoint-every-s", "0"]  # fmt: skip
+    learner = start(learner_args, env=bus_env)
+    actor = None
+    try:
+        wait_until(lambda: query_json(bus_session, keys.learner_status, 1.0), 60, what="learner")
+        actor = start(
+            ["-m", "services.actors", "env", "--env", "CartPole-v1", "--actor-id", "follower"],
+            env=bus_env,
+        )
+        wait_until(
+            lambda: (s := query_json(bus_session, keys.learner_status, 1.0))
+            and s["version"] >= 25 and s["version"] % 10 != 0 and s,
+            60, interval_s=0.05, what="updates past a checkpoint",
+        )  # fmt: skip
+        stop(learner, sig=signal.SIGKILL)
+        learner = start(learner_args, env=bus_env)
+        resumed = wait_until(
+            lambda: query_json(bus_session, keys.learner_status, 1.0), 60, what="restart"
+        )
+        wait_until(
+            lambda: (s := query_json(bus_session, keys.learner_status, 1.0))
+            and s["version"] >= resumed["version"] + 20,
+            60, interval_s=0.3, what="learning to resume on the restarted learner's versions",
+        )  # fmt: skip
+        assert actor.poll() is None
     finally:
         if actor is not None:
             stop(actor)

@@ -40,7 +40,11 @@ class GradientPusher:
         settings = settings or BusClientSettings()
         self.actor_id = actor_id
         self.actor_kind = actor_kind
-        self._publisher = session.declare_publisher(keys.learner_gradients)
+        # BLOCK, not Zenoh's default DROP: back-to-back gradient puts were silently lost with DROP
+        # (8 of 12 in one run), and the learner cannot count what never reaches it.
+        self._publisher = session.declare_publisher(
+            keys.learner_gradients, congestion_control=zenoh.CongestionControl.BLOCK
+        )
         self._pending: deque[bytes] = deque()
         self._max_pending = settings.max_pending_gradients
         self.seq = sequence_start()

@@ -39,7 +39,10 @@ class ReplayAdder(Adder):
         self.actor_id = actor_id
         self.actor_kind = actor_kind
         self.env_id = env_id
-        self._publisher = session.declare_publisher(keys.replay_stream)
+        # BLOCK: with Zenoh's default DROP, back-to-back puts are lost without a trace.
+        self._publisher = session.declare_publisher(
+            keys.replay_stream, congestion_control=zenoh.CongestionControl.BLOCK
+        )
         self._batch_size = settings.transition_batch
         self._max_pending = settings.max_pending_batches
         self._buffers: dict[str, np.ndarray] = {}  # one batch, preallocated at its first add

@@ -4,6 +4,11 @@ The learner publishes a :class:`WeightsMessage` frame after updates and answers 
 key with the latest one. This source keeps the newest valid version it has seen (from either), so
 ``get_variables()`` never blocks; :meth:`wait` polls with backoff while the learner is away.
 Frames that fail validation are counted by reason and dropped.
+
+A learner that restarts from a checkpoint publishes a lower version under a new ``learner_id``;
+those weights are taken even though their version went back (otherwise every actor would keep
+computing gradients on a version the learner no longer has). ``generation`` counts every take,
+so workers compare generations, not versions.
 """
 
 from __future__ import annotations
@@ -36,6 +41,8 @@ class BusVariableSource(VariableSource):
         self._settings = settings or BusClientSettings()
         self._lock = threading.Lock()
         self._version = -1
+        self._learner_id: str | None = None
+        self.generation = 0  # bumped on every weights take, including a learner restart
         self._params: np.ndarray | None = None
         self._spec: ModelSpec | None = None
         self.rejected: Counter[str] = Counter()
@@ -59,7 +66,7 @@ class BusVariableSource(VariableSource):
             self.offer(frame)
 
     def offer(self, frame: bytes) -> bool:
-        """Take a weights frame if it is valid and newer than what we hold."""
+        """Take a weights frame if it is valid and newer than what we hold (or from a new run)."""
         try:
             message, arrays = decode(frame, WeightsMessage)
             params = require(arrays, "params", dtype="<f4", shape=(None,), finite=True)
@@ -69,8 +76,17 @@ class BusVariableSource(VariableSource):
             return False
         with self._lock:
             self.received += 1
-            if message.version <= self._version:
+            restarted = self._learner_id is not None and message.learner_id != self._learner_id
+            if message.version <= self._version and not restarted:
                 return False
+            if restarted:
+                log.info(
+                    "learner restarted (v%d -> v%d): taking its weights",
+                    self._version,
+                    message.version,
+                )
+            self._learner_id = message.learner_id
+            self.generation += 1
             self._version = message.version
             self._params = params.copy()
             self._spec = message.model
@@ -109,14 +125,16 @@ class BusVariableSource(VariableSource):
         return self._spec
 
     def wait(self, stop: threading.Event, newer_than: int = -1) -> bool:
-        """Block (with backoff) until a version above ``newer_than`` is held or ``stop`` is set."""
+        """Block (with backoff) until a version above ``newer_than`` (or a restarted learner's
+        weights) is held, or ``stop`` is set."""
         delay = self._settings.backoff_initial_s
         warned = False
+        start = self.generation
         while not stop.is_set():
-            if self.version > newer_than:
+            if self.version > newer_than or self.generation > start:
                 return True
             self.fetch()
-            if self.version > newer_than:
+            if self.version > newer_than or self.generation > start:
                 return True
             if not warned and delay >= 1.0:
                 log.info("waiting for the learner's weights on %s", self._key)

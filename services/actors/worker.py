@@ -69,15 +69,17 @@ class A3CWorker:
         self._params: list[torch.nn.Parameter] = []
         self._sizes: list[int] = []
         self.version = -1
+        self._generation = 0  # the source's generation the copy holds
         self.errors: Counter[str] = Counter()
         self._bad_version = -1
         self.last_stats: LossStats | None = None
 
     def sync(self) -> bool:
-        """Take the newest weights if they are newer than the copy's; ``True`` if taken."""
+        """Take the newest weights if the source has new ones; ``True`` if taken."""
+        generation = self.source.generation
         held = self.source.get_variables()
         spec = self.source.spec
-        if held is None or spec is None or held[0] <= self.version:
+        if held is None or spec is None or generation == self._generation:
             return False
         version, params = held
         problem = self._check_spec(spec)
@@ -98,6 +100,7 @@ class A3CWorker:
             log.error("%s: weights v%d rejected: %s", self.ctx.actor_id, version, exc)
             return False
         self.version = version
+        self._generation = generation
         self._seq_at_version = self.pusher.seq
         return True
 
