@@ -13,6 +13,14 @@ from typing import NoReturn
 
 import typer
 
+from services.replay.__main__ import (
+    AllowUnverifiedOption,
+    CapacityOption,
+    DataDirOption,
+    IngestOption,
+    SegmentBytesOption,
+)
+
 EXIT_BAD_INPUT = 2
 EXIT_UNAVAILABLE = 3
 
@@ -30,15 +38,11 @@ def _fail(message: str, code: int = EXIT_BAD_INPUT) -> NoReturn:
 @app.callback()
 def serve_command(
     ctx: typer.Context,
-    data_dir: Path = typer.Option(None, help="Data directory (env SEASNAKE_REPLAY_DATA_DIR)."),
-    ingest: list[Path] = typer.Option(
-        None, help="Trial file (.mcap or .snake) or folder to ingest at start; repeatable."
-    ),
-    allow_unverified: bool = typer.Option(
-        False, help="Also ingest .snake logs that the importer could not verify."
-    ),
-    capacity: int = typer.Option(None, help="Online transitions kept in the sampling index."),
-    segment_bytes: int = typer.Option(None, help="Rotate transition segments past this size."),
+    data_dir: DataDirOption = None,
+    ingest: IngestOption = None,
+    allow_unverified: AllowUnverifiedOption = False,
+    capacity: CapacityOption = None,
+    segment_bytes: SegmentBytesOption = None,
 ) -> None:
     """Run the replay server (without a subcommand) until Ctrl-C / SIGTERM."""
     if ctx.invoked_subcommand is not None:

@@ -11,6 +11,7 @@ import signal
 import sys
 import threading
 from pathlib import Path
+from typing import Annotated
 
 import typer
 
@@ -77,16 +78,31 @@ def settings_from_flags(
     return ReplaySettings(**overrides)
 
 
+# The server's flags, declared once for ``python -m services.replay`` and ``seasnake replay``.
+DataDirOption = Annotated[
+    Path | None, typer.Option(help="Data directory (env SEASNAKE_REPLAY_DATA_DIR).")
+]
+IngestOption = Annotated[
+    list[Path] | None,
+    typer.Option(help="Trial file (.mcap or .snake) or folder to ingest at start; repeatable."),
+]
+AllowUnverifiedOption = Annotated[
+    bool, typer.Option(help="Also ingest .snake logs that the importer could not verify.")
+]
+CapacityOption = Annotated[
+    int | None, typer.Option(help="Online transitions kept in the sampling index.")
+]
+SegmentBytesOption = Annotated[
+    int | None, typer.Option(help="Rotate transition segments past this size.")
+]
+
+
 def main(
-    data_dir: Path = typer.Option(None, help="Data directory (env SEASNAKE_REPLAY_DATA_DIR)."),
-    ingest: list[Path] = typer.Option(
-        None, help="Trial file (.mcap or .snake) or folder to ingest at start; repeatable."
-    ),
-    allow_unverified: bool = typer.Option(
-        False, help="Also ingest .snake logs that the importer could not verify."
-    ),
-    capacity: int = typer.Option(None, help="Online transitions kept in the sampling index."),
-    segment_bytes: int = typer.Option(None, help="Rotate transition segments past this size."),
+    data_dir: DataDirOption = None,
+    ingest: IngestOption = None,
+    allow_unverified: AllowUnverifiedOption = False,
+    capacity: CapacityOption = None,
+    segment_bytes: SegmentBytesOption = None,
 ) -> None:
     """Run the replay server: durable MCAP storage, trial ingest and sampling over Zenoh."""
     serve(
