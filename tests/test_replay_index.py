@@ -100,6 +100,20 @@ def test_seen_keys_behave_like_a_set(operations):
     assert all(((a, q) in seen) == ((a, q) in reference) for a in "abc" for q in range(32))
 
 
+def test_seen_keys_stay_compact_for_clock_based_seqs():
+    """Actors start numbering at a clock reading: in-order inserts must stay one run."""
+    seen, base = SeenKeys(), 1_797_158_296_563_467
+    for seq in range(base, base + 5000):
+        seen.add(("a", seq))
+    assert seen.runs("a") == 1 and len(seen) == 5000
+    assert ("a", base) in seen and ("a", base + 4999) in seen
+    assert ("a", base - 1) not in seen and ("a", base + 5000) not in seen
+    seen.discard(("a", base + 10))
+    assert seen.runs("a") == 2 and ("a", base + 10) not in seen and len(seen) == 4999
+    seen.add(("a", base + 10))
+    assert seen.runs("a") == 1 and len(seen) == 5000
+
+
 def test_groups_evict_in_global_order_and_idle_groups_are_freed():
     index = TransitionIndex(capacity=300)
     index.add(block(0, 200, env_id="old"))
