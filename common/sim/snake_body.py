@@ -92,9 +92,6 @@ class SnakeBody:
         masses = [self.spec.module_mass] * self.spec.n_modules + [self.spec.tail_cap_mass]
         self._masses = np.array(masses)
         self._link_indices = [-1, *self.joints]
-        self._forces = [self.spec.max_torque] * self.spec.n_modules
-        self._kp = [self.spec.position_gain] * self.spec.n_modules
-        self._kd = [self.spec.velocity_gain] * self.spec.n_modules
         lateral = self.spec.is_lateral()
         self._sleeve_joints = [j for j in self.joints if lateral[j]]
         self._angles_now = [0.0] * self.spec.n_modules
