@@ -13,6 +13,7 @@ Files are named ``learner-<version>.pt`` (zero-padded) so the newest is the high
 from __future__ import annotations
 
 import contextlib
+import logging
 import os
 import pickle
 import re
@@ -28,6 +29,7 @@ from common.model import ActorCritic, ModelSpec
 FORMAT = "seasnake-learner-checkpoint"
 FORMAT_VERSION = 1
 _NAME = re.compile(r"^learner-(\d+)\.pt$")
+log = logging.getLogger(__name__)
 
 
 class CheckpointError(ValueError):
@@ -90,8 +92,8 @@ def _fsync_directory(directory: Path) -> None:
         return
     try:
         os.fsync(fd)
-    except OSError:
-        pass
+    except OSError as exc:  # the file is complete; only its rename may not survive a power cut
+        log.warning("fsync of checkpoint directory %s failed: %s", directory, exc)
     finally:
         os.close(fd)
 
@@ -103,7 +105,17 @@ def load_checkpoint(path: str | Path) -> dict[str, Any]:
         payload = torch.load(path, map_location="cpu", weights_only=True)
     except FileNotFoundError:
         raise CheckpointError(f"{path}: no such checkpoint") from None
-    except (pickle.UnpicklingError, RuntimeError, OSError, EOFError, ValueError, KeyError) as exc:
+    except (
+        pickle.UnpicklingError,
+        RuntimeError,
+        OSError,
+        EOFError,
+        ValueError,
+        KeyError,
+        IndexError,  # the weights-only unpickler on a pickle stream that pops an empty stack
+        TypeError,
+        AttributeError,
+    ) as exc:
         first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         raise CheckpointError(f"{path}: not a loadable checkpoint ({first})") from None
     if not isinstance(payload, dict) or payload.get("format") != FORMAT:

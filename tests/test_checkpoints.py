@@ -78,12 +78,13 @@ def test_latest_prune_and_directory_policy(tmp_path: Path) -> None:
     [
         (b"", "not a loadable checkpoint"),
         (b"garbage bytes", "not a loadable checkpoint"),
+        (b"\x80\x02.", "not a loadable checkpoint"),  # a pickle stream that ends at once
         (
             pickle.dumps({"format": "seasnake-learner-checkpoint", "obj": object}, protocol=2),
             "loadable",
         ),
     ],
-    ids=["empty", "garbage", "pickled-object"],
+    ids=["empty", "garbage", "empty-pickle", "pickled-object"],
 )
 def test_bad_files_raise_a_clear_error(tmp_path: Path, content: bytes, message: str) -> None:
     path = tmp_path / checkpoint_name(1)
