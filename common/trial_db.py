@@ -422,7 +422,7 @@ def _messages(
     expected = {TRIAL_TOPIC: TRIAL_SCHEMA_NAME, STEP_TOPIC: STEP_SCHEMA_NAME}
     try:
         try:
-            reader = make_reader(stream)
+            reader = make_reader(stream, validate_crcs=True)  # a flipped bit is an error
             header = reader.get_header()
             if header.profile != PROFILE:
                 raise TrialDBError(
@@ -444,7 +444,15 @@ def _messages(
             raise
         except InvalidMagic:
             raise TrialDBError(f"{what}: not an MCAP file (wrong magic bytes)") from None
-        except (McapError, struct.error, EOFError, OSError, ValueError, KeyError) as error:
+        except (
+            McapError,
+            struct.error,
+            EOFError,
+            OSError,
+            ValueError,
+            KeyError,
+            OverflowError,
+        ) as error:  # OverflowError: a garbled record length
             reason = str(error) or type(error).__name__
             raise TrialDBError(f"{what}: corrupt or not an MCAP file ({reason})") from error
         except Exception as error:  # zstd and other decoders raise their own types

@@ -151,6 +151,23 @@ def test_corrupt_databases_raise_trial_db_error(mangle) -> None:
         list(read_trials(mangle(data)))
 
 
+def test_a_flipped_byte_is_an_error_or_harmless() -> None:
+    """Every byte of a database flipped in turn: the read fails with TrialDBError or gives the
+    very same trials (chunk CRCs are checked), never silently different data."""
+    data = trials_to_bytes([make_trial("a", n=30), make_trial("b", n=20, learned=True)])
+    expected = [t.content_digest() for t in read_trials(data)]
+    refused = 0
+    for position in range(0, len(data), max(1, len(data) // 400)):
+        flipped = data[:position] + bytes([data[position] ^ 0x5A]) + data[position + 1 :]
+        try:
+            digests = [t.content_digest() for t in read_trials(flipped)]
+        except TrialDBError:
+            refused += 1
+            continue
+        assert digests == expected, f"byte {position} changed the content silently"
+    assert refused > 300
+
+
 def test_other_mcap_files_are_refused(tmp_path: Path) -> None:
     from mcap.writer import Writer
 
