@@ -61,6 +61,11 @@ def import_command(
         _fail(f"no .snake files under {', '.join(str(p) for p in paths)}")
     if out.exists() and out.is_dir():
         _fail(f"{out}: is a folder, expected a file path")
+    by_name: dict[str, Path] = {}
+    for path in files:  # a trial is named by its file's stem: two equal stems are ambiguous
+        if path.stem in by_name:
+            _fail(f"{path} and {by_name[path.stem]}: two logs named {path.stem!r}")
+        by_name[path.stem] = path
     console = Console(stderr=True)
     show = not quiet and console.is_terminal
     summary: list[str] = []

@@ -185,3 +185,15 @@ def test_bad_logs_exit_2_with_one_line_and_no_output(
     assert len(lines) == 1 and str(bad) in lines[0], result.stderr
     assert list(out.parent.iterdir()) == []  # no output file, no temporary left behind
     assert not marker.exists()
+
+
+def test_two_logs_with_one_name_exit_2(tmp_path: Path, hardware_trials: Path) -> None:
+    """Trials are named by their file's stem, so two logs with one stem would be ambiguous."""
+    good = hardware_trials / "compliant" / "reverse-50639.snake"
+    twin = tmp_path / "copy" / good.name
+    twin.parent.mkdir()
+    twin.write_bytes((hardware_trials / "learned" / "reverse-50640.snake").read_bytes())
+    out = tmp_path / "db.mcap"
+    result = seasnake("trials", "import", good, twin.parent, "--out", out, "--quiet")
+    assert result.returncode == 2 and result.stderr.count("\n") == 1
+    assert "two logs named 'reverse-50639'" in result.stderr and not out.exists()

@@ -106,6 +106,3 @@ class ActorRegistry:
         return [
             r.as_dict() for r in sorted(self._actors.values(), key=lambda r: (not r.alive, r.id))
         ]
-
-    def alive_count(self) -> int:
-        return sum(r.alive for r in self._actors.values())

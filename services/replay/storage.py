@@ -128,10 +128,6 @@ class SegmentWriter:
         self._writer = None
         self._file = None
 
-    @property
-    def current_bytes(self) -> int:
-        return self._file.tell() if self._file is not None else 0
-
     def close(self) -> None:
         """Finish the current segment (summary and footer written, fsynced)."""
         self._finish()
