@@ -8,8 +8,9 @@ talk to a running one over the bus (``SEASNAKE_ZENOH_CONNECT``, ``SEASNAKE_NAMES
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from pathlib import Path
-from typing import NoReturn
+from typing import Any, NoReturn, TypeVar
 
 import typer
 
@@ -23,6 +24,7 @@ from services.replay.__main__ import (
 
 EXIT_BAD_INPUT = 2
 EXIT_UNAVAILABLE = 3
+T = TypeVar("T")
 
 app = typer.Typer(
     help="The replay server: durable transitions and trials, episode and batch sampling.",
@@ -33,6 +35,31 @@ app = typer.Typer(
 def _fail(message: str, code: int = EXIT_BAD_INPUT) -> NoReturn:
     typer.echo(f"error: {message}", err=True)
     raise typer.Exit(code)
+
+
+def _ask_server(request: Callable[[Any], T]) -> T:
+    """Run ``request(ReplayClient)`` against the running server; a clear exit 3 when no router or
+    no server answers."""
+    import zenoh
+
+    from common.bus import session_scope
+    from common.bus_settings import BusSettings
+    from common.keys import Keys
+    from services.replay.client import ReplayClient, ReplayUnavailable
+
+    bus = BusSettings()
+    try:
+        with session_scope(bus) as session:
+            return request(ReplayClient(session, Keys(bus.namespace)))
+    except zenoh.ZError as exc:
+        router = ",".join(bus.zenoh_connect)
+        _fail(
+            f"cannot reach the Zenoh router at {router} ({str(exc).split(' at ')[0].strip()});"
+            " check SEASNAKE_ZENOH_CONNECT",
+            EXIT_UNAVAILABLE,
+        )
+    except ReplayUnavailable as exc:
+        _fail(f"{exc}; start one with `seasnake replay`", EXIT_UNAVAILABLE)
 
 
 @app.callback()
@@ -67,20 +94,10 @@ def ingest_command(
     as_json: bool = typer.Option(False, "--json", help="Print the server's JSON report."),
 ) -> None:
     """Ask a running server to ingest files (paths on the server's filesystem)."""
-    from common.bus import session_scope
-    from common.bus_settings import BusSettings
-    from common.keys import Keys
-    from services.replay.client import ReplayClient, ReplayUnavailable
-
     missing = [str(p) for p in paths if not p.exists()]
     if missing:
         _fail(f"no such file or folder: {', '.join(missing)}")
-    bus = BusSettings()
-    with session_scope(bus) as session:
-        try:
-            report = ReplayClient(session, Keys(bus.namespace)).ingest(paths, allow_unverified)
-        except ReplayUnavailable as exc:
-            _fail(f"{exc}; start one with `seasnake replay`", EXIT_UNAVAILABLE)
+    report = _ask_server(lambda replay: replay.ingest(paths, allow_unverified))
     if as_json:
         typer.echo(json.dumps(report))
     else:
@@ -105,21 +122,12 @@ def sample_command(
     as_json: bool = typer.Option(False, "--json", help="Machine-readable output."),
 ) -> None:
     """Ask a running server for one named episode (same output as `seasnake trials episode`)."""
-    from common.bus import session_scope
-    from common.bus_settings import BusSettings
-    from common.keys import Keys
     from common.messages.replay import EpisodeRequest
-    from services.replay.client import ReplayClient, ReplayUnavailable
 
     if window < 0 or start < 0 or length < 1:
         _fail("--window and --start must be >= 0 and --length >= 1")
     request = EpisodeRequest(trial=trial, window=window, start=start, length=length)
-    bus = BusSettings()
-    with session_scope(bus) as session:
-        try:
-            header, arrays = ReplayClient(session, Keys(bus.namespace)).sample_episodes(request)
-        except ReplayUnavailable as exc:
-            _fail(f"{exc}; start one with `seasnake replay`", EXIT_UNAVAILABLE)
+    header, arrays = _ask_server(lambda replay: replay.sample_episodes(request))
     if header.error:
         _fail(header.error)
     states, actions, rewards = arrays["states"][0], arrays["actions"][0], arrays["rewards"][0]

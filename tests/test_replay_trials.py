@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import processes
 import pytest
+from conftest import free_port
 from replay_helpers import running_server
 
 from common.hardware_import import import_snake_file
@@ -126,6 +127,12 @@ def test_cli_sample_prints_what_trials_episode_prints(bus_env, tmp_path, logs, t
     write_trials(database, [trials["forward-50443"]])
     away = seasnake("replay", "ingest", str(database), env=bus_env)  # no server yet
     assert away.returncode == 3 and "no replay server answered" in away.stderr
+    no_router = {**bus_env, "SEASNAKE_ZENOH_CONNECT": f"tcp/127.0.0.1:{free_port()}"}
+    sample = ["sample", "--trial", "x", "--window", "0", "--start", "0"]
+    for command in (["ingest", str(database)], sample):
+        result = seasnake("replay", *command, env=no_router)
+        assert result.returncode == 3 and result.stderr.count("\n") == 1, result.stderr
+        assert "cannot reach the Zenoh router" in result.stderr
     with running_server(bus_env, tmp_path / "data", "--ingest", str(database)):
         args = ["--trial", "forward-50443", "--window", "3", "--start", "211", "--length", "40"]
         local = seasnake("trials", "episode", str(database), *args, "--json", env=bus_env)
