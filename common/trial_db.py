@@ -102,22 +102,23 @@ TRIAL_SCHEMA: dict[str, Any] = {
     },
 }
 
+#: The per-step arrays, in message (and content digest) order.
+STEP_ARRAYS = (
+    "tau_ext",
+    "shape_force",
+    "angles",
+    "phase",
+    "position",
+    "desired_shape",
+    "window_states",
+)
+
 STEP_SCHEMA: dict[str, Any] = {
     "$schema": "https://json-schema.org/draft/2020-12/schema",
     "title": STEP_SCHEMA_NAME,
     "description": "One control step of a trial.",
     "type": "object",
-    "required": [
-        "trial",
-        "step",
-        "tau_ext",
-        "shape_force",
-        "angles",
-        "phase",
-        "position",
-        "desired_shape",
-        "window_states",
-    ],
+    "required": ["trial", "step", *STEP_ARRAYS],
     "properties": {
         "trial": {"type": "integer", "minimum": 0},
         "step": {"type": "integer", "minimum": 0},
@@ -239,15 +240,7 @@ class Trial:
         repeated ingest of the same trial can be recognised."""
         digest = hashlib.sha256()
         digest.update(json.dumps(self.metadata(), sort_keys=True).encode())
-        for name in (
-            "tau_ext",
-            "shape_force",
-            "angles",
-            "phase",
-            "position",
-            "desired_shape",
-            "window_states",
-        ):
+        for name in STEP_ARRAYS:
             value = np.nan_to_num(getattr(self, name), nan=0.0)
             digest.update(name.encode())
             digest.update(np.isnan(getattr(self, name)).tobytes())
@@ -319,15 +312,7 @@ class TrialWriter:
         self._writer.add_message(self._trial_channel, start, payload, start, sequence=index)
         dt_ns = max(1, round(trial.params.dt * _NS))
         missing = np.isnan(trial.position).any(axis=1)
-        columns = {
-            "tau_ext": trial.tau_ext.tolist(),
-            "shape_force": trial.shape_force.tolist(),
-            "angles": trial.angles.tolist(),
-            "phase": trial.phase.tolist(),
-            "position": trial.position.tolist(),
-            "desired_shape": trial.desired_shape.tolist(),
-            "window_states": trial.window_states.tolist(),
-        }
+        columns = {name: getattr(trial, name).tolist() for name in STEP_ARRAYS}
         actions = trial.logged_actions.tolist() if trial.logged_actions is not None else None
         for k in range(trial.steps):
             step: dict[str, Any] = {"trial": index, "step": k}
