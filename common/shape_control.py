@@ -44,16 +44,8 @@ _MIN_AMPLITUDE = 0.0
 _MIN_FREQUENCY = 1.0 / 3.0
 #: Clamp applied to every O_j after the update (in x itself).
 _FREQUENCY_FLOOR = 0.01
-
-
-def _sigmoid(z: np.ndarray) -> np.ndarray:
-    """Numerically stable logistic function (no overflow for the steep window edges)."""
-    e = np.exp(-np.abs(z))
-    return np.where(z >= 0, 1.0 / (1.0 + e), e / (1.0 + e))
-
-
-def _softplus(z: np.ndarray) -> np.ndarray:
-    return np.logaddexp(0.0, z)
+#: (2, 9): row 0 the dA, row 1 the dO of every action (indexed by actions -> x's layout).
+_INCREMENTS_BY_COMPONENT = np.ascontiguousarray(ACTION_INCREMENTS.T)
 
 
 class ShapeController:
@@ -77,6 +69,14 @@ class ShapeController:
         self._K = np.array(p.K, dtype=np.float64)
         self._x_nom = p.nominal_shape()
         self._w = w
+        self._lateral_rows = np.flatnonzero(self._lateral)
+        self._s_lateral = self._s[self._lateral_rows][:, None]
+        self._angles_template = np.zeros(n)
+        self._phase_step = p.wT * p.dt
+        # smallest A and O an action increment may lead to, per component of x
+        self._action_floor = np.concatenate(
+            [np.full(w, _MIN_AMPLITUDE), np.full(w, _MIN_FREQUENCY)]
+        )
         self.reset()
 
     # ------------------------------------------------------------------ state
@@ -85,56 +85,74 @@ class ShapeController:
         """Back to the spec's initial state (x at A = 2*A0, commanded shape at A0)."""
         p = self.params
         w = self._w
-        self._a = np.arange(w + 1, dtype=np.float64) / 3.0 - 2.0 / 3.0
+        self._a = [k / 3.0 - 2.0 / 3.0 for k in range(w + 1)]
         self._x = np.concatenate([np.full(w, 2.0 * p.A0), np.full(w, p.ws0)])
         self._v = np.zeros(2 * w)
         self._tau_d = np.array(p.tauD, dtype=np.float64)
         self._theta = 0.0
         self._phi = 0.0
-        self._Ac = np.full(w, p.A0)
-        self._Oc = np.full(w, p.ws0)
+        commanded = np.concatenate([np.full(w, p.A0), np.full(w, p.ws0)])
+        self._Ac, self._Oc = commanded[:w], commanded[w:]
         self._step_count = 0
         self._force = np.zeros(2 * w)
         a = self._a
         # Initial windows: S_j = [a_j, a_{j+1}], P_j centred on a_j (half-gaps either side).
-        self._S = np.stack([a[:-1], a[1:]], axis=1)
-        P = np.empty((w, 2))
-        P[0] = (a[0] - (a[1] - a[0]) / 2, a[0] + (a[1] - a[0]) / 2)
+        p_left = [a[0] - (a[1] - a[0]) / 2]
+        p_right = [a[0] + (a[1] - a[0]) / 2]
         for j in range(1, w):
-            P[j] = (a[j] - (a[j] - a[j - 1]) / 2, a[j] + (a[j + 1] - a[j]) / 2)
-        self._P = P
+            p_left.append(a[j] - (a[j] - a[j - 1]) / 2)
+            p_right.append(a[j] + (a[j + 1] - a[j]) / 2)
+        self._set_windows(p_left, p_right, a[:-1], a[1:])
         self._refresh_body()
+
+    def _set_windows(
+        self, p_left: list[float], p_right: list[float], s_left: list[float], s_right: list[float]
+    ) -> None:
+        """Store the window edges as one (4W,) array: P left, P right, S left, S right."""
+        self._edges = np.array([*p_left, *p_right, *s_left, *s_right])
+        self._l0 = s_left[0]
 
     def _refresh_body(self) -> None:
         """Sample the body functions (indicators g, h, amp, wave) of the current state at the
-        modules, and derive from them the commanded angles and the next step's Jacobian."""
-        p = self.params
-        m = p.steepness
-        s = self._s[:, None]
+        lateral modules, and derive from them the commanded angles and the next step's Jacobian.
+
+        Only lateral rows are computed (dorsal angles and Jacobian rows are 0 by definition),
+        with as few numpy calls as the formulas allow: at 16 x 24 values, each call's fixed cost
+        is most of the controller's time. The values are those of the formulas as written in
+        the spec, element by element (same operations in the same order)."""
+        m = self.params.steepness
         w = self._w
-        # one pass over the four window edges: P left/right, S left/right, all (N, W)
-        edges = np.concatenate([self._P[:, 0], self._P[:, 1], self._S[:, 0], self._S[:, 1]])
-        z = m * (s - edges)
-        sig = _sigmoid(z)
+        # one pass over the four window edges: P left/right, S left/right, all (L, W)
+        z = m * (self._s_lateral - self._edges)
+        e = np.exp(-np.abs(z))
+        # numerically stable logistic: 1/(1+e) for z >= 0, e/(1+e) otherwise, e = exp(-|z|)
+        sig = np.where(z >= 0, 1.0, e) / (1.0 + e)
         g = sig[:, :w] - sig[:, w : 2 * w]
         h = sig[:, 2 * w : 3 * w] - sig[:, 3 * w :]
         amp = g @ self._Ac
-        ramps = _softplus(z[:, 2 * w : 3 * w]) - _softplus(z[:, 3 * w :])
+        softplus = np.logaddexp(0.0, z[:, 2 * w :])
+        ramps = softplus[:, :w] - softplus[:, w:]
         wave = ((self._Oc / m) * ramps).sum(axis=1)
 
-        angles = np.clip(-amp * np.sin(wave - self._phi + math.pi / 2), -math.pi / 2, math.pi / 2)
-        angles[~self._lateral] = 0.0
-        angles[-1] = -math.pi / 2
+        half_pi = math.pi / 2
+        angles = self._angles_template.copy()
+        angles[self._lateral_rows] = np.minimum(
+            np.maximum(-amp * np.sin(wave - self._phi + half_pi), -half_pi), half_pi
+        )
+        angles[-1] = -half_pi
         self._angles = angles
 
-        arg = wave + math.pi / 2 - self._phi
-        J = np.zeros((p.n_modules, 2 * self._w))
-        J[:, : self._w] = g * np.sin(arg)[:, None]
-        h_prime = h.copy()
-        h_prime[:, 0] = 0.0
-        J[:, self._w :] = h_prime * (amp * np.cos(arg))[:, None]
-        J[~self._lateral] = 0.0
+        arg = wave + half_pi - self._phi
+        rows = np.empty((len(self._lateral_rows), 2 * w))
+        rows[:, :w] = g * np.sin(arg)[:, None]
+        # h'_0 = 0: the robot's code skips window 0 in the frequency columns
+        rows[:, w:] = h * (amp * np.cos(arg))[:, None]
+        rows[:, w] = 0.0
+        J = np.zeros((self.params.n_modules, 2 * w))
+        J[self._lateral_rows] = rows
         self._J = J
+        self._J_T = J.T
+        self._force_key: bytes | None = None  # the cached force belongs to the old state
 
     # ------------------------------------------------------------- read-only
 
@@ -166,7 +184,7 @@ class ShapeController:
     @property
     def boundaries(self) -> np.ndarray:
         """Window boundaries a_0..a_W."""
-        return self._a.copy()
+        return np.array(self._a)
 
     @property
     def commanded_shape(self) -> np.ndarray:
@@ -203,9 +221,20 @@ class ShapeController:
             raise ValueError("joint torques must be finite (a NaN would corrupt the shape state)")
         return tau
 
+    def _shape_force(self, tau_ext: np.ndarray) -> np.ndarray:
+        """F of the coming step (not to be mutated), cached per state and torques: a caller
+        usually asks for the window states and then steps with the same torques."""
+        tau = np.asarray(tau_ext, dtype=np.float64).reshape(-1)
+        key = tau.tobytes()
+        if key != self._force_key or tau.shape != (self.params.n_modules,):
+            tau = self._torques(tau)
+            self._cached_force = self._tau_d - self._J_T @ tau
+            self._force_key = key
+        return self._cached_force
+
     def shape_force(self, tau_ext: np.ndarray) -> np.ndarray:
         """F = tauD - J^T tau_ext: the force the next step would use (no mutation)."""
-        return self._tau_d - self._J.T @ self._torques(tau_ext)
+        return self._shape_force(tau_ext).copy()
 
     def phase_fraction(self, step_number: int | None = None) -> float:
         """tau_mod = ((c dt) mod Ts) / Ts for step number c (default: the coming step)."""
@@ -218,13 +247,11 @@ class ShapeController:
         """(W, 7) MDP states of the coming step: (tau_mod, A_j, O_j, F_j, F_{W+j}, A0, ws0)."""
         p = self.params
         w = self._w
-        force = self.shape_force(tau_ext)
+        force = self._shape_force(tau_ext)
         states = np.empty((w, 7))
         states[:, 0] = self.phase_fraction()
-        states[:, 1] = self._x[:w]
-        states[:, 2] = self._x[w:]
-        states[:, 3] = force[:w]
-        states[:, 4] = force[w:]
+        states[:, 1:3] = self._x.reshape(2, w).T
+        states[:, 3:5] = force.reshape(2, w).T
         states[:, 5] = p.A0
         states[:, 6] = p.ws0
         return states
@@ -236,7 +263,7 @@ class ShapeController:
         -> the commanded joint angles."""
         p = self.params
         w = self._w
-        force = self.shape_force(tau_ext)
+        force = self._shape_force(tau_ext)
 
         # 2. desired-shape update
         if self.mode == "compliant":
@@ -247,33 +274,33 @@ class ShapeController:
             self._x = self._x + self._v * p.dt
         else:
             self._x = self._apply_actions(actions)
-        self._x[w:] = np.maximum(self._x[w:], _FREQUENCY_FLOOR)
-        self._theta += p.wT * p.dt
-        self._Ac = self._x[:w].copy()
-        self._Oc = self._x[w:].copy()
+        x = self._x
+        np.maximum(x[w:], _FREQUENCY_FLOOR, out=x[w:])
+        self._theta += self._phase_step
+        commanded = x.copy()
+        self._Ac, self._Oc = commanded[:w], commanded[w:]
 
-        # 3. boundaries from the commanded frequencies
+        # 3. boundaries from the commanded frequencies (Python floats: 6 scalar updates)
         a = self._a
-        for j in range(w):
-            a[j + 1] = a[j] + math.pi / self._Oc[j]
+        for j, frequency in enumerate(self._Oc.tolist()):
+            a[j + 1] = a[j] + math.pi / frequency
 
         # 4. window shift, tested on l_0 before this step's recomputation
-        if self._S[0, 0] > p.shift_threshold:
+        if self._l0 > p.shift_threshold:
             a[0] = a[0] - abs(a[0]) - a[1]
-            for vector in (self._x, self._v, self._tau_d):
-                for block in (slice(0, w), slice(w, 2 * w)):
-                    part = vector[block]
-                    part[1:] = part[:-1].copy()
+            for vector in (x, self._v, self._tau_d):
+                blocks = vector.reshape(2, w)
+                blocks[:, 1:] = blocks[:, :-1].copy()
             self._phi = self._theta
 
         # 5. windows with the phase offset d
         d = self._theta / p.ws0
-        self._S = np.stack([a[:-1] + d, a[1:] + d], axis=1)
-        P = np.empty((w, 2))
-        P[0, 0] = a[0] - math.pi / (2 * p.ws0) + d
-        P[1:, 0] = a[:-2] + (a[1:-1] - a[:-2]) / 2 + d
-        P[:, 1] = a[:-1] + (a[1:] - a[:-1]) / 2 + d
-        self._P = P
+        p_left = [a[0] - math.pi / (2 * p.ws0) + d]
+        p_left += [a[j - 1] + (a[j] - a[j - 1]) / 2 + d for j in range(1, w)]
+        p_right = [a[j] + (a[j + 1] - a[j]) / 2 + d for j in range(w)]
+        self._set_windows(
+            p_left, p_right, [a[j] + d for j in range(w)], [a[j + 1] + d for j in range(w)]
+        )
 
         # 6. commanded angles (and the Jacobian the next step will use)
         self._refresh_body()
@@ -289,14 +316,10 @@ class ShapeController:
         index = np.asarray(actions).reshape(-1)
         if index.shape != (w,) or not np.issubdtype(index.dtype, np.integer):
             raise ValueError(f"expected {w} integer action indices, got {index!r}")
-        if np.any((index < 0) | (index >= len(ACTION_INCREMENTS))):
+        if not all(0 <= i < len(ACTION_INCREMENTS) for i in index.tolist()):
             raise ValueError(
                 f"action indices must be in 0..{len(ACTION_INCREMENTS) - 1}, got {index}"
             )
-        x = self._x.copy()
-        delta = ACTION_INCREMENTS[index]
-        new_a = x[:w] + delta[:, 0]
-        new_o = x[w:] + delta[:, 1]
-        x[:w] = np.where(new_a < _MIN_AMPLITUDE, x[:w], new_a)
-        x[w:] = np.where(new_o < _MIN_FREQUENCY, x[w:], new_o)
-        return x
+        x = self._x
+        new = x + _INCREMENTS_BY_COMPONENT[:, index].reshape(-1)
+        return np.where(new < self._action_floor, x, new)

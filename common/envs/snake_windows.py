@@ -30,7 +30,7 @@ from common.shape_params import ShapeParams
 from common.sim.peg_array import PegArraySpec, sample_arena
 from common.sim.robot import SimulatedSnake, start_angles
 from common.sim.world import SnakeWorld, WorldSpec
-from common.window_mdp import ground_plane, shared_reward
+from common.window_mdp import shared_reward
 
 #: Arena seeds drawn by resets without ``arena_seed`` stay below this.
 _ARENA_SEEDS = 2**31 - 1
@@ -111,8 +111,7 @@ class SnakeWindowsEnv(gym.Env):
         if (
             actions.shape != self.action_space.shape
             or not np.issubdtype(actions.dtype, np.integer)
-            or actions.min() < 0
-            or actions.max() > 8
+            or not all(0 <= index <= 8 for index in actions.tolist())
         ):
             raise ValueError(
                 f"action must be {self.params.n_windows} integers in 0..8, got {action!r}"
@@ -122,7 +121,7 @@ class SnakeWindowsEnv(gym.Env):
         previous, self._position = self._position, self._world.position()
         obs = self._observation()
         info = self._info()
-        if not (np.isfinite(obs).all() and np.isfinite(self._position).all()):
+        if not (np.isfinite(obs).all() and math.isfinite(self._position.sum())):
             # Unstable physics: end the episode instead of feeding NaN to a learner.
             info["unstable"] = True
             return np.zeros_like(obs), 0.0, True, False, info
@@ -134,10 +133,12 @@ class SnakeWindowsEnv(gym.Env):
         return self._snake.observe().astype(np.float32)
 
     def _info(self) -> dict[str, Any]:
-        delta = ground_plane(self._position) - ground_plane(self._origin)
+        # the ground plane is coordinates 0 and 2 (common.window_mdp.ground_plane), in floats
+        x, _, y = self._position.tolist()
+        x0, _, y0 = self._origin.tolist()
         return {
             "position": self._position.copy(),
-            "progress": float(math.hypot(*delta)),
+            "progress": math.hypot(x - x0, y - y0),
             "arena_seed": self._arena_seed,
         }
 

@@ -91,10 +91,11 @@ class SnakeBody:
         self.joints = list(range(self.spec.n_modules))
         masses = [self.spec.module_mass] * self.spec.n_modules + [self.spec.tail_cap_mass]
         self._masses = np.array(masses)
+        self._total_mass = self._masses.sum()
         self._link_indices = [-1, *self.joints]
         lateral = self.spec.is_lateral()
         self._sleeve_joints = [j for j in self.joints if lateral[j]]
-        self._angles_now = [0.0] * self.spec.n_modules
+        self._angles_now: tuple[float, ...] | list[float] = [0.0] * self.spec.n_modules
 
     def _build(self) -> int:
         s = self.spec
@@ -252,18 +253,20 @@ class SnakeBody:
             return
         c, body, angles = self.client, self.body_id, self._angles_now
         apply, frame = pb.applyExternalTorque, pb.LINK_FRAME
+        # 16 calls per physics sub-step: positional arguments (physicsClientId last) parse
+        # faster than keywords
         for joint in self._sleeve_joints:
             torque = -k * angles[joint]
-            apply(body, joint, (0.0, 0.0, torque), frame, physicsClientId=c)
-            apply(body, joint - 1, (0.0, 0.0, -torque), frame, physicsClientId=c)
+            apply(body, joint, (0.0, 0.0, torque), frame, c)
+            apply(body, joint - 1, (0.0, 0.0, -torque), frame, c)
 
-    def read_joints(self) -> list[float]:
+    def read_joints(self) -> tuple[float, ...]:
         """Read the joints after a physics step; return the motors' torques (N floats).
 
-        Plain lists, not arrays: this runs every physics sub-step."""
+        Plain tuples, not arrays: this runs every physics sub-step."""
         states = pb.getJointStates(self.body_id, self.joints, physicsClientId=self.client)
-        self._angles_now = [state[0] for state in states]
-        return [state[3] for state in states]
+        self._angles_now, _, _, torques = zip(*states, strict=True)
+        return torques
 
     def measured_torques(self) -> np.ndarray:
         """(N,) ``tau_ext``: the torque each joint transmits to its load (see the module doc)."""
@@ -284,7 +287,7 @@ class SnakeBody:
 
     def centre_of_mass(self) -> np.ndarray:
         """(3,) world position of the body's centre of mass (z up)."""
-        return self._masses @ self.link_positions() / self._masses.sum()
+        return self._masses @ self.link_positions() / self._total_mass
 
     def kinetic_energy(self) -> float:
         """Translational kinetic energy of the links' centres of mass, J (rotation ignored:

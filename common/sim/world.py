@@ -165,13 +165,19 @@ class SnakeWorld:
         body = self._require_body()
         body.command(angles)
         client, substeps = self.client, self.spec.substeps
-        total = [0.0] * body.spec.n_modules
+        apply_sleeve, read_joints, step_physics = (
+            body.apply_sleeve,
+            body.read_joints,
+            pb.stepSimulation,
+        )
+        readings = []
         for _ in range(substeps):
-            body.apply_sleeve()
-            pb.stepSimulation(physicsClientId=client)
-            total = [a + b for a, b in zip(total, body.read_joints(), strict=True)]
+            apply_sleeve()
+            step_physics(client)
+            readings.append(read_joints())
         self.physics_steps += substeps
-        return np.array(total) / substeps
+        # summed sub-step by sub-step, in order (the rows of an axis-0 reduction)
+        return np.add.reduce(np.array(readings), axis=0) / substeps
 
     def _require_body(self) -> SnakeBody:
         if self.body is None:
