@@ -74,15 +74,9 @@ def serve_command(
     """Run the replay server (without a subcommand) until Ctrl-C / SIGTERM."""
     if ctx.invoked_subcommand is not None:
         return
-    from common.bus_settings import BusSettings
-    from services.replay.__main__ import serve, settings_from_flags
+    from services.replay.__main__ import main
 
-    serve(
-        settings_from_flags(data_dir, capacity, segment_bytes),
-        BusSettings(),
-        ingest=list(ingest or []),
-        allow_unverified=allow_unverified,
-    )
+    main(data_dir, ingest, allow_unverified, capacity, segment_bytes)
 
 
 @app.command("ingest")
