@@ -9,9 +9,12 @@ from __future__ import annotations
 
 import json
 import time
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
+
+if TYPE_CHECKING:
+    from common.keys import Keys
 
 SERVICES = ("learner", "replay")
 
@@ -132,7 +135,7 @@ def generic_table(title: str, doc: Any) -> Any:
     return table
 
 
-def render(found: dict[str, Any | None], where: str) -> Any:
+def render(found: dict[str, Any | None], keys: Keys, via: str) -> Any:
     from rich.console import Group
     from rich.text import Text
 
@@ -140,11 +143,11 @@ def render(found: dict[str, Any | None], where: str) -> Any:
     if found["learner"] is not None:
         parts.extend(learner_tables(found["learner"]))
     else:
-        parts.append(Text(f"learner: no answer on {where}", style="yellow"))
+        parts.append(Text(f"learner: no answer on {keys.learner_status} via {via}", style="yellow"))
     if found["replay"] is not None:
         parts.append(generic_table("Replay", found["replay"]))
     else:
-        parts.append(Text("replay: no answer", style="yellow"))
+        parts.append(Text(f"replay: no answer on {keys.replay_status} via {via}", style="yellow"))
     return Group(*parts)
 
 
@@ -172,7 +175,7 @@ def status(
     bus_given = {"zenoh_connect": connect, "namespace": namespace}
     bus = BusSettings(**{k: v for k, v in bus_given.items() if v is not None})
     keys = Keys(bus.namespace)
-    where = f"{keys.prefix}/{{learner,replay}}/status via {','.join(bus.zenoh_connect)}"
+    via = ",".join(bus.zenoh_connect)
     nobody = (
         f"error: nothing answered on {keys.learner_status} or {keys.replay_status} within "
         f"{timeout:g} s (router {','.join(bus.zenoh_connect)}, namespace {bus.namespace!r}). "
@@ -196,7 +199,7 @@ def status(
             if json_output:
                 typer.echo(json.dumps(found, indent=2))
             elif any(v is not None for v in found.values()):
-                console.print(render(found, where))
+                console.print(render(found, keys, via))
             if all(v is None for v in found.values()):
                 typer.echo(nobody, err=True)
                 raise typer.Exit(1)
@@ -208,12 +211,12 @@ def status(
                     time.sleep(interval)
             if not console.is_terminal:  # piped: one full view per refresh
                 while True:
-                    console.print(render(fetch_status(session, bus.namespace, timeout), where))
+                    console.print(render(fetch_status(session, bus.namespace, timeout), keys, via))
                     time.sleep(interval)
             with Live(console=console, auto_refresh=False) as live:
                 while True:
                     found = fetch_status(session, bus.namespace, timeout)
-                    live.update(render(found, where), refresh=True)
+                    live.update(render(found, keys, via), refresh=True)
                     time.sleep(interval)
         except KeyboardInterrupt:
             return
