@@ -161,6 +161,7 @@ def window_command(
     from services.actors.window_worker import run_window
 
     setup_logging()
+    window = replica if window is None else window
     if not 0 <= window < 64:
         raise typer.BadParameter(f"window {window} is outside 0..63")
     settings = _settings(n_steps, gamma, entropy_coef)

@@ -100,3 +100,48 @@ def test_window_worker_answers_valid_steps_and_counts_bad_ones(
     skipped = rejected.pop("skipped_late", 0)  # repeats of step 0 that queued up
     assert rejected == {"bad_frame": 1, "bad_shape": 1, "non_finite": 1}
     assert counters["steps"] + skipped >= 4
+
+
+def _weights_queryable(bus_session, keys: Keys):
+    """A stand-in learner that answers the weights get with version 1 of the window policy."""
+    from common.messages.learner import WeightsMessage
+    from common.model import ActorCritic, window_policy_spec
+
+    spec = window_policy_spec()
+    params = ActorCritic(spec).flat_params()
+    frame = encode(WeightsMessage(version=1, model=spec, learner_id="fake"), {"params": params})
+    return bus_session.declare_queryable(
+        keys.learner_weights, lambda q: q.reply(keys.learner_weights, frame)
+    )
+
+
+def test_window_worker_without_window_flag_serves_its_replica_number(
+    bus_env: dict[str, str], bus_session, namespace: str
+) -> None:
+    keys = Keys(namespace)
+    env = {k: v for k, v in bus_env.items() if k != "SEASNAKE_WINDOW"}
+    env["SEASNAKE_REPLICA"] = "3"  # what `seasnake up` sets for replica 3 of a service
+    learner = _weights_queryable(bus_session, keys)
+    window = start(
+        ["-m", "services.actors", "window", "--body-id", "b", "--actor-id", "w-r3"], env=env
+    )
+    answers: list[WindowAction] = []
+    sub = bus_session.declare_subscriber(
+        keys.body_action("b", "*"),
+        lambda s: answers.append(decode(s.payload.to_bytes(), WindowAction)[0]),
+    )
+    try:
+        states = np.zeros((6, 7), dtype=np.float32)
+        frame = encode(BodyStep(body_id="b", episode=0, step=0), {"states": states})
+        step_key = keys.body_step("b")
+        wait_until(
+            lambda: answers or window.poll() is not None or bus_session.put(step_key, frame),
+            60, interval_s=0.3, what="the window worker's first answer",
+        )  # fmt: skip
+        assert window.poll() is None
+        assert answers[0].window == 3 and answers[0].actor_id == "w-r3"
+    finally:
+        sub.undeclare()
+        learner.undeclare()
+        output = stop(window)
+    assert "Traceback" not in output, output

@@ -21,8 +21,10 @@ from common.messages.replay import TransitionBatch
 from common.model import ActorCritic, ModelSpec
 from services.actors.gradient_pusher import GradientPusher
 from services.actors.replay_adder import ReplayAdder
+from services.actors.runtime import ActorContext
 from services.actors.settings import BusClientSettings
 from services.actors.variable_source import BusVariableSource
+from services.actors.worker import A3CWorker, same_shape_check
 
 SPEC = ModelSpec(obs_dim=4, action_kind="discrete", n_actions=2)
 
@@ -60,6 +62,35 @@ def test_variable_source_keeps_the_newest_valid_weights(bus_session, namespace: 
             queryable.undeclare()
     finally:
         source.close()
+
+
+def test_weights_that_do_not_fit_their_own_model_are_rejected_not_allocated(
+    bus_session, namespace: str
+) -> None:
+    """A frame whose spec asks for a network of 2**41 parameters (hidden layers of 2**20) but
+    carries a few: counted and dropped, so it neither replaces the held weights nor makes the
+    worker allocate the network (which used to end the actor with a RuntimeError)."""
+    keys = Keys(namespace)
+    ctx = ActorContext(bus_session, keys, "a1", "env", threading.Event())
+    worker = A3CWorker(ctx, same_shape_check(SPEC))
+    try:
+        assert worker.source.offer(_weights(3, 3.0))
+        huge = SPEC.model_copy(update={"actor_hidden": (2**20, 2**20)})
+        garbage = encode(
+            WeightsMessage(version=99, model=huge), {"params": np.ones(50, dtype=np.float32)}
+        )
+        assert not worker.source.offer(garbage)
+        negative = SPEC.model_copy(update={"critic_hidden": -3})
+        params = np.ones(50, dtype=np.float32)
+        assert not worker.source.offer(
+            encode(WeightsMessage(version=98, model=negative), {"params": params})
+        )
+        assert worker.source.rejected == {"bad_shape": 1, "bad_model": 1}
+        assert worker.sync() and worker.version == 3
+        assert worker.source.offer(_weights(4, 4.0))  # the learner's next version still counts
+        assert worker.sync() and worker.version == 4 and worker.errors == {}
+    finally:
+        worker.close()
 
 
 def test_gradient_pusher_buffers_a_few_while_no_learner_listens(

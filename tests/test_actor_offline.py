@@ -64,3 +64,64 @@ def test_offline_workers_learn_from_trials_and_the_recorder_adds_trials(
     counters = [line for line in outputs["offline"].splitlines() if line.startswith("{")]
     offline_counters = json.loads(counters[-1])
     assert offline_counters["errors"] == {} and offline_counters["gradients"] >= 50
+
+
+def test_offline_worker_counts_an_episode_reply_with_non_integer_actions(
+    bus_session, namespace: str
+) -> None:
+    """Float actions (NaN among them) in an EpisodeBatch: a counted bad reply, then the worker
+    asks again; it used to pass the 0..8 check (NaN compares false) and end the actor in
+    ``compute_gradient``."""
+    import threading
+
+    import numpy as np
+
+    from common.codec import encode
+    from common.messages.learner import WeightsMessage
+    from common.messages.replay import EpisodeBatch
+    from common.model import ActorCritic, window_policy_spec
+    from services.actors.offline import run_offline
+    from services.actors.runtime import ActorContext
+    from services.actors.settings import BusClientSettings
+
+    keys = Keys(namespace)
+    spec = window_policy_spec()
+    weights = encode(
+        WeightsMessage(version=1, model=spec, learner_id="fake"),
+        {"params": ActorCritic(spec).flat_params()},
+    )
+    actions = np.full((1, 89), np.nan)
+    actions[0, 1:] = 4.0
+    episodes = encode(
+        EpisodeBatch(trials=["t"], windows=[0], starts=[0]),
+        {"states": np.zeros((1, 89, 7)), "actions": actions, "rewards": np.zeros((1, 89))},
+    )
+    asked: list[int] = []
+
+    def answer_episodes(query) -> None:
+        asked.append(1)
+        query.reply(keys.replay_sample_episodes, episodes)
+
+    learner = bus_session.declare_queryable(
+        keys.learner_weights, lambda q: q.reply(keys.learner_weights, weights)
+    )
+    replay = bus_session.declare_queryable(keys.replay_sample_episodes, answer_episodes)
+    ctx = ActorContext(bus_session, keys, "off-bad", "offline", threading.Event())
+    result: dict = {}
+    clients = BusClientSettings(backoff_initial_s=0.05, backoff_max_s=0.1)
+    thread = threading.Thread(
+        target=lambda: result.update(run_offline(ctx, 0, clients=clients)), daemon=True
+    )
+    thread.start()
+    try:
+        wait_until(lambda: len(asked) >= 3 or not thread.is_alive(), 30, what="three requests")
+        assert thread.is_alive()
+    finally:
+        ctx.stop.set()
+        thread.join(timeout=20)
+        replay.undeclare()
+        learner.undeclare()
+    assert not thread.is_alive()
+    assert result["gradients"] == 0
+    assert set(result["errors"]) == {"bad_reply_bad_dtype"}
+    assert result["errors"]["bad_reply_bad_dtype"] >= 3

@@ -99,7 +99,9 @@ def run_offline(
                         log.warning("%s: replay: %s", ctx.actor_id, batch.error)
                     else:
                         states = require(arrays, "states", shape=(None, length, 7), finite=True)
-                        actions = require(arrays, "actions", shape=(len(states), length))
+                        actions = require(
+                            arrays, "actions", dtype="<i8", shape=(len(states), length)
+                        )
                         rewards = require(
                             arrays, "rewards", shape=(len(states), length), finite=True
                         )

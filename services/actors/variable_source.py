@@ -3,7 +3,9 @@
 The learner publishes a :class:`WeightsMessage` frame after updates and answers a get on the same
 key with the latest one. This source keeps the newest valid version it has seen (from either), so
 ``get_variables()`` never blocks; :meth:`wait` polls with backoff while the learner is away.
-Frames that fail validation are counted by reason and dropped.
+Frames that fail validation are counted by reason and dropped, among them frames whose
+``params`` do not fit the network their own spec describes (counted on PyTorch's meta device, so
+a spec asking for enormous layers is rejected without allocating them).
 
 A learner that restarts from a checkpoint publishes a lower version under a new ``learner_id``;
 those weights are taken even though their version went back (otherwise every actor would keep
@@ -18,16 +20,27 @@ import threading
 from collections import Counter
 
 import numpy as np
+import torch
 import zenoh
 
 from common.codec import FrameError, decode, require
 from common.keys import Keys
 from common.messages.learner import WeightsMessage
-from common.model import ModelSpec
+from common.model import ActorCritic, ModelSpec
 from common.roles import VariableSource
 from services.actors.settings import BusClientSettings
 
 log = logging.getLogger("seasnake.actors.weights")
+
+
+def model_size(spec: ModelSpec) -> int:
+    """Number of parameters of ``ActorCritic(spec)``, without allocating them; a spec no network
+    can be built from (negative or overflowing layer sizes) is a ``bad_model`` FrameError."""
+    try:
+        with torch.device("meta"):
+            return ActorCritic(spec).num_params()
+    except RuntimeError as exc:
+        raise FrameError("bad_model", str(exc).splitlines()[0]) from None
 
 
 class BusVariableSource(VariableSource):
@@ -49,6 +62,7 @@ class BusVariableSource(VariableSource):
         self.received = 0
         self.newer = threading.Event()  # set whenever a newer version may be there
         self._latest_frame: bytes | None = None
+        self._sized: tuple[ModelSpec, int] | None = None  # the last spec checked, its size
         self._subscriber = session.declare_subscriber(self._key, self._on_sample)
 
     # receiving --------------------------------------------------------------------------------
@@ -70,6 +84,11 @@ class BusVariableSource(VariableSource):
         try:
             message, arrays = decode(frame, WeightsMessage)
             params = require(arrays, "params", dtype="<f4", shape=(None,), finite=True)
+            expected = self._size_of(message.model)
+            if params.size != expected:
+                raise FrameError(
+                    "bad_shape", f"{params.size} params for a model of {expected} parameters"
+                )
         except FrameError as exc:
             self.rejected[exc.reason] += 1
             log.warning("rejected weights frame: %s", exc)
@@ -92,6 +111,11 @@ class BusVariableSource(VariableSource):
             self._spec = message.model
         self.newer.set()
         return True
+
+    def _size_of(self, spec: ModelSpec) -> int:
+        if self._sized is None or self._sized[0] != spec:
+            self._sized = (spec, model_size(spec))
+        return self._sized[1]
 
     def fetch(self, timeout: float | None = None) -> bool:
         """Ask the learner for its latest weights; ``True`` if something newer arrived."""
