@@ -75,13 +75,34 @@ def _load(policy: str | Path | ActorCritic) -> tuple[str, ActorCritic | None]:
     if isinstance(policy, str) and policy == COMPLIANT:
         return COMPLIANT, None
     if isinstance(policy, str | Path):
+        from common.checkpoints import latest_checkpoint, load_policy
+
         path = Path(policy)
+        if path.is_dir():  # a learner's checkpoint folder: its newest checkpoint
+            path = latest_checkpoint(path) or path / "learner-*.pt"
         if not path.is_file():
             raise FileNotFoundError(f"{path}: no such checkpoint (or use 'compliant')")
-        from common.checkpoints import load_policy
+        name, model = path.name, load_policy(path)
+    else:
+        name, model = "policy", policy
+    _check_fits_windows(model)
+    return name, model
 
-        return path.name, load_policy(path)
-    return "policy", policy
+
+def _check_fits_windows(model: ActorCritic) -> None:
+    """A learned policy must be a per-window one (7-number state in, 9 increments out); a
+    network trained on another environment is a clear ValueError before any simulation."""
+    from common.model import window_policy_spec
+
+    spec, want = model.spec, window_policy_spec()
+    fields = ("obs_dim", "action_kind", "n_actions")
+    if all(getattr(spec, f) == getattr(want, f) for f in fields) and spec.rows > 0:
+        return
+    got = ", ".join(f"{f} {getattr(spec, f)!r}" for f in (*fields, "rows"))
+    raise ValueError(
+        f"the policy does not fit seasnake/SnakeWindows-v0 ({got}; expected a row "
+        f"policy with obs_dim {want.obs_dim} and {want.n_actions} discrete actions)"
+    )
 
 
 def _ground_progress(positions: np.ndarray) -> float:
@@ -127,7 +148,8 @@ def evaluate(
     greedy: bool = True,
     seconds: float = 15.0,
 ) -> EvalResult:
-    """Score ``policy`` ("compliant", a checkpoint path or a model) over ``trials`` arenas."""
+    """Score ``policy`` ("compliant", a checkpoint file or folder, or a model) over ``trials``
+    arenas."""
     if trials < 1:
         raise ValueError(f"trials must be >= 1, got {trials}")
     if not seconds > 0:

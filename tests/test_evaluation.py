@@ -97,3 +97,43 @@ def test_cli_eval_compliant_three_trials_and_bad_checkpoint(tmp_path: Path) -> N
     assert "Traceback" not in failed.stderr
     missing = run_eval("--policy", str(tmp_path / "nope.pt"), "--trials", "1")
     assert missing.returncode == 2 and "no such checkpoint" in missing.stderr
+
+
+def test_a_policy_trained_on_another_environment_is_a_clear_error(tmp_path: Path) -> None:
+    """A CartPole checkpoint (4 inputs, 2 actions) cannot drive the snake's windows: a one-line
+    error naming the mismatch (exit 2), not a reshape RuntimeError from inside the rollout."""
+    import pytest
+
+    from common.checkpoints import save_checkpoint
+    from common.model import ModelSpec
+
+    cartpole = ActorCritic(ModelSpec(obs_dim=4, action_kind="discrete", n_actions=2))
+    with pytest.raises(ValueError, match="does not fit seasnake/SnakeWindows-v0"):
+        evaluate(cartpole, trials=1, seconds=4.0)
+    checkpoint = save_checkpoint(
+        tmp_path / "cartpole.pt", model=cartpole, optimizer=None, version=1, counters={}
+    )
+    failed = run_eval("--policy", str(checkpoint), "--trials", "1", "--seconds", "4")
+    assert failed.returncode == 2, failed.stderr
+    assert "does not fit" in failed.stderr and "Traceback" not in failed.stderr
+
+
+def test_a_checkpoint_folder_evaluates_its_newest_checkpoint(tmp_path: Path) -> None:
+    """The README's ``seasnake eval --policy runs/<time>/checkpoints``: the folder's newest
+    checkpoint is scored (it used to be "no such checkpoint")."""
+    from common.checkpoints import checkpoint_name, save_checkpoint
+
+    torch.manual_seed(0)
+    model = ActorCritic(window_policy_spec())
+    folder = tmp_path / "checkpoints"
+    for version in (1, 2):
+        save_checkpoint(
+            folder / checkpoint_name(version), model=model, optimizer=None, version=version
+        )
+    result = evaluate(folder, trials=1, seed=1, seconds=4.0)
+    assert result.name == checkpoint_name(2)
+    assert result.trials == evaluate(model, trials=1, seed=1, seconds=4.0).trials
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    failed = run_eval("--policy", str(empty), "--trials", "1", "--seconds", "4")
+    assert failed.returncode == 2 and "no such checkpoint" in failed.stderr
