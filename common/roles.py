@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import abc
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
@@ -53,38 +52,6 @@ class Adder(abc.ABC):
 
     def flush(self) -> None:  # noqa: B027 - optional hook
         """Send whatever is buffered (default: nothing buffered)."""
-
-
-class Actor(abc.ABC):
-    """Chooses actions and learns from what it observes.
-
-    Usage (the environment loop)::
-
-        obs, _ = env.reset(); actor.observe_first(obs)
-        while running:
-            action = actor.select_action(obs)
-            obs, reward, terminated, truncated, _ = env.step(action)
-            actor.observe(action, reward, obs, terminated, truncated)
-            actor.update()
-    """
-
-    @abc.abstractmethod
-    def select_action(self, obs: np.ndarray) -> Any:
-        """The action for ``obs`` under the actor's current weights."""
-
-    @abc.abstractmethod
-    def observe_first(self, obs: np.ndarray) -> None:
-        """Start of an episode."""
-
-    @abc.abstractmethod
-    def observe(
-        self, action: Any, reward: float, next_obs: np.ndarray, terminated: bool, truncated: bool
-    ) -> None:
-        """One step's outcome."""
-
-    @abc.abstractmethod
-    def update(self, wait: bool = False) -> None:
-        """Push what was learned and take newer weights when there are some."""
 
 
 class Learner(abc.ABC):

@@ -154,11 +154,6 @@ def _dependency_order(
     return done
 
 
-def volume_dirs(services: Mapping[str, ServiceDef], run_dir: Path) -> list[Path]:
-    """The local folders standing in for the compose file's named volumes."""
-    return sorted({run_dir / volume for service in services.values() for volume in service.volumes})
-
-
 def local_env(spec: ProcessSpec) -> dict[str, str]:
     """The full environment of a process: the launcher's, then the plan's variables."""
     return {**os.environ, **spec.env}
