@@ -151,7 +151,11 @@ def generate_trials(
 
     def keep(index: int, trial: Trial) -> None:
         with _interrupts_deferred():
-            write_trials(parts / f"{index:05d}.mcap", [trial])
+            # Written aside and renamed: a kill mid-write never leaves a torn NNNNN.mcap.
+            part = parts / f"{index:05d}.mcap"
+            aside = part.with_name(f".{part.name}.tmp")
+            write_trials(aside, [trial])
+            os.replace(aside, part)
             writer.add(trial)
         if on_trial is not None:
             on_trial(index, trial)

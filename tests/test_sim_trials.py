@@ -149,3 +149,37 @@ def test_a_killed_run_leaves_readable_trials(tmp_path: Path) -> None:
         stop(proc)
     names = [t.name for part in sorted(parts_dir(out).glob("0*.mcap")) for t in read_trials(part)]
     assert names[0] == "sim-2-0000"
+
+
+KILLED_DURING_SECOND_PART = """
+import os, sys
+import common.sim_trials as sim_trials
+
+real_write = sim_trials.write_trials
+calls = []
+
+def dying_write(target, trials):
+    calls.append(target)
+    if len(calls) == 1:
+        return real_write(target, trials)
+    with open(target, "wb") as half:  # the process dies halfway through the second part
+        half.write(b"\\x89MCAP0\\r\\n partial")
+    os._exit(9)
+
+sim_trials.write_trials = dying_write
+sim_trials.generate_trials(3, 0.1, 1, seed=2, out=sys.argv[1])
+"""
+
+
+def test_a_run_killed_while_writing_a_part_leaves_only_readable_parts(tmp_path: Path) -> None:
+    """A part becomes visible under its name only once complete (written aside, then renamed),
+    so a kill mid-write never leaves a truncated ``NNNNN.mcap`` among the kept trials."""
+    out = tmp_path / "db.mcap"
+    result = subprocess.run(
+        [sys.executable, "-c", KILLED_DURING_SECOND_PART, str(out)],
+        cwd=REPO, capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert result.returncode == 9, result.stderr
+    parts = sorted(parts_dir(out).glob("*.mcap"))
+    assert [p.name for p in parts] == ["00000.mcap"]
+    assert [t.name for t in read_trials(parts[0])] == ["sim-2-0000"]
