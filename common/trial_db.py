@@ -44,6 +44,8 @@ from typing import Any, BinaryIO, Literal
 import numpy as np
 from mcap.exceptions import InvalidMagic, McapError
 from mcap.reader import make_reader
+from mcap.records import Chunk
+from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 from pydantic import ValidationError
 
@@ -58,6 +60,10 @@ STEP_SCHEMA_NAME = "seasnake.TrialStep"
 SOURCES = ("hardware", "sim")
 CONTROLLERS = ("compliant", "learned", "policy")
 _NS = 1_000_000_000
+# Decompression limits against "zip bombs" (a tiny zstd chunk can declare gigabytes): our own
+# files expand about 4x, so 100x the file's size (at least 64 MiB) is generous for real data.
+MAX_CHUNK_BYTES = 64 * 1024 * 1024
+MAX_EXPANSION = 100
 
 
 def _number_array(min_items: int | None = None, max_items: int | None = None) -> dict[str, Any]:
@@ -398,6 +404,30 @@ def _open(source: Path | str | bytes | BinaryIO) -> tuple[BinaryIO, bool]:
     return source, False
 
 
+def _check_expansion(stream: BinaryIO, what: str) -> None:
+    """Refuse a file whose chunks would decompress to far more than real trial data does.
+
+    Reads the chunk records' declared sizes without decompressing anything, then rewinds.
+    """
+    start = stream.tell()
+    size = stream.seek(0, os.SEEK_END) - start
+    stream.seek(start)
+    budget = max(MAX_CHUNK_BYTES, MAX_EXPANSION * size)
+    total = 0
+    for record in StreamReader(stream, emit_chunks=True, record_size_limit=size + 1).records:
+        if not isinstance(record, Chunk):
+            continue
+        if record.compression not in ("", "zstd"):
+            raise TrialDBError(f"{what}: unsupported chunk compression {record.compression!r}")
+        total += record.uncompressed_size
+        if record.uncompressed_size > MAX_CHUNK_BYTES or total > budget:
+            raise TrialDBError(
+                f"{what}: chunks would decompress to over {max(total, budget)} bytes "
+                f"({size} bytes on disk): refused as a decompression bomb"
+            )
+    stream.seek(start)
+
+
 def _messages(
     source: Path | str | bytes | BinaryIO, topics: list[str] | None = None
 ) -> Iterator[tuple[str, bytes]]:
@@ -407,6 +437,8 @@ def _messages(
     expected = {TRIAL_TOPIC: TRIAL_SCHEMA_NAME, STEP_TOPIC: STEP_SCHEMA_NAME}
     try:
         try:
+            if stream.seekable():
+                _check_expansion(stream, what)
             reader = make_reader(stream, validate_crcs=True)  # a flipped bit is an error
             header = reader.get_header()
             if header.profile != PROFILE:

@@ -181,6 +181,23 @@ def test_other_mcap_files_are_refused(tmp_path: Path) -> None:
         list(read_trials(tmp_path / "missing.mcap"))
 
 
+def test_a_decompression_bomb_is_refused_before_it_expands() -> None:
+    """A few kB of zstd that declare 80 MB: refused from the chunk headers, never inflated."""
+    from mcap.writer import CompressionType, Writer
+
+    buffer = io.BytesIO()
+    writer = Writer(buffer, compression=CompressionType.ZSTD, chunk_size=200 * 1024 * 1024)
+    writer.start(profile="seasnake.trials")
+    schema = writer.register_schema("seasnake.TrialStep", "jsonschema", b"{}")
+    channel = writer.register_channel("/step", "json", schema)
+    writer.add_message(channel, 0, b" " * (80 * 1024 * 1024), 0)
+    writer.finish()
+    data = buffer.getvalue()
+    assert len(data) < 100_000
+    with pytest.raises(TrialDBError, match="decompression bomb"):
+        list(read_trials(data))
+
+
 def test_invalid_trials_are_refused_before_writing(tmp_path: Path) -> None:
     good = make_trial()
     with pytest.raises(TrialDBError, match="shape_force has shape"):
