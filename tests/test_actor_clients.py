@@ -292,3 +292,43 @@ def test_env_actor_follows_a_learner_killed_and_resumed_from_an_older_checkpoint
         if actor is not None:
             stop(actor)
         stop(learner)
+
+
+def test_an_actor_started_before_its_router_waits_for_it(tmp_path: Path, namespace: str) -> None:
+    """No router at the endpoint yet: the actor logs the endpoint and retries (it used to end
+    with a zenoh.ZError traceback), then joins once a router listens there."""
+    from conftest import free_port
+
+    from common.bus import open_session, start_router
+    from common.bus_settings import BusSettings
+
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    log = tmp_path / "actor.log"
+    with log.open("wb") as out:
+        actor = start(
+            ["-m", "services.actors", "env", "--env", "CartPole-v1", "--connect", endpoint,
+             "--namespace", namespace, "--actor-id", "early"],
+            stdout=out,
+        )  # fmt: skip
+    router = session = None
+    try:
+        wait_until(
+            lambda: "retrying" in log.read_text() or actor.poll() is not None, 60,
+            what="the actor's first retry",
+        )  # fmt: skip
+        assert actor.poll() is None, log.read_text()
+        router = start_router([endpoint])
+        session = open_session(BusSettings(zenoh_connect=[endpoint], namespace=namespace))
+        token = Keys(namespace).actor_alive("early")
+        wait_until(
+            lambda: any(r.ok is not None for r in session.liveliness().get(token, timeout=1.0)),
+            60, interval_s=0.3, what="the actor's liveliness token",
+        )  # fmt: skip
+    finally:
+        stop(actor)
+        if session is not None:
+            session.close()
+        if router is not None:
+            router.close()
+    assert actor.returncode == 0, log.read_text()
+    assert "Traceback" not in log.read_text()

@@ -1,5 +1,8 @@
 """What every actor process shares: its bus session, its liveliness token and a stop flag.
 
+An actor started before its router (or pointed at one that is down) waits for it with backoff,
+logging the endpoint, instead of ending with a traceback.
+
 The liveliness token ``Keys.actor_alive(actor_id)`` is how the learner (and ``seasnake status``)
 counts actors; it disappears by itself when the process or its connection dies. SIGTERM and
 SIGINT set the stop flag so loops end at a step boundary and the session is closed cleanly.
@@ -53,6 +56,23 @@ def setup_logging() -> None:
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
 
 
+def connect_with_backoff(
+    bus: BusSettings, stop: threading.Event, actor_id: str, max_delay_s: float = 5.0
+) -> zenoh.Session | None:
+    """Open the bus session, retrying with backoff while no router answers (it starts later,
+    restarts, or the endpoint is wrong: the log says which endpoint); ``None`` if stopped."""
+    delay = 0.2
+    while True:
+        try:
+            return open_session(bus)
+        except zenoh.ZError as exc:
+            reason = str(exc).split("  at ")[0]
+            log.warning("%s: no router at %s (%s); retrying", actor_id, bus.zenoh_connect, reason)
+        if stop.wait(delay):
+            return None
+        delay = min(delay * 2, max_delay_s)
+
+
 @contextmanager
 def actor_runtime(
     kind: str, bus: BusSettings, actor_id: str | None = None
@@ -71,7 +91,10 @@ def actor_runtime(
     if threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGTERM, _on_signal)
         signal.signal(signal.SIGINT, _on_signal)
-    session = open_session(bus)
+    session = connect_with_backoff(bus, stop, actor_id)
+    if session is None:
+        log.info("%s: stopped before the router was reached", actor_id)
+        raise SystemExit(0)
     keys = Keys(bus.namespace)
     token = session.liveliness().declare_token(keys.actor_alive(actor_id))
     log.info("%s: connected to %s (namespace %s)", actor_id, bus.zenoh_connect, bus.namespace)
