@@ -37,6 +37,9 @@ Gamma = Annotated[float, typer.Option("--gamma", envvar="SEASNAKE_GAMMA", help="
 Entropy = Annotated[float, typer.Option("--entropy-coef", envvar="SEASNAKE_ENTROPY_COEF")]
 BodyId = Annotated[str, typer.Option("--body-id", envvar="SEASNAKE_BODY_ID")]
 Seed = Annotated[int | None, typer.Option("--seed", envvar="SEASNAKE_SEED")]
+EnvKwargs = Annotated[
+    str, typer.Option("--env-kwargs", envvar="SEASNAKE_ENV_KWARGS", help="JSON make kwargs")
+]
 
 
 def _bus(connect: str | None, namespace: str | None) -> Any:
@@ -81,9 +84,7 @@ def env_command(
     env_id: Annotated[
         str, typer.Option("--env", envvar="SEASNAKE_ENV_ID", help="gymnasium id")
     ] = "seasnake/SnakeWindows-v0",
-    env_kwargs: Annotated[
-        str, typer.Option("--env-kwargs", envvar="SEASNAKE_ENV_KWARGS", help="JSON make kwargs")
-    ] = "",
+    env_kwargs: EnvKwargs = "",
     seed: Seed = None,
     n_steps: NSteps = 89,
     gamma: Gamma = 0.995,
@@ -111,9 +112,7 @@ def env_command(
 @actor_app.command("body")
 def body_command(
     body_id: BodyId = "body-0",
-    env_kwargs: Annotated[
-        str, typer.Option("--env-kwargs", envvar="SEASNAKE_ENV_KWARGS", help="JSON make kwargs")
-    ] = "",
+    env_kwargs: EnvKwargs = "",
     seed: Seed = None,
     deadline: Annotated[
         float, typer.Option("--deadline", envvar="SEASNAKE_DEADLINE_S", help="seconds per step")
