@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import json
+import socket
 import subprocess
 import sys
 from pathlib import Path
@@ -168,3 +169,25 @@ def test_volumes_become_run_folders_and_bind_mounts_their_host_paths(
     assert learner.argv[learner.argv.index("--checkpoint-dir") + 1] == str(tmp_path / "checkpoints")
     assert {p.stop_order for p in plan if p.service in ("offline", "recorder", "actor")} == {0}
     assert learner.stop_order < replay.stop_order
+
+
+def test_up_with_a_command_that_does_not_exist_is_a_clear_error(tmp_path: Path) -> None:
+    """A compose service whose program is missing: one line naming the service and the program
+    (exit 2) after the session is torn down, not a FileNotFoundError traceback from Popen."""
+    compose = tmp_path / "compose.yaml"
+    compose.write_text(
+        "services:\n"
+        "  router: {image: 'eclipse/zenoh:1.10.0', labels: {org.seasnake.local: router}}\n"
+        "  broken: {command: [no-such-program-xyz, --flag]}\n"
+    )
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        endpoint = f"tcp/127.0.0.1:{sock.getsockname()[1]}"
+    result = subprocess.run(
+        [sys.executable, "-m", "cli.app", "up", "-f", str(compose), "--preset", "full",
+         "--duration", "30", "--listen", endpoint, "--run-dir", str(tmp_path / "run")],
+        cwd=REPO, capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert result.returncode == 2, result.stderr
+    assert "cannot start broken" in result.stderr and "no-such-program-xyz" in result.stderr
+    assert "Traceback" not in result.stderr

@@ -111,7 +111,12 @@ def run_session(options: SessionOptions, echo: Callable[[str], None] = print) ->
                 if condition == "service_healthy" and dep not in healthy:
                     _wait_healthy(session, keys, plan, dep, supervisor, stop, options)
                     healthy.add(dep)
-            supervisor.start(spec)
+            try:
+                supervisor.start(spec)
+            except OSError as exc:  # the program is missing or not executable
+                raise SessionError(
+                    f"cannot start {spec.name}: {spec.argv[0]}: {exc.strerror or exc}"
+                ) from None
         tty = sys.stdout.isatty()
         while not stop.is_set():
             if end is not None and time.monotonic() >= end:
