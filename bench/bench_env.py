@@ -10,7 +10,9 @@ wall time mostly measures the other tenants), least of ``--repeat`` interleaved 
 - ``world``: :meth:`SnakeWorld.step` (joint commands, the skin torques, the torque readout and
   the physics) replaying the same recorded commanded angles;
 - ``env``: ``SnakeWindowsEnv.step`` with a fixed action (controller, observation, reward, info,
-  checks on top of ``world``).
+  checks on top of ``world``); ``env_over_own_physics`` divides an env run by the CPU time it
+  spent inside ``stepSimulation`` itself (``physics`` replays the motion without the skin
+  torques, so its bodies move, and collide, slightly differently).
 
 Then ``--trials`` 15-s compliant trials with ``generate_trials(workers=2)`` (wall time, 2 worker
 processes) for trials per minute on the 2 cores.
@@ -48,16 +50,33 @@ def _recorded_angles(steps: int) -> np.ndarray:
     return np.array(angles)
 
 
-def _time_env(steps: int) -> float:
+def _time_env(steps: int, clock_physics: bool = False) -> tuple[float, float]:
+    """CPU time of ``steps`` env steps; with ``clock_physics``, also the part of it spent inside
+    ``stepSimulation`` (the env's own physics: the same motion, skin torques included). The
+    clock calls around every sub-step (~1 us each) slow the run, so the timed ``env`` runs are
+    separate runs without them."""
     env = SnakeWindowsEnv(episode_seconds=steps * np.pi / 160 + 1)
     env.reset(options={"arena_seed": ARENA})
     action = np.full(6, NO_CHANGE)
-    start = time.process_time()
-    for _ in range(steps):
-        env.step(action)
-    elapsed = time.process_time() - start
+    step_physics, clock = pb.stepSimulation, time.process_time
+    inside = [0.0]
+
+    def timed_step(*args: object, **kwargs: object) -> None:
+        before = clock()
+        step_physics(*args, **kwargs)
+        inside[0] += clock() - before
+
+    if clock_physics:
+        pb.stepSimulation = timed_step  # SnakeWorld.step looks it up at every call
+    try:
+        start = clock()
+        for _ in range(steps):
+            env.step(action)
+        elapsed = clock() - start
+    finally:
+        pb.stepSimulation = step_physics
     env.close()
-    return elapsed
+    return elapsed, inside[0]
 
 
 def _time_world(angles: np.ndarray, raw: bool) -> float:
@@ -88,10 +107,13 @@ def main() -> None:
 
     angles = _recorded_angles(args.steps)
     times: dict[str, list[float]] = {"physics": [], "world": [], "env": []}
+    own_share = []  # per env run: CPU time inside stepSimulation / the run's CPU time
     for _ in range(args.repeat):  # interleaved, so load swings hit every mode alike
         times["physics"].append(_time_world(angles, raw=True))
         times["world"].append(_time_world(angles, raw=False))
-        times["env"].append(_time_env(args.steps))
+        times["env"].append(_time_env(args.steps)[0])
+        elapsed, inside = _time_env(args.steps, clock_physics=True)
+        own_share.append(inside / elapsed)
     physics, world, env = (min(times[mode]) for mode in ("physics", "world", "env"))
     with tempfile.TemporaryDirectory() as tmp:
         start = time.perf_counter()
@@ -105,6 +127,9 @@ def main() -> None:
         "env_over_physics": round(env / physics, 3),
         "env_over_world": round(env / world, 3),
         "world_over_physics": round(world / physics, 3),
+        # an env run against its own time inside stepSimulation (same motion; the clock calls
+        # count on the env's side, so this errs high); median over the repeats
+        "env_over_own_physics": round(1 / float(np.median(own_share)), 3),
         "trials": args.trials,
         "trials_wall_s": round(wall, 1),
         "trials_per_minute_2_workers": round(args.trials / wall * 60, 2),

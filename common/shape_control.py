@@ -44,8 +44,8 @@ _MIN_AMPLITUDE = 0.0
 _MIN_FREQUENCY = 1.0 / 3.0
 #: Clamp applied to every O_j after the update (in x itself).
 _FREQUENCY_FLOOR = 0.01
-#: (2, 9): row 0 the dA, row 1 the dO of every action (indexed by actions -> x's layout).
-_INCREMENTS_BY_COMPONENT = np.ascontiguousarray(ACTION_INCREMENTS.T)
+#: ACTION_INCREMENTS as Python floats, for the per-step update.
+_INCREMENTS = [tuple(row) for row in ACTION_INCREMENTS.tolist()]
 
 
 class ShapeController:
@@ -73,10 +73,9 @@ class ShapeController:
         self._s_lateral = self._s[self._lateral_rows][:, None]
         self._angles_template = np.zeros(n)
         self._phase_step = p.wT * p.dt
-        # smallest A and O an action increment may lead to, per component of x
-        self._action_floor = np.concatenate(
-            [np.full(w, _MIN_AMPLITUDE), np.full(w, _MIN_FREQUENCY)]
-        )
+        self._states_template = np.zeros((w, 7))
+        self._states_template[:, 5] = p.A0
+        self._states_template[:, 6] = p.ws0
         self.reset()
 
     # ------------------------------------------------------------------ state
@@ -127,8 +126,11 @@ class ShapeController:
         e = np.exp(-np.abs(z))
         # numerically stable logistic: 1/(1+e) for z >= 0, e/(1+e) otherwise, e = exp(-|z|)
         sig = np.where(z >= 0, 1.0, e) / (1.0 + e)
-        g = sig[:, :w] - sig[:, w : 2 * w]
-        h = sig[:, 2 * w : 3 * w] - sig[:, 3 * w :]
+        # (L, 2, W): [g, h] = [sig(P left) - sig(P right), sig(S left) - sig(S right)]
+        rows = len(self._lateral_rows)
+        quarters = sig.reshape(rows, 2, 2, w)
+        gh = quarters[:, :, 0] - quarters[:, :, 1]
+        g = gh[:, 0]
         amp = g @ self._Ac
         softplus = np.logaddexp(0.0, z[:, 2 * w :])
         ramps = softplus[:, :w] - softplus[:, w:]
@@ -143,13 +145,15 @@ class ShapeController:
         self._angles = angles
 
         arg = wave + half_pi - self._phi
-        rows = np.empty((len(self._lateral_rows), 2 * w))
-        rows[:, :w] = g * np.sin(arg)[:, None]
+        factors = np.empty((rows, 2, 1))
+        factors[:, 0, 0] = np.sin(arg)
+        factors[:, 1, 0] = amp * np.cos(arg)
+        # lateral rows of J: [g sin(arg) | h' amp cos(arg)], (L, 2, W) laid out as (L, 2W)
+        lateral_J = (gh * factors).reshape(rows, 2 * w)
         # h'_0 = 0: the robot's code skips window 0 in the frequency columns
-        rows[:, w:] = h * (amp * np.cos(arg))[:, None]
-        rows[:, w] = 0.0
+        lateral_J[:, w] = 0.0
         J = np.zeros((self.params.n_modules, 2 * w))
-        J[self._lateral_rows] = rows
+        J[self._lateral_rows] = lateral_J
         self._J = J
         self._J_T = J.T
         self._force_key: bytes | None = None  # the cached force belongs to the old state
@@ -213,13 +217,12 @@ class ShapeController:
 
     # ----------------------------------------------------------------- views
 
-    def _torques(self, tau_ext: np.ndarray) -> np.ndarray:
-        tau = np.asarray(tau_ext, dtype=np.float64).reshape(-1)
+    def _check_torques(self, tau: np.ndarray) -> None:
+        """Refuse torques of the wrong shape or with NaN/inf (flattened float64 ``tau``)."""
         if tau.shape != (self.params.n_modules,):
             raise ValueError(f"expected {self.params.n_modules} joint torques, got {tau.shape}")
         if not np.isfinite(tau).all():
             raise ValueError("joint torques must be finite (a NaN would corrupt the shape state)")
-        return tau
 
     def _shape_force(self, tau_ext: np.ndarray) -> np.ndarray:
         """F of the coming step (not to be mutated), cached per state and torques: a caller
@@ -227,7 +230,7 @@ class ShapeController:
         tau = np.asarray(tau_ext, dtype=np.float64).reshape(-1)
         key = tau.tobytes()
         if key != self._force_key or tau.shape != (self.params.n_modules,):
-            tau = self._torques(tau)
+            self._check_torques(tau)
             self._cached_force = self._tau_d - self._J_T @ tau
             self._force_key = key
         return self._cached_force
@@ -245,15 +248,12 @@ class ShapeController:
 
     def window_states(self, tau_ext: np.ndarray) -> np.ndarray:
         """(W, 7) MDP states of the coming step: (tau_mod, A_j, O_j, F_j, F_{W+j}, A0, ws0)."""
-        p = self.params
         w = self._w
         force = self._shape_force(tau_ext)
-        states = np.empty((w, 7))
+        states = self._states_template.copy()  # columns 5, 6 (A0, ws0) already set
         states[:, 0] = self.phase_fraction()
         states[:, 1:3] = self._x.reshape(2, w).T
         states[:, 3:5] = force.reshape(2, w).T
-        states[:, 5] = p.A0
-        states[:, 6] = p.ws0
         return states
 
     # ------------------------------------------------------------------ step
@@ -314,12 +314,20 @@ class ShapeController:
         if actions is None:
             raise ValueError("policy mode needs one action index per window")
         index = np.asarray(actions).reshape(-1)
-        if index.shape != (w,) or not np.issubdtype(index.dtype, np.integer):
+        if index.shape != (w,) or index.dtype.kind not in "iu":  # signed/unsigned integers
             raise ValueError(f"expected {w} integer action indices, got {index!r}")
-        if not all(0 <= i < len(ACTION_INCREMENTS) for i in index.tolist()):
+        chosen = index.tolist()
+        if not all(0 <= i < len(ACTION_INCREMENTS) for i in chosen):
             raise ValueError(
                 f"action indices must be in 0..{len(ACTION_INCREMENTS) - 1}, got {index}"
             )
-        x = self._x
-        new = x + _INCREMENTS_BY_COMPONENT[:, index].reshape(-1)
-        return np.where(new < self._action_floor, x, new)
+        # 2W scalar updates in Python floats: cheaper than numpy's per-call cost at this size
+        x = self._x.tolist()
+        for j, i in enumerate(chosen):
+            d_amplitude, d_frequency = _INCREMENTS[i]
+            amplitude, frequency = x[j] + d_amplitude, x[w + j] + d_frequency
+            if not amplitude < _MIN_AMPLITUDE:
+                x[j] = amplitude
+            if not frequency < _MIN_FREQUENCY:
+                x[w + j] = frequency
+        return np.array(x)
