@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import json
+import re
 import socket
 import subprocess
 import sys
@@ -191,3 +192,26 @@ def test_up_with_a_command_that_does_not_exist_is_a_clear_error(tmp_path: Path) 
     assert result.returncode == 2, result.stderr
     assert "cannot start broken" in result.stderr and "no-such-program-xyz" in result.stderr
     assert "Traceback" not in result.stderr
+
+
+@pytest.mark.parametrize(
+    ("service", "field"),
+    [
+        ("'just a string'", "service 'a'"),
+        ("{command: [x], depends_on: b}", "a.depends_on"),
+        ("{command: [x], volumes: 'v:/data'}", "a.volumes"),
+        ("{command: 5}", "a.command"),
+        ("{command: [x], deploy: [1]}", "a.deploy"),
+    ],
+)
+def test_a_malformed_service_is_a_compose_error_naming_the_field(
+    tmp_path: Path, service: str, field: str
+) -> None:
+    """Wrong YAML types used to surface as AttributeError/TypeError tracebacks (or, for a volumes
+    string, to be read character by character)."""
+    from services.launcher.compose import ComposeError
+
+    compose = tmp_path / "compose.yaml"
+    compose.write_text(f"services:\n  a: {service}\n")
+    with pytest.raises(ComposeError, match=re.escape(field) + " must be a"):
+        load_services(compose, env={})

@@ -99,18 +99,31 @@ def _as_dict(value: Any, what: str) -> dict[str, str]:
     raise ComposeError(f"{what} must be a mapping or a list of KEY=VALUE")
 
 
+_YAML_NAMES = {dict: "mapping", list: "list", str: "string"}
+
+
+def _expect(value: Any, kinds: type | tuple[type, ...], what: str) -> Any:
+    """``value`` if it is one of ``kinds``; a ComposeError naming the field otherwise."""
+    if not isinstance(value, kinds):
+        wanted = kinds if isinstance(kinds, tuple) else (kinds,)
+        names = " or ".join(_YAML_NAMES.get(k, k.__name__) for k in wanted)
+        raise ComposeError(f"{what} must be a {names}, got {value!r}")
+    return value
+
+
 def _service(name: str, raw: dict[str, Any], base_dir: Path) -> ServiceDef:
-    command = raw.get("command", [])
+    _expect(raw, dict, f"service {name!r}")
+    command = _expect(raw.get("command", []), (list, str), f"{name}.command")
     if isinstance(command, str):
         import shlex
 
         command = shlex.split(command)
-    depends = raw.get("depends_on", {})
+    depends = _expect(raw.get("depends_on", {}), (list, dict), f"{name}.depends_on")
     if isinstance(depends, list):
         depends = {dep: "service_started" for dep in depends}
     volumes: dict[str, str] = {}
     binds: dict[str, str] = {}
-    for volume in raw.get("volumes", []):
+    for volume in _expect(raw.get("volumes", []), list, f"{name}.volumes"):
         if isinstance(volume, dict):
             source, target = volume.get("source"), volume.get("target")
         else:
@@ -122,7 +135,7 @@ def _service(name: str, raw: dict[str, Any], base_dir: Path) -> ServiceDef:
             binds[str(target)] = str((base_dir / Path(str(source)).expanduser()).resolve())
         else:
             volumes[str(source)] = str(target)
-    replicas = (raw.get("deploy") or {}).get("replicas", 1)
+    replicas = _expect(raw.get("deploy") or {}, dict, f"{name}.deploy").get("replicas", 1)
     return ServiceDef(
         name=name,
         command=[str(part) for part in command],
