@@ -31,6 +31,9 @@ def eval_command(
     """Score controllers in simulation: per trial cycles/m (lower is better), mean, variance."""
     from common.evaluation import evaluate, plot_results
 
+    if plot is not None and not plot.parent.is_dir():  # before minutes of simulation
+        typer.echo(f"error: --plot {plot}: no folder {plot.parent}", err=True)
+        raise typer.Exit(EXIT_BAD_INPUT)
     names = [policy, *(c for c in compare if c != policy)]
     results = []
     for name in names:
@@ -46,7 +49,11 @@ def eval_command(
         result.name = name if name == "compliant" else Path(name).name
         controllers[result.name] = result.to_json()
     if plot is not None:
-        plot_results(results, plot)
+        try:
+            plot_results(results, plot)
+        except OSError as error:
+            typer.echo(f"error: --plot {plot}: cannot write ({error.strerror or error})", err=True)
+            raise typer.Exit(EXIT_BAD_INPUT) from None
     if as_json:
         typer.echo(json.dumps({"controllers": controllers, "seed": seed}, allow_nan=False))
         return

@@ -137,3 +137,12 @@ def test_a_checkpoint_folder_evaluates_its_newest_checkpoint(tmp_path: Path) -> 
     empty.mkdir()
     failed = run_eval("--policy", str(empty), "--trials", "1", "--seconds", "4")
     assert failed.returncode == 2 and "no such checkpoint" in failed.stderr
+
+
+def test_a_plot_path_in_a_missing_folder_is_refused_up_front(tmp_path: Path) -> None:
+    """Checked before the simulations, not a FileNotFoundError traceback after them."""
+    plot = tmp_path / "missing" / "figure4.png"
+    failed = run_eval("--trials", "1", "--seconds", "4", "--plot", str(plot))
+    assert failed.returncode == 2, failed.stderr
+    assert "no folder" in failed.stderr and "Traceback" not in failed.stderr
+    assert not plot.parent.exists()
