@@ -115,7 +115,10 @@ def body_command(
     env_kwargs: EnvKwargs = "",
     seed: Seed = None,
     deadline: Annotated[
-        float, typer.Option("--deadline", envvar="SEASNAKE_DEADLINE_S", help="seconds per step")
+        float,
+        typer.Option(
+            "--deadline", envvar="SEASNAKE_DEADLINE_S", help="seconds per step", min=0.001
+        ),
     ] = 0.05,
     max_steps: Annotated[int | None, typer.Option(help="stop after this many steps")] = None,
     connect: Connect = None,

@@ -145,3 +145,19 @@ def test_window_worker_without_window_flag_serves_its_replica_number(
         learner.undeclare()
         output = stop(window)
     assert "Traceback" not in output, output
+
+
+def test_body_refuses_a_deadline_that_is_not_positive(bus_env: dict[str, str]) -> None:
+    """``--deadline 0`` is a usage error (exit 2) before the snake is built; it used to fail
+    validating the first BodyStep, with a traceback, after connecting and building the env."""
+    import subprocess
+    import sys
+
+    from processes import REPO
+
+    result = subprocess.run(
+        [sys.executable, "-m", "services.actors", "body", "--deadline", "0", "--max-steps", "1"],
+        cwd=REPO, env=bus_env, capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert result.returncode == 2, result.stderr
+    assert "--deadline" in result.stderr and "Traceback" not in result.stderr
