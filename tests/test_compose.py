@@ -215,3 +215,14 @@ def test_a_malformed_service_is_a_compose_error_naming_the_field(
     compose.write_text(f"services:\n  a: {service}\n")
     with pytest.raises(ComposeError, match=re.escape(field) + " must be a"):
         load_services(compose, env={})
+
+
+def test_the_closing_learner_line_survives_an_odd_status_reply() -> None:
+    """The status JSON comes over the bus: a ``rejected`` that is not a mapping must not end the
+    session's last lines with an AttributeError (after the processes were stopped)."""
+    from services.launcher.session import _learner_summary
+
+    line = _learner_summary({"version": 7, "updates": 7, "gradients": {"rejected": [1, 2]}})
+    assert line.startswith("learner: version 7, 7 updates") and "rejected gradients: none" in line
+    ok = _learner_summary({"version": 3, "gradients": {"rejected": {"stale": 2}}})
+    assert ok.endswith("rejected gradients: stale 2")

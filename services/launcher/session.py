@@ -157,7 +157,7 @@ def run_session(options: SessionOptions, echo: Callable[[str], None] = print) ->
 def _learner_summary(status: dict) -> str:
     """The learner's own account: updates, env steps, rejected gradients by reason."""
     gradients = status.get("gradients") if isinstance(status.get("gradients"), dict) else {}
-    rejected = gradients.get("rejected") or {}
+    rejected = gradients.get("rejected") if isinstance(gradients.get("rejected"), dict) else {}
     reasons = ", ".join(f"{k} {v}" for k, v in rejected.items()) if rejected else "none"
     return (
         f"learner: version {status.get('version')}, {status.get('updates')} updates, "
