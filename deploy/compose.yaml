@@ -65,7 +65,7 @@ services:
 
   replay:
     <<: *seasnake
-    command: ["seasnake", "replay", "--data-dir", "/data/replay"]
+    command: ["seasnake", "replay", "--data-dir", "/data/replay", "--ingest", "/data/hardware-trials"]
     volumes:
       - replay-data:/data/replay
       - ${SEASNAKE_SHARED:-../../shared}/data/hardware-trials:/data/hardware-trials:ro

@@ -101,6 +101,8 @@ def test_up_runs_the_compose_services_with_their_commands_env_and_replicas(tmp_p
         assert argv[:3] == [sys.executable, "-m", "cli.app"]
         local = [a.replace(str(tmp_path / "checkpoints"), "/data/checkpoints") for a in argv[3:]]
         local = [a.replace(str(tmp_path / "replay-data"), "/data/replay") for a in local]
+        shared_trials = (COMPOSE.parent / "../../shared/data/hardware-trials").resolve()
+        local = [a.replace(str(shared_trials), "/data/hardware-trials") for a in local]
         assert local == service.command[1:], process["name"]
         env = process["env"]
         assert env["SEASNAKE_ZENOH_CONNECT"] == ENDPOINT  # the only rewritten variable
@@ -192,6 +194,27 @@ def test_up_with_a_command_that_does_not_exist_is_a_clear_error(tmp_path: Path) 
     assert result.returncode == 2, result.stderr
     assert "cannot start broken" in result.stderr and "no-such-program-xyz" in result.stderr
     assert "Traceback" not in result.stderr
+
+
+def test_up_exits_1_when_a_service_failed(tmp_path: Path) -> None:
+    """A service that dies (exit 3, restart "no") is reported and makes ``seasnake up`` fail,
+    so scripts and CI see it; the session still tears down and prints its summary."""
+    compose = tmp_path / "compose.yaml"
+    compose.write_text(
+        "services:\n"
+        "  router: {image: 'eclipse/zenoh:1.10.0', labels: {org.seasnake.local: router}}\n"
+        "  dying: {command: [python, -c, 'import sys; sys.exit(3)'], restart: 'no'}\n"
+    )
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        endpoint = f"tcp/127.0.0.1:{sock.getsockname()[1]}"
+    result = subprocess.run(
+        [sys.executable, "-m", "cli.app", "up", "-f", str(compose), "--preset", "full",
+         "--duration", "3", "--listen", endpoint, "--run-dir", str(tmp_path / "run")],
+        cwd=REPO, capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert result.returncode == 1, result.stdout + result.stderr
+    assert "processes that failed: {'dying': 3}" in result.stdout
 
 
 @pytest.mark.parametrize(

@@ -1,12 +1,10 @@
-# The paper's training: offline window workers on the hardware trials (ingested by the replay
-# server from the shared folder) plus a recorder growing the database with simulated compliant
-# trials, and one online environment copy of the snake.
+# The paper's training: offline window workers on the hardware trials (the compose replay
+# service ingests them from the shared folder) plus a recorder growing the database with
+# simulated compliant trials, and one online environment copy of the snake.
 description: offline workers on hardware + simulated trials, recorder, 1 snake env actor, 300 s
 duration: 300
 services: [learner, replay, offline, recorder, actor]
 overrides:
-  replay:
-    args: ["--ingest", "/data/hardware-trials"]
   actor:
     replicas: 1
   recorder:

@@ -71,7 +71,8 @@ def prepare(options: SessionOptions) -> tuple[list[ProcessSpec], Preset, Path, s
 
 
 def run_session(options: SessionOptions, echo: Callable[[str], None] = print) -> int:
-    """Run a session to its end; the exit code (0 when it ended as asked)."""
+    """Run a session to its end; the exit code: 0 when it ended as asked and every process
+    stopped cleanly, 1 when a process failed (its code is printed, its log kept)."""
     plan, preset, run_dir, namespace = prepare(options)
     if options.print_plan:
         echo(json.dumps([spec.model_dump() for spec in plan], indent=2))
@@ -151,7 +152,7 @@ def run_session(options: SessionOptions, echo: Callable[[str], None] = print) ->
     checkpoint_dir = checkpoint_dir_of(learner.argv, learner.env) if learner else None
     for line in summarize(checkpoint_dir, preset.evaluation, monitor.mean_return):
         echo(line)
-    return 0
+    return 1 if bad else 0
 
 
 def _learner_summary(status: dict) -> str:
