@@ -174,23 +174,28 @@ def test_volumes_become_run_folders_and_bind_mounts_their_host_paths(
     assert learner.stop_order < replay.stop_order
 
 
-def test_up_with_a_command_that_does_not_exist_is_a_clear_error(tmp_path: Path) -> None:
-    """A compose service whose program is missing: one line naming the service and the program
-    (exit 2) after the session is torn down, not a FileNotFoundError traceback from Popen."""
+def _up_one_service(tmp_path: Path, service: str, duration: float) -> subprocess.CompletedProcess:
+    """``seasnake up`` on a compose file of the router and one service (a YAML flow mapping)."""
     compose = tmp_path / "compose.yaml"
     compose.write_text(
         "services:\n"
         "  router: {image: 'eclipse/zenoh:1.10.0', labels: {org.seasnake.local: router}}\n"
-        "  broken: {command: [no-such-program-xyz, --flag]}\n"
+        f"  {service}\n"
     )
     with socket.socket() as sock:
         sock.bind(("127.0.0.1", 0))
         endpoint = f"tcp/127.0.0.1:{sock.getsockname()[1]}"
-    result = subprocess.run(
+    return subprocess.run(
         [sys.executable, "-m", "cli.app", "up", "-f", str(compose), "--preset", "full",
-         "--duration", "30", "--listen", endpoint, "--run-dir", str(tmp_path / "run")],
+         "--duration", str(duration), "--listen", endpoint, "--run-dir", str(tmp_path / "run")],
         cwd=REPO, capture_output=True, text=True, timeout=120,
     )  # fmt: skip
+
+
+def test_up_with_a_command_that_does_not_exist_is_a_clear_error(tmp_path: Path) -> None:
+    """A compose service whose program is missing: one line naming the service and the program
+    (exit 2) after the session is torn down, not a FileNotFoundError traceback from Popen."""
+    result = _up_one_service(tmp_path, "broken: {command: [no-such-program-xyz, --flag]}", 30)
     assert result.returncode == 2, result.stderr
     assert "cannot start broken" in result.stderr and "no-such-program-xyz" in result.stderr
     assert "Traceback" not in result.stderr
@@ -199,20 +204,9 @@ def test_up_with_a_command_that_does_not_exist_is_a_clear_error(tmp_path: Path) 
 def test_up_exits_1_when_a_service_failed(tmp_path: Path) -> None:
     """A service that dies (exit 3, restart "no") is reported and makes ``seasnake up`` fail,
     so scripts and CI see it; the session still tears down and prints its summary."""
-    compose = tmp_path / "compose.yaml"
-    compose.write_text(
-        "services:\n"
-        "  router: {image: 'eclipse/zenoh:1.10.0', labels: {org.seasnake.local: router}}\n"
-        "  dying: {command: [python, -c, 'import sys; sys.exit(3)'], restart: 'no'}\n"
+    result = _up_one_service(
+        tmp_path, "dying: {command: [python, -c, 'import sys; sys.exit(3)'], restart: 'no'}", 3
     )
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        endpoint = f"tcp/127.0.0.1:{sock.getsockname()[1]}"
-    result = subprocess.run(
-        [sys.executable, "-m", "cli.app", "up", "-f", str(compose), "--preset", "full",
-         "--duration", "3", "--listen", endpoint, "--run-dir", str(tmp_path / "run")],
-        cwd=REPO, capture_output=True, text=True, timeout=120,
-    )  # fmt: skip
     assert result.returncode == 1, result.stdout + result.stderr
     assert "processes that failed: {'dying': 3}" in result.stdout
 
