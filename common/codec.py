@@ -28,6 +28,18 @@ DEFAULT_MAX_BYTES = 64 * 1024 * 1024
 _PREFIX = struct.Struct("<4sBI")
 #: More dimensions than any bus array needs (numpy itself stops at 64).
 MAX_NDIM = 32
+# Every ``FrameError.reason`` the codec gives (receivers count rejections under these labels).
+FRAME_REASONS = (
+    "bad_frame",
+    "too_large",
+    "unknown_version",
+    "bad_header",
+    "wrong_type",
+    "bad_array",
+    "bad_dtype",
+    "bad_shape",
+    "non_finite",
+)
 ALLOWED_DTYPES = frozenset({"<f4", "<f8", "<i4", "<i8", "<u4", "<u8", "|u1", "|i1", "|b1"})
 
 

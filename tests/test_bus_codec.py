@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 
 from common.bus import query_json
 from common.bus_settings import BusSettings
-from common.codec import FrameError, decode, encode, require
+from common.codec import FRAME_REASONS, FrameError, decode, encode, require
 from common.keys import Keys
 from common.messages.learner import GradientPacket
 
@@ -88,7 +88,7 @@ def test_random_bytes_never_crash(data: bytes) -> None:
     try:
         decode(data, GradientPacket)
     except FrameError as exc:
-        assert exc.reason
+        assert exc.reason in FRAME_REASONS
 
 
 def test_settings_from_environment(monkeypatch: pytest.MonkeyPatch) -> None:

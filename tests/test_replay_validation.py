@@ -8,22 +8,12 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from replay_helpers import transition_arrays
 
-from common.codec import FrameError, encode
+from common.codec import FRAME_REASONS, FrameError, encode
 from common.messages.replay import EpisodeRequest, TransitionBatch
 from services.replay.validation import validate_batch
 
 LIMITS = {"max_bytes": 1 << 20, "max_batch": 1024, "max_obs_elements": 64}
-REASONS = {
-    "bad_frame",
-    "too_large",
-    "unknown_version",
-    "bad_header",
-    "wrong_type",
-    "bad_array",
-    "bad_dtype",
-    "bad_shape",
-    "non_finite",
-}
+REASONS = set(FRAME_REASONS)
 
 
 def frame(arrays, **header):

@@ -21,21 +21,13 @@ from typing import Any
 import numpy as np
 import torch
 
-from common.codec import FrameError, require
+from common.codec import FRAME_REASONS, FrameError, require
 from common.messages.learner import GradientPacket
 from common.model import ActorCritic, ModelSpec
 from services.learner.sequences import SeenSequences
 
 REJECTION_REASONS = (
-    "bad_frame",
-    "too_large",
-    "unknown_version",
-    "bad_header",
-    "wrong_type",
-    "bad_array",
-    "bad_dtype",
-    "bad_shape",
-    "non_finite",
+    *FRAME_REASONS,
     "grad_too_large",
     "future_version",
     "stale",
