@@ -144,6 +144,36 @@ def test_every_preset_plans() -> None:
         assert preset.duration is not None, name  # every preset ends by itself
 
 
+def test_a_preset_overrides_the_options_the_compose_command_already_has(tmp_path: Path) -> None:
+    """The paper preset's recorder ``--seconds 10`` replaced compose's ``--seconds 15`` (it was
+    appended after it: ``--seconds 15 --seconds 10``); options compose lacks are added."""
+    plan = _print_plan("--preset", "paper", "--run-dir", str(tmp_path))
+    recorder = next(p for p in plan if p["service"] == "recorder")
+    argv = recorder["argv"][3:]
+    assert argv == ["actor", "recorder", "--seconds", "10"]
+    for process in plan:
+        options = [a.split("=", 1)[0] for a in process["argv"] if a.startswith("--")]
+        assert len(options) == len(set(options)), process["argv"]
+    learner = next(p for p in _print_plan("--run-dir", str(tmp_path)) if p["service"] == "learner")
+    assert learner["argv"][3:] == [
+        "learner", "--checkpoint-dir", str(tmp_path / "checkpoints"),
+        "--env", "CartPole-v1", "--lr", "0.001",
+    ]  # fmt: skip
+
+
+def test_merging_preset_options_replaces_in_place_and_appends_the_rest() -> None:
+    from services.launcher.plan import merge_options
+
+    command = ["seasnake", "actor", "x", "--a", "1", "--flag", "--b=2", "--a", "3"]
+    assert merge_options(command, ["--a", "9", "--b", "8", "--c", "7", "--flag"]) == [
+        "seasnake", "actor", "x", "--a", "9", "--flag", "--b", "8", "--c", "7",
+    ]  # fmt: skip
+    assert merge_options(["p", "--seconds", "15", "--z"], ["--seconds=10"]) == [
+        "p", "--seconds=10", "--z",
+    ]  # fmt: skip
+    assert merge_options(["p", "--v", "1"], ["extra"]) == ["p", "--v", "1", "extra"]
+
+
 def test_interpolation_follows_compose_rules() -> None:
     env = {"A": "1", "EMPTY": ""}
     assert interpolate("${A}-${B:-two}-${EMPTY:-three}-${EMPTY-four}-$$A-$A", env) == (

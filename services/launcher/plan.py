@@ -46,6 +46,54 @@ def resolve_executable(command: list[str]) -> list[str]:
     return list(command)
 
 
+def _is_option(token: str) -> bool:
+    return token.startswith("--") and len(token) > 2
+
+
+def _option_name(token: str) -> str:
+    return token.split("=", 1)[0]
+
+
+def _option_groups(args: list[str]) -> list[list[str]]:
+    """``args`` cut before each ``--option``: an option with the values that follow it (a
+    leading group may hold bare values)."""
+    groups: list[list[str]] = []
+    for token in args:
+        if _is_option(token) or not groups:
+            groups.append([token])
+        else:
+            groups[-1].append(token)
+    return groups
+
+
+def merge_options(command: list[str], args: list[str]) -> list[str]:
+    """``command`` with a preset's ``args`` merged in: an option the command already has is
+    replaced (at its place, with as many values as the preset gives it), the rest appended.
+
+    Appending alone gave ``--seconds 15 --seconds 10``, where the last one only wins if the
+    program's parser happens to let it, and the plan shows both.
+    """
+    merged = list(command)
+    appended: list[str] = []
+    for group in _option_groups(args):
+        head = group[0]
+        if not _is_option(head):
+            appended += group
+            continue
+        name, arity = _option_name(head), len(group) - 1 + ("=" in head)
+        positions = [i for i, token in enumerate(merged) if _option_name(token) == name]
+        if not positions:
+            appended += group
+            continue
+        for at in reversed(positions):
+            end = at + 1
+            if "=" not in merged[at]:
+                while end < len(merged) and end - at - 1 < arity and not _is_option(merged[end]):
+                    end += 1
+            merged[at:end] = group if at == positions[0] else []
+    return merged + appended
+
+
 def _map_mounts(value: str, mounts: Mapping[str, Path]) -> str:
     """Replace a container path under a mount target with the local folder behind it."""
     for target, local in mounts.items():
@@ -100,7 +148,7 @@ def build_plan(
         if override is not None:
             replicas = override.replicas if override.replicas is not None else replicas
             command = list(override.command) if override.command is not None else command
-            command += override.args
+            command = merge_options(command, override.args)
             env.update(override.environment)
         replicas = scale.get(service.name, replicas)
         mounts = {target: run_dir / volume for volume, target in service.volumes.items()}

@@ -17,7 +17,10 @@ from pydantic import BaseModel, Field, ValidationError
 class ServiceOverride(BaseModel):
     replicas: int | None = Field(default=None, ge=0)
     command: list[str] | None = None
-    args: list[str] = Field(default_factory=list, description="appended to the command")
+    args: list[str] = Field(
+        default_factory=list,
+        description="options that replace the command's own of the same name (others appended)",
+    )
     environment: dict[str, str] = Field(default_factory=dict, description="merged over compose's")
 
 
