@@ -57,19 +57,26 @@ def figures(trials: list) -> dict[str, object]:
     }
 
 
-def _sim(job: tuple[int, float, dict]):
+def _sim(job: tuple[int, float, dict, dict]):
     from common.sim.peg_array import PegArraySpec
+    from common.sim.world import WorldSpec
     from common.sim_trials import run_compliant_trial
 
-    seed, seconds, pegs = job
-    return run_compliant_trial(seed, seconds, randomize_gains=False, pegs=PegArraySpec(**pegs))
+    seed, seconds, pegs, world = job
+    return run_compliant_trial(
+        seed,
+        seconds,
+        randomize_gains=False,
+        pegs=PegArraySpec(**pegs),
+        world=WorldSpec(**world),
+    )
 
 
-def open_ground(seconds: float) -> dict[str, float]:
+def open_ground(seconds: float, world: dict) -> dict[str, float]:
     """Displacement per gait cycle and energy on open ground (no pegs)."""
     from common.window_mdp import cycles_per_metre
 
-    trial = _sim((1, seconds, {"peg_density": 0.0}))
+    trial = _sim((1, seconds, {"peg_density": 0.0}, world))
     per_cycle = 1.0 / cycles_per_metre(trial.position)
     return {
         "metres_per_cycle": round(float(per_cycle), 4),
@@ -87,18 +94,22 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--json", action="store_true")
     parser.add_argument("--pegs", default="{}", help="PegArraySpec fields as JSON (a sweep)")
+    parser.add_argument("--world", default="{}", help="WorldSpec fields as JSON (a sweep)")
     args = parser.parse_args()
 
     from common.hardware_import import import_snake_file
 
     real = [import_snake_file(p) for p in sorted(COMPLIANT_LOGS.glob("*.snake"))]
-    jobs = [(seed, args.seconds, json.loads(args.pegs)) for seed in range(args.trials)]
+    jobs = [
+        (seed, args.seconds, json.loads(args.pegs), json.loads(args.world))
+        for seed in range(args.trials)
+    ]
     with multiprocessing.get_context("forkserver").Pool(args.workers) as pool:
         sim = pool.map(_sim, jobs)
     report = {
         "real_compliant_logs": figures(real),
         "sim_compliant": figures(sim),
-        "sim_open_ground": open_ground(args.seconds),
+        "sim_open_ground": open_ground(args.seconds, json.loads(args.world)),
     }
     if args.json:
         print(json.dumps(report))
