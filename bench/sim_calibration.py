@@ -46,6 +46,11 @@ def figures(trials: list) -> dict[str, object]:
         "cycles_per_m_range": [round(float(np.nanmin(scores)), 3), round(max(scores), 3)],
         "lateral_tau_p50_p90_p99": np.percentile(lateral, [50, 90, 99]).round(2).tolist(),
         "dorsal_tau_p50_p90": np.percentile(dorsal, [50, 90]).round(2).tolist(),
+        # how smooth the signal is: std of the lateral torques' change from one step to the next
+        "lateral_tau_step_change_std": round(
+            float(np.concatenate([np.diff(t.tau_ext[:, LATERAL], axis=0) for t in trials]).std()),
+            3,
+        ),
         "tau_angle_correlation_mean": round(float(np.mean(correlations)), 2),
         "final_amplitude_range_windows_2_5": [
             round(float(final_amplitudes.min()), 2),
