@@ -34,6 +34,7 @@ from services.launcher.supervisor import Supervisor
 
 log = logging.getLogger("seasnake.launcher")
 DEFAULT_LISTEN = "tcp/127.0.0.1:7447"
+INTERRUPTED_EXIT = 130  # 128 + SIGINT, what a shell reports for a Ctrl-C
 
 
 class SessionOptions(BaseModel):
@@ -145,13 +146,17 @@ def run_session(options: SessionOptions, echo: Callable[[str], None] = print) ->
         for sig, handler in previous.items():
             signal.signal(sig, handler)
     bad = {name: code for name, code in codes.items() if code not in (0, None, -15, 143)}
-    echo("stopped: " + ", ".join(f"{name}={code}" for name, code in codes.items()))
-    if bad:
-        echo(f"processes that failed: {bad} (see {run_dir / 'logs'})")
-    learner = next((spec for spec in plan if spec.service == "learner"), None)
-    checkpoint_dir = checkpoint_dir_of(learner.argv, learner.env) if learner else None
-    for line in summarize(checkpoint_dir, preset.evaluation, monitor.mean_return):
-        echo(line)
+    try:
+        echo("stopped: " + ", ".join(f"{name}={code}" for name, code in codes.items()))
+        if bad:
+            echo(f"processes that failed: {bad} (see {run_dir / 'logs'})")
+        learner = next((spec for spec in plan if spec.service == "learner"), None)
+        checkpoint_dir = checkpoint_dir_of(learner.argv, learner.env) if learner else None
+        for line in summarize(checkpoint_dir, preset.evaluation, monitor.mean_return):
+            echo(line)
+    except KeyboardInterrupt:  # every process is already stopped: only the summary is cut short
+        echo("seasnake up: interrupted (Ctrl-C) after the processes stopped; evaluation skipped")
+        return INTERRUPTED_EXIT
     return 1 if bad else 0
 
 

@@ -9,6 +9,7 @@ recent mean return stands in, and the reason is said.
 from __future__ import annotations
 
 import logging
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -53,9 +54,10 @@ def gym_returns(checkpoint: Path, env_id: str, episodes: int, seed: int = 0) -> 
 
 def summarize(
     checkpoint_dir: Path | None, spec: EvaluationSpec, recent_mean_return: float | None
-) -> list[str]:
-    """Lines for the terminal; never raises (a summary must not spoil a clean stop)."""
-    lines: list[str] = []
+) -> Iterator[str]:
+    """Lines for the terminal, each as soon as it is known (the checkpoint line comes before
+    the evaluation runs). No error ends it (a summary must not spoil a clean stop); Ctrl-C
+    passes through as KeyboardInterrupt, for the caller to end the session on."""
     recent = "-" if recent_mean_return is None else f"{recent_mean_return:.1f}"
     checkpoint = None
     if checkpoint_dir is not None:
@@ -64,15 +66,16 @@ def summarize(
 
             checkpoint = latest_checkpoint(checkpoint_dir)
         except (ImportError, OSError, ValueError) as exc:
-            lines.append(f"checkpoint: cannot list {checkpoint_dir}: {exc}")
-    lines.append(f"checkpoint: {checkpoint if checkpoint else 'none saved'}")
-    lines.append(f"training episodes' recent mean return: {recent}")
+            yield f"checkpoint: cannot list {checkpoint_dir}: {exc}"
+    yield f"checkpoint: {checkpoint if checkpoint else 'none saved'}"
+    yield f"training episodes' recent mean return: {recent}"
     if checkpoint is None or spec.kind == "none":
-        return lines
+        return
+    yield "evaluating the final checkpoint (Ctrl-C skips it) ..."
     try:
         if spec.kind == "gym":
             returns = gym_returns(checkpoint, spec.env, spec.episodes)
-            lines.append(
+            line = (
                 f"evaluation: {spec.env}, {len(returns)} greedy episodes of the final policy: "
                 f"mean return {np.mean(returns):.1f} (min {min(returns):.0f}, "
                 f"max {max(returns):.0f})"
@@ -82,12 +85,12 @@ def summarize(
 
             learned = evaluate(checkpoint, trials=spec.trials, seed=0, seconds=spec.seconds)
             compliant = evaluate("compliant", trials=spec.trials, seed=0, seconds=spec.seconds)
-            lines.append(
+            line = (
                 f"evaluation: {spec.trials} simulated {spec.seconds:.0f}-s trials, cycles/m "
                 f"(lower is better): learned {learned.mean:.2f} (var {learned.variance:.2f}), "
                 f"compliant {compliant.mean:.2f} (var {compliant.variance:.2f})"
             )
     except Exception as exc:  # reported; the session still ends cleanly
         log.warning("evaluation failed", exc_info=True)
-        lines.append(f"evaluation: not available ({type(exc).__name__}: {exc})")
-    return lines
+        line = f"evaluation: not available ({type(exc).__name__}: {exc})"
+    yield line
