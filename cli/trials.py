@@ -125,6 +125,8 @@ def info_command(
             "controller": info["controller"],
             "steps": info["steps"],
             "reproduction_error": _finite_or_none(info.get("reproduction_error")),
+            # a compliant hardware log that reproduced under the controller (import verifies it)
+            "verified": info.get("verified") is True,
         }
         for info in _infos(db)
     ]
@@ -136,7 +138,8 @@ def info_command(
         shown = "-" if error is None else f"{error:.2e}"
         typer.echo(
             f"{row['name']:<24} {row['source']:<9} {row['controller']:<10} "
-            f"{row['steps']:>7} steps  reproduction error {shown}"
+            f"{row['steps']:>7} steps  reproduction error {shown:<8}  "
+            + ("verified" if row["verified"] else "unverified")
         )
 
 

@@ -62,16 +62,38 @@ def test_info_lists_every_trial_with_its_reproduction(database: Path) -> None:
     trials = _info(database)
     assert len(trials) == 19
     assert all(
-        set(t) == {"name", "source", "controller", "steps", "reproduction_error"} for t in trials
+        set(t) == {"name", "source", "controller", "steps", "reproduction_error", "verified"}
+        for t in trials
     )
     compliant = [t for t in trials if t["controller"] == "compliant"]
     assert len(compliant) == 8 + 2
-    assert all(t["reproduction_error"] <= 1e-9 for t in compliant)
-    assert all(t["reproduction_error"] is None for t in trials if t["controller"] == "learned")
+    assert all(t["reproduction_error"] <= 1e-9 and t["verified"] is True for t in compliant)
+    learned = [t for t in trials if t["controller"] == "learned"]
+    assert all(t["reproduction_error"] is None and t["verified"] is False for t in learned)
     by_name = {t["name"]: t for t in trials}
     assert by_name["forward-50444"]["steps"] == 1215 and by_name["forward-91001"]["steps"] == 400
     assert by_name["forward-91003"]["controller"] == "learned"
     assert {t["source"] for t in trials} == {"hardware"}
+
+
+def test_info_says_which_compliant_logs_did_not_reproduce(tmp_path: Path) -> None:
+    """A log imported with --allow-unverified is ``verified: false`` in ``info --json`` and
+    "unverified" in its human-readable line; a reproduced one ``true`` / "verified"."""
+    write_synthetic_snake(tmp_path / "forward-92001.snake", n_steps=60, seed=7)
+    write_synthetic_snake(tmp_path / "reverse-92002.snake", n_steps=60, seed=8, tamper=1e-6)
+    out = tmp_path / "mixed.mcap"
+    result = seasnake("trials", "import", tmp_path, "--allow-unverified", "--out", out)
+    assert result.returncode == 0, result.stderr
+    by_name = {t["name"]: t for t in _info(out)}
+    assert by_name["forward-92001"]["verified"] is True
+    assert by_name["reverse-92002"]["verified"] is False
+    assert by_name["reverse-92002"]["reproduction_error"] == pytest.approx(1e-6, rel=1e-3)
+    text = seasnake("trials", "info", out)
+    assert text.returncode == 0, text.stderr
+    lines = {line.split()[0]: line for line in text.stdout.splitlines()}
+    assert lines["forward-92001"].endswith(" verified")
+    assert lines["reverse-92002"].endswith(" unverified")
+    assert "reproduction error 1.00e-06" in lines["reverse-92002"]
 
 
 def _spec_score(positions: np.ndarray) -> float:
