@@ -99,6 +99,8 @@ class ReplayServer:
         self.transition_sample_meter = RateMeter()
         self.duplicates = 0
         self.stored_transitions = 0
+        self.unsynced_batches = 0  # fire-and-forget batches flushed to the OS, not yet fsynced
+        self.stream_fsyncs = 0  # fsyncs of the stream_fsync_s timer (no ack asked for them)
         self.recovery = RecoveryReport()
         self.ingest_errors: list[str] = []
         self._seen = SeenKeys()
@@ -294,15 +296,20 @@ class ReplayServer:
                 if synced:
                     last_sync = time.monotonic()
             if dirty and time.monotonic() - last_sync >= self.settings.stream_fsync_s:
-                self._commit(fsync=True)
-                dirty, last_sync = False, time.monotonic()
+                if self._commit(fsync=True):
+                    self.unsynced_batches = 0
+                    self.stream_fsyncs += 1
+                    dirty = False
+                last_sync = time.monotonic()  # a failed fsync is retried one interval later
 
-    def _commit(self, fsync: bool) -> None:
+    def _commit(self, fsync: bool) -> bool:
         assert self._segments is not None
         try:
             self._segments.commit(fsync=fsync)
         except OSError as exc:
             log.error("fsync of the transition segment failed: %s", exc)
+            return False
+        return True
 
     def _admit(self, payload: bytes) -> TransitionBlock:
         block = validate_batch(
@@ -359,6 +366,7 @@ class ReplayServer:
                 self._segments.write(accepted)
                 self._segments.commit(fsync=must_sync)
                 synced = must_sync
+                self.unsynced_batches = 0 if synced else self.unsynced_batches + len(accepted)
             except OSError as exc:
                 log.error("writing %d batches failed: %s", len(accepted), exc)
                 for block in accepted:
@@ -602,6 +610,12 @@ class ReplayServer:
             "ingest_pending": self._queues["ingest"].qsize(),
             "ingest_errors": list(self.ingest_errors),
             "recovery": self.recovery.summary(),
+            "durability": {
+                "fsyncs": self._segments.fsyncs if self._segments is not None else 0,
+                "stream_fsyncs": self.stream_fsyncs,
+                "unsynced_batches": self.unsynced_batches,
+                "stream_fsync_s": self.settings.stream_fsync_s,
+            },
         }
 
 

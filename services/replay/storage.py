@@ -76,6 +76,7 @@ class SegmentWriter:
         self._sequence = 0
         self.path: Path | None = None
         self.rotations = 0
+        self.fsyncs = 0  # of segment data (status: a stream that is never fsynced shows here)
 
     def _open(self) -> None:
         self.path = self.directory / f"transitions-{self._next_number:06d}.mcap"
@@ -114,6 +115,7 @@ class SegmentWriter:
         self._writer.flush()
         if fsync:
             os.fsync(self._file.fileno())
+            self.fsyncs += 1
         if self._file.tell() >= self.segment_bytes:
             self._finish()
             self.rotations += 1
@@ -124,6 +126,7 @@ class SegmentWriter:
         self._writer.finish()
         self._file.flush()
         os.fsync(self._file.fileno())
+        self.fsyncs += 1
         self._file.close()
         self._writer = None
         self._file = None
