@@ -209,6 +209,8 @@ def fit_torque_sensor(paths: Sequence[Path | str]) -> dict[str, object]:
         "steps": [t.steps for t in trials],
         "stale_share_per_log": [float((~f[1:]).mean()) for f in fresh],
         "dorsal_offsets_per_log": dorsal_means.tolist(),
+        # a bias is systematic when it stands well beyond its standard error, offset_std/sqrt(n)
+        "dorsal_bias_standard_error": dorsal_offset_std / math.sqrt(n),
         "dorsal_offset_kurtosis": _kurtosis(dorsal_dev.ravel()),
         "dorsal_variogram_sqrt": np.sqrt(
             variogram([t.tau_ext[:, DORSAL] for t in trials], fresh, REPORT_LAGS)
@@ -221,6 +223,8 @@ def fit_torque_sensor(paths: Sequence[Path | str]) -> dict[str, object]:
         "lateral_slopes_per_log": slopes.tolist(),
         "tail_bend_per_log": bend.tolist(),
         "lateral_offset_bend_slope": coef[1].tolist(),
+        "lateral_bias_standard_error": lateral_offset_std
+        * math.sqrt(float(np.linalg.inv(design.T @ design)[0, 0])),
         "lateral_offset_bend_correlation": bend_correlation,
         "lateral_offset_std_ignoring_bend": float(
             math.sqrt(np.sum((intercepts - intercepts.mean(0)) ** 2) / (8 * (n - 1)))

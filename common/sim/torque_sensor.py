@@ -216,7 +216,7 @@ class TorqueSensor:
         self._shocks = normals[:, 0]
         self._drift_shocks = self._shocks * self._innovation
         self._offset_noise = normals[:, 1] * self._noise_std + self._offset
-        self._stale = rng.random(NOISE_BLOCK_STEPS) < self._stale_p
+        self._stale = (rng.random(NOISE_BLOCK_STEPS) < self._stale_p).tolist()
         self._step_in_block = 0
 
     def _set_dt(self, dt: float) -> None:
@@ -258,8 +258,7 @@ class TorqueSensor:
         np.minimum(x, fs, out=buf)  # an infinite torque reads as the full scale
         np.maximum(buf, -fs, out=buf)
         nan_joints = None
-        total = float(np.add.reduce(buf))  # bounded by the clip: NaN only from a NaN input
-        if total != total:
+        if math.isnan(buf.dot(buf)):  # bounded by the clip: NaN only from a NaN input
             nan_joints = np.isnan(buf)
             self.nan_inputs += 1
         drift = self._drift
