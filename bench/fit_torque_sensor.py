@@ -32,9 +32,11 @@ What the logs can and cannot tell apart, and what is therefore assumed:
   kurtosis is printed), so the law is a normal one.
 - **Lateral drift and noise are taken equal to the dorsal fit** (assumption: every module has
   the same sensor). The lateral residuals after the angle term also hold the peg contacts and
-  gait-locked loads (their variogram dips at one gait cycle, 178 steps, which a sensor drift
-  cannot do); the same variogram fit on them is printed as ``lateral_residual`` evidence: an
-  upper bound on the sensor's lateral drift, most of it load the simulation must make itself.
+  other loads: their std grows from the head to mid-body and falls again at the tail
+  (``lateral_residual_std_per_joint``), as a joint's share of the body's load does, not as
+  identical sensors would; the same variogram fit on them is printed as ``lateral_residual``
+  evidence: an upper bound on the sensor's lateral drift, most of it load the simulation must
+  make itself.
 - **Joint 16** (the raised tail) is dorsal-kind, but its mean (-0.15 to -0.31 N m) is the real
   load of holding the tail up, which the simulation has; its bias is 0.
 - **No quantisation**: the readings take continuous values (no common step divides them).

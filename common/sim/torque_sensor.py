@@ -30,10 +30,15 @@ and each term is there because the 8 compliant logs show it (fit and evidence:
 
 Lateral drift and noise are those fitted on the dorsal joints (assumed: every module has the
 same sensor). The lateral readings' residual around their torque-angle line is much larger
-(std 0.4-1.2 N m, an OU-like fit of 0.99 N m over 1.0 s) but it is load: peg contacts and
-gait-locked forces (its variogram falls back at one gait cycle, which a sensor cannot do), which
-the simulation must make physically. Joint 16 (the raised tail) has bias 0: its logged mean,
--0.15 to -0.31 N m, is the real torque of holding the tail up.
+(std 0.4-1.2 N m, an OU-like fit of 0.99 N m over 1.0 s) but it is load, which the simulation
+must make physically: it grows from the head (0.40 N m) to mid-body (1.17 at joint 9) and falls
+again at the tail (0.43), as the share of the body and of the peg contacts a joint carries does,
+while the sensors are the same in every module. Joint 16 (the raised tail) has bias 0: its
+logged mean, -0.15 to -0.31 N m, is the real torque of holding the tail up.
+
+Readings are clipped to ``full_scale`` (an infinite input reads as full scale); a NaN input
+reads NaN at its joints, leaves their filter state as it was and counts in
+``TorqueSensor.nan_inputs``, so one bad physics step cannot poison the rest of a trial.
 
 A trial stays bit-reproducible from its seed: :meth:`TorqueSensor.reset` seeds a generator from
 ``SeedSequence(seed, spawn_key=(TORQUE_SENSOR_STREAM,))``, a stream apart from the arena's and
