@@ -3,7 +3,9 @@
 Baseline, measured in the same run on the same files: just unpickling the raw ``.snake`` bytes
 (with the restricted unpickler, which is the least any reader of these files must do). Then the
 full import (unpickle, validate, re-run the controller, build the trial), the MCAP write, and
-reading the database back. Sizes: the MCAP database against the raw ``.snake`` files.
+reading the database back. The controller's own share is timed alone (``window_states`` +
+``step`` on the logged torques of every compliant trial, what the import re-runs).
+Sizes: the MCAP database against the raw ``.snake`` files.
 
 Usage::
 
@@ -21,6 +23,7 @@ from pathlib import Path
 
 from common.hardware_import import find_snake_files, import_snake_file
 from common.legacy_log import load_restricted
+from common.shape_control import ShapeController
 from common.trial_db import read_trials, write_trials
 
 DEFAULT_DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "hardware-trials"
@@ -68,18 +71,34 @@ def main() -> None:
         for _ in read_trials(database):
             pass
 
+    compliant = [t for t in trials if t.controller == "compliant"]
+    controller_steps = sum(t.steps for t in compliant)
+
+    def controller() -> None:
+        for trial in compliant:
+            ctrl = ShapeController(trial.params, mode="compliant")
+            for tau in trial.tau_ext:
+                ctrl.window_states(tau)
+                ctrl.step(tau)
+
     seconds = {
         "unpickle (baseline)": _best_of(args.repeat, unpickle),
         "import (read + verify)": _best_of(args.repeat, full_import),
         "write MCAP": _best_of(args.repeat, write),
         "read MCAP": _best_of(args.repeat, read),
     }
+    controller_s = _best_of(args.repeat, controller)
     baseline = seconds["unpickle (baseline)"]
     print(f"{len(files)} files, {steps} control steps, best of {args.repeat} (CPU seconds)")
     print("| stage | CPU seconds | steps/s | time vs baseline |")
     print("|---|---|---|---|")
     for stage, value in seconds.items():
         print(f"| {stage} | {value:.3f} | {steps / value:,.0f} | {value / baseline:.2f}x |")
+    print(
+        f"controller alone (window_states + step, {len(compliant)} compliant trials, "
+        f"{controller_steps} steps): {controller_s:.3f} CPU s, "
+        f"{1e6 * controller_s / controller_steps:.1f} us per step"
+    )
     print()
     print("| data | bytes | vs raw .snake |")
     print("|---|---|---|")
@@ -90,6 +109,7 @@ def main() -> None:
         "files": len(files),
         "steps": steps,
         "seconds": seconds,
+        "controller_us_per_step": 1e6 * controller_s / controller_steps,
         "raw_bytes": raw_bytes,
         "mcap_bytes": len(database),
         "mcap_bytes_per_step": per_step,

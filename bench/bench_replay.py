@@ -344,7 +344,8 @@ def report(r: dict, args: argparse.Namespace) -> None:
     print("| measure | replay | baseline | ratio | baseline is |")
     print("|---|---|---|---|---|")
     for name, ours, base, what in rows:
-        print(f"| {name} | {ours:,.2f} | {base:,.2f} | {ours / base:.2f} | {what} |")
+        ratio = "-" if "not a ratio" in what else f"{ours / base:.2f}"
+        print(f"| {name} | {ours:,.2f} | {base:,.2f} | {ratio} | {what} |")
     print(
         f"\nfire-and-forget loss: {r['stream_loss']:.1%}; raw reader load of the 16 hardware"
         f" trials: {local['load_s']:.2f} s; batches={args.batches}, episodes={args.episodes};"
