@@ -4,12 +4,17 @@ from the hardware trials' episodes, the recorder grows the trial database online
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 from processes import start, stop, wait_until
 
 from common.bus import query_json
 from common.keys import Keys
+
+
+def _record(status: dict, actor_id: str) -> dict:
+    return next((a for a in status["actors"] if a["id"] == actor_id), {})
 
 
 def test_offline_workers_learn_from_trials_and_the_recorder_adds_trials(
@@ -41,15 +46,27 @@ def test_offline_workers_learn_from_trials_and_the_recorder_adds_trials(
              "--actor-id", "rec"],
             env=bus_env,
         )  # fmt: skip
+        # a slow online snake beside the fast offline worker: its ~2-s rollouts must not all be
+        # stale (it takes the newest weights before computing each gradient)
+        procs["env"] = start(
+            ["-m", "services.actors", "env", "--actor-id", "env-1", "--seed", "0",
+             "--n-steps", "40", "--env-kwargs", '{"episode_seconds": 5}'],
+            env=bus_env,
+        )  # fmt: skip
         status = wait_until(
             lambda: (s := query_json(bus_session, keys.learner_status, 1.0))
-            and s["version"] >= 50 and s,
-            90, interval_s=0.3, what="offline gradients applied",
+            and s["version"] >= 50 and _record(s, "env-1").get("applied", 0) >= 3 and s,
+            120, interval_s=0.3, what="offline and online gradients applied",
         )  # fmt: skip
-        offline = [a for a in status["actors"] if a["id"] == "off-2"]
-        assert offline and offline[0]["alive"] and offline[0]["kind"] == "offline"
+        offline = _record(status, "off-2")
+        assert offline["alive"] and offline["kind"] == "offline"
+        online = _record(status, "env-1")
+        assert online["rejected"] <= 1, online  # before the fix: every one stale
         assert status["gradients"]["rejected_total"] <= status["updates"] // 10
         assert status["episodes"] >= 50  # one 89-step trial episode per gradient
+        # the logged-data loss is a weighted log-likelihood minus the entropy bonus: >= -0.01 ln 9
+        assert status["losses"]["policy"] >= -0.01 * math.log(9) - 1e-6
+        assert 0.5 < status["losses"]["entropy"] <= math.log(9) + 1e-6
         procs["recorder"].wait(timeout=120)
         assert procs["recorder"].returncode == 0, stop(procs["recorder"])
         wait_until(

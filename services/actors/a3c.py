@@ -12,7 +12,20 @@ Paper (Sartoretti et al. 2018, after Mnih et al. 2016), for a rollout s_0..s_{T-
 
 * Policy loss with entropy bonus (Eq. 10), advantage A_t = R_t - V(s_t) held constant::
 
-      L_pi = -mean_t [ log pi(a_t | s_t) A_t + beta H(pi(. | s_t)) ]
+      L_pi = -mean_t [ w_t log pi(a_t | s_t) + beta H(pi(. | s_t)) ]
+
+  with ``w_t = A_t`` for the paper's on-policy loss (``policy_loss="a3c"``). On *logged*
+  actions that term has no minimum: for ``A_t < 0`` it lowers log pi(a_t) without bound. The
+  off-policy choices (:data:`~services.actors.settings.PolicyLoss`) use a weight that is never
+  negative (``awr``: ``min(exp(z_t / beta_w), w_max)`` with z_t the batch-standardized
+  advantage; ``crr_binary``: ``1[A_t > 0]``), so the term is a weighted log-likelihood,
+  bounded below by 0, or ``truncated_is``:
+  ``w_t = pi(a_t|s_t) A_t`` (held constant), whose gradient ``A_t grad pi(a_t|s_t)`` vanishes as
+  ``pi(a_t) -> 0``.
+
+* Logged episodes cut at 89 steps are not terminated (the robot kept going), and the window's
+  state has no clock of the cut, so their value target is the lambda-return
+  (:func:`lambda_returns`), bootstrapped from V at the episode's last state.
 
 The actor minimises ``L_pi + value_coef * L_V`` on its own copy of the weights and sends the
 gradient (``ActorCritic.flat_grads`` order) to the learner, which applies it with Adam.
@@ -24,6 +37,7 @@ row axis: ``obs (T, rows, obs_dim)``, ``actions (T, rows)``, one shared reward p
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -68,6 +82,53 @@ class LossStats:
     grad_norm: float
 
 
+def lambda_returns(rewards: np.ndarray, values: np.ndarray, gamma: float, lam: float) -> np.ndarray:
+    """TD(lambda) targets of K cut (not terminated) episodes: ``rewards, values (K, L)`` ->
+    ``(K, L-1)``, bootstrapped from ``values[:, L-1]``, the last state's value::
+
+        R_t = r_t + gamma ((1 - lam) V(s_{t+1}) + lam R_{t+1}),   R_{L-1} = V(s_{L-1})
+
+    ``lam = 1`` is the discounted return plus ``gamma^(L-1-t) V(s_{L-1})``; ``lam = 0`` is
+    one-step TD.
+    """
+    rewards = np.asarray(rewards, dtype=np.float64)
+    values = np.asarray(values, dtype=np.float64)
+    if rewards.shape != values.shape or rewards.ndim != 2 or rewards.shape[1] < 2:
+        raise ValueError(
+            f"need (K, L >= 2) rewards and values, got {rewards.shape}, {values.shape}"
+        )
+    length = rewards.shape[1]
+    out = np.empty((rewards.shape[0], length - 1), dtype=np.float64)
+    running = values[:, -1]
+    for t in range(length - 2, -1, -1):
+        running = rewards[:, t] + gamma * ((1 - lam) * values[:, t + 1] + lam * running)
+        out[:, t] = running
+    return out
+
+
+def policy_weights(
+    advantage: torch.Tensor, log_prob: torch.Tensor, settings: A3CSettings
+) -> torch.Tensor:
+    """``w_t`` of ``L_pi = -mean w_t log pi(a_t|s_t)`` for ``settings.policy_loss`` (constant:
+    no gradient flows through it)."""
+    advantage = advantage.detach()
+    kind = settings.policy_loss
+    if kind == "a3c":
+        return advantage
+    if kind == "awr":
+        # Standardized in the batch: the weights rank the logged actions by how much better
+        # than this batch's typical one they did, whatever the critic's current bias and scale.
+        if advantage.numel() > 1:
+            advantage = (advantage - advantage.mean()) / (advantage.std() + 1e-8)
+        scaled = advantage / settings.awr_beta
+        return torch.exp(scaled.clamp(max=math.log(settings.max_weight)))
+    if kind == "crr_binary":
+        return (advantage > 0).to(advantage.dtype)
+    if kind == "truncated_is":
+        return log_prob.detach().exp().clamp(max=1.0) * advantage
+    raise ValueError(f"unknown policy loss {kind!r}")
+
+
 def a3c_loss(
     model: ActorCritic,
     obs: torch.Tensor,
@@ -75,15 +136,15 @@ def a3c_loss(
     returns: torch.Tensor,
     settings: A3CSettings,
 ) -> tuple[torch.Tensor, LossStats]:
-    """The paper's loss for a flat batch: ``obs (B, obs_dim)``, ``actions (B,)`` or
-    ``(B, act_dim)``, ``returns (B,)``."""
+    """The loss for a flat batch: ``obs (B, obs_dim)``, ``actions (B,)`` or ``(B, act_dim)``,
+    ``returns (B,)``; the policy term is ``settings.policy_loss`` (the paper's by default)."""
     dist, values = model(obs)
     log_prob = dist.log_prob(actions)
     entropy = dist.entropy()
     if model.spec.action_kind == "continuous":
         log_prob, entropy = log_prob.sum(-1), entropy.sum(-1)
-    advantage = (returns - values).detach()
-    policy_loss = -(log_prob * advantage).mean() - settings.entropy_coef * entropy.mean()
+    weights = policy_weights(returns - values, log_prob, settings)
+    policy_loss = -(log_prob * weights).mean() - settings.entropy_coef * entropy.mean()
     value_loss = (returns - values).pow(2).mean()
     loss = policy_loss + settings.value_coef * value_loss
     stats = LossStats(

@@ -1,7 +1,11 @@
 """``env`` actor: one gymnasium environment copy (any registered id) as an A3C worker.
 
 The loop: act with the current copy for up to ``n_steps`` steps or until the episode ends, stream
-each transition to replay, push the rollout's gradient, take the newest weights. Row
+each transition to replay, take the newest weights, push the rollout's gradient computed on them.
+Taking them first (``A3CSettings.sync_before_gradient``) is what lets a slow simulated snake
+train beside fast offline workers: its 89-step rollout takes ~1.8 s while the learner moves
+~300 versions on, so a gradient on the rollout's own weights would always be rejected as stale;
+the price is that the rollout's actions come from weights slightly older than the gradient's. Row
 environments (``seasnake/SnakeWindows-v0``: obs ``(6, 7)``, ``MultiDiscrete([9] * 6)``) apply the
 one policy to every row, as the paper's windows share one network.
 """
@@ -78,6 +82,8 @@ def run_env_actor(
                 episode_return = 0.0
             if ended or len(rollout) >= settings.n_steps:
                 steps = len(rollout)
+                if settings.sync_before_gradient:
+                    worker.sync()
                 batch = rollout.drain(obs, terminated)
                 worker.learn(
                     batch.obs,

@@ -1,9 +1,11 @@
 """``offline`` actor: the paper's training. It samples 89-step trial episodes of its window from
 the replay server and pushes A3C gradients computed on them.
 
-As in the paper this is off-policy: the episodes' actions are the logged controller's, and the
-gradient is the on-policy A3C one applied to them anyway (no importance weights). Each episode
-ends at its last step (``done`` at t = L-1), so its returns need no bootstrap.
+The episodes' actions are the logged controllers', so this is off-policy learning. The paper
+applied its on-policy A3C gradient to them anyway; that diverged here (``docs/results.md``), so
+the worker uses ``A3CSettings.offline_policy_loss`` (advantage-weighted regression by default)
+and, as an 89-step cut is not a termination, lambda-returns bootstrapped from V at each
+episode's last state (``offline_lambda``; ``None`` is the paper's return to the cut).
 """
 
 from __future__ import annotations
@@ -18,8 +20,8 @@ import zenoh
 
 from common.codec import FrameError, decode, encode, require
 from common.messages.replay import EpisodeBatch, EpisodeRequest
-from common.model import window_policy_spec
-from services.actors.a3c import discounted_returns
+from common.model import ActorCritic, window_policy_spec
+from services.actors.a3c import discounted_returns, lambda_returns, state_values
 from services.actors.runtime import ActorContext
 from services.actors.settings import A3CSettings, BusClientSettings
 from services.actors.worker import A3CWorker, same_shape_check
@@ -31,6 +33,24 @@ def episode_returns(rewards: np.ndarray, gamma: float) -> np.ndarray:
     """Discounted returns of K complete episodes ``rewards (K, L)`` -> ``(K, L)``."""
     per_column = discounted_returns(rewards.T, np.zeros(len(rewards)), gamma)
     return per_column.T
+
+
+def logged_batch(
+    model: ActorCritic,
+    states: np.ndarray,
+    actions: np.ndarray,
+    rewards: np.ndarray,
+    settings: A3CSettings,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(obs, actions, returns)`` to learn from K logged episodes ``states (K, L, 7)``,
+    ``actions, rewards (K, L)``: with ``offline_lambda`` the last step only bootstraps (the
+    batch has L-1 steps per episode), else the paper's return to the episode's end."""
+    rewards = np.asarray(rewards, dtype=np.float64)
+    if settings.offline_lambda is None or states.shape[1] < 2:
+        return states, actions, episode_returns(rewards, settings.gamma)
+    values = state_values(model, states).reshape(rewards.shape)
+    returns = lambda_returns(rewards, values, settings.gamma, settings.offline_lambda)
+    return states[:, :-1], actions[:, :-1], returns
 
 
 def sample_episodes(
@@ -62,7 +82,7 @@ def run_offline(
 
     Sampling is fast, so by default the worker waits for the learner's next version after two
     gradients on the same weights (``max_ahead``) instead of flooding it with stale ones."""
-    settings = settings or A3CSettings()
+    settings = (settings or A3CSettings()).for_logged_data()
     clients = clients or BusClientSettings()
     worker = A3CWorker(
         ctx, same_shape_check(window_policy_spec()), settings, clients, max_ahead=max_ahead
@@ -120,10 +140,11 @@ def run_offline(
                 delay = min(delay * 2, clients.backoff_max_s)
                 continue
             delay = clients.backoff_initial_s
-            returns = episode_returns(np.asarray(rewards, dtype=np.float64), settings.gamma)
+            assert worker.model is not None
+            obs, logged, returns = logged_batch(worker.model, states, actions, rewards, settings)
             worker.learn(
-                states,
-                actions,
+                obs,
+                logged,
                 returns,
                 env_steps=int(states.shape[0] * length),
                 episode_returns=np.asarray(rewards).sum(axis=1).tolist(),

@@ -1,8 +1,12 @@
 """Every knob of the learner in one settings model (``SEASNAKE_LEARNER_*`` or CLI flags).
 
-Defaults are the paper's: Adam with learning rate 1e-4, no gradient clipping, the window policy
-network. The rest trades freshness against load (how often weights are published) and safety
-against throughput (staleness limit, queue bound, checkpoint cadence).
+Defaults are the paper's (Adam with learning rate 1e-4, the window policy network) plus
+gradient-norm clipping at 40, the A3C/IMPALA convention the paper does not state: it only
+catches outliers (the window policy's offline gradients have a median norm of ~8 and a maximum
+of ~20 over 8,000 updates, ``docs/results.md``), while Adam, being invariant to a gradient's
+scale, would not change its steps if every gradient were clipped. ``max_grad_norm`` 0 is off.
+The rest trades freshness against load (how often weights are published) and safety against
+throughput (staleness limit, queue bound, checkpoint cadence).
 """
 
 from __future__ import annotations
@@ -32,7 +36,9 @@ class LearnerSettings(BaseSettings):
     lr: float = Field(default=1e-4, gt=0, description="Adam learning rate (paper: 1e-4)")
     adam_eps: float = Field(default=1e-8, gt=0)
     max_grad_norm: float = Field(
-        default=0.0, ge=0, description="clip each gradient to this L2 norm; 0 = no clipping"
+        default=40.0,
+        ge=0,
+        description="clip each gradient to this L2 norm; 0 = no clipping",
     )
     max_staleness: int = Field(
         default=32, ge=0, description="reject gradients computed on weights older than this lag"
