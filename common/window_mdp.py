@@ -88,10 +88,13 @@ def shared_reward(
 
     ``squared=False`` uses plain distances (the paper's equation; the released code squared them).
     """
-    now = np.linalg.norm(ground_plane(pos) - ground_plane(origin))
-    before = np.linalg.norm(ground_plane(prev_pos) - ground_plane(origin))
-    if squared:
-        now, before = now**2, before**2
+    origin = np.asarray(origin, dtype=np.float64)
+    # plain floats: this runs every control step, and numpy's per-call cost dominates at (3,)
+    x, _, y = (np.asarray(pos, dtype=np.float64) - origin).tolist()
+    x0, _, y0 = (np.asarray(prev_pos, dtype=np.float64) - origin).tolist()
+    now, before = x * x + y * y, x0 * x0 + y0 * y0
+    if not squared:
+        now, before = math.sqrt(now), math.sqrt(before)
     return float(math.tanh(REWARD_GAIN * (now - before)))
 
 

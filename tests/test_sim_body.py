@@ -13,7 +13,7 @@ from common.shape_params import ShapeParams
 from common.sim.peg_array import Arena
 from common.sim.robot import SimulatedSnake
 from common.sim.snake_body import SnakeBodySpec
-from common.sim.world import SnakeWorld
+from common.sim.world import SnakeWorld, WorldSpec
 
 BODY = SnakeBodySpec()
 
@@ -129,3 +129,31 @@ def test_window_pressed_against_obstacle_reduces_amplitude() -> None:
     assert free[4] - near_tail[4] > 0.08
     assert free[3] - near_head[3] > 0.04
     assert free[4] - near_head[4] > 0.04
+
+
+def _coil(self_collision: bool) -> tuple[np.ndarray, float]:
+    """Curl every lateral joint to 1.0 rad (8 rad of bend in all: more than a full turn, so the
+    tail comes round to the head). Returns the lateral angles reached and the deepest
+    penetration between two of the body's own links (m; 0 when they do not touch)."""
+    spec = WorldSpec(body=SnakeBodySpec(self_collision=self_collision))
+    coil = np.where(spec.body.is_lateral(), 1.0, 0.0)
+    with SnakeWorld(spec) as world:
+        world.reset(open_arena(), np.zeros(16))
+        for _ in range(120):
+            world.step(coil)
+        body = world.body
+        assert body is not None
+        contacts = pb.getContactPoints(body.body_id, body.body_id, physicsClientId=world.client)
+        depth = max([0.0, *(-contact[8] for contact in contacts)])
+        return body.joint_angles()[spec.body.is_lateral()], depth
+
+
+def test_modules_do_not_pass_through_each_other() -> None:
+    """Commanded past a full turn, the body curls until the tail meets the head and stops there
+    (no link sinks into another by more than a millimetre); without self-collision the same
+    command is reached, the tail passing through the head."""
+    blocked, depth = _coil(self_collision=True)
+    assert blocked.min() < 0.8  # some joints could not close the coil
+    assert depth < 1e-3
+    passed, _ = _coil(self_collision=False)
+    assert passed.min() > 0.95

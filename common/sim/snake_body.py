@@ -10,12 +10,14 @@ Sign conventions (tested in ``tests/test_sim_body.py``):
 
 - a positive lateral angle turns the rest of the body to the left (counter-clockwise seen from
   above); a negative dorsal angle raises it;
-- :meth:`SnakeBody.measured_torques` returns ``tau_ext`` as the robot's series-elastic elements
-  measured it: the torque each joint transmits to hold its commanded angle against the load of
-  the environment beyond it (positive about the joint axis). A load resisting a bend shows as a
-  torque of the bend's sign. The sign is the one under which the compliant controller gives way
-  to obstacles: a window pressed by an obstacle reduces its amplitude (the test), and it is also
-  the hardware logs' sign (``docs/sim.md``: their torques follow the commanded angles).
+- :meth:`SnakeBody.transmitted_torques` gives the true ``tau_ext``, what the robot's
+  series-elastic elements measure (their sensors' errors are :mod:`common.sim.torque_sensor`'s):
+  the torque each joint transmits to hold its commanded angle against the load of the
+  environment beyond it, the skin included (positive about the joint axis). A load resisting a
+  bend shows as a torque of the bend's sign. The sign is the one under which the compliant
+  controller gives way to obstacles: a window pressed by an obstacle reduces its amplitude (the
+  test), and it is also the hardware logs' sign (``docs/sim.md``: their torques follow the
+  commanded angles).
 """
 
 from __future__ import annotations
@@ -49,6 +51,9 @@ class SnakeBodySpec(BaseModel):
         default=0.4,
         ge=0,
         description="N m/rad: the skin's bending stiffness at each lateral joint (see docs/sim.md)",
+    )
+    self_collision: bool = Field(
+        default=True, description="modules collide with each other (not with their neighbours)"
     )
 
     @property
@@ -93,9 +98,10 @@ class SnakeBody:
         self._masses = np.array(masses)
         self._total_mass = self._masses.sum()
         self._link_indices = [-1, *self.joints]
-        lateral = self.spec.is_lateral()
-        self._sleeve_joints = [j for j in self.joints if lateral[j]]
-        self._angles_now: tuple[float, ...] | list[float] = [0.0] * self.spec.n_modules
+        # the skin's bending stiffness per joint (lateral joints only), N m/rad
+        self._skin_stiffness = np.where(self.spec.is_lateral(), self.spec.sleeve_stiffness, 0.0)
+        self._skin_list = self._skin_stiffness.tolist()
+        self._angles_now: tuple[float, ...] = (0.0,) * self.spec.n_modules
 
     def _build(self) -> int:
         s = self.spec
@@ -170,6 +176,11 @@ class SnakeBody:
             linkParentIndices=list(range(n)),
             linkJointTypes=[pb.JOINT_REVOLUTE] * n,
             linkJointAxis=axes,
+            flags=(
+                pb.URDF_USE_SELF_COLLISION | pb.URDF_USE_SELF_COLLISION_EXCLUDE_PARENT
+                if s.self_collision
+                else 0
+            ),
             physicsClientId=c,
         )
         for joint in range(n):
@@ -223,54 +234,41 @@ class SnakeBody:
         pb.resetBaseVelocity(self.body_id, [0, 0, 0], [0, 0, 0], physicsClientId=c)
         for joint, angle in zip(self.joints, angles, strict=True):
             pb.resetJointState(self.body_id, joint, float(angle), 0.0, physicsClientId=c)
-        self._angles_now = [float(a) for a in angles]
+        self._angles_now = tuple(float(a) for a in angles)
         self.command(angles)
 
     # -------------------------------------------------------------- control
 
     def command(self, angles: np.ndarray) -> None:
-        """Position-control every joint to ``angles`` (torque- and speed-limited)."""
+        """Position-control every joint to ``angles`` (speed-limited; torque-limited to what the
+        motor has left after holding the skin's bend, ``max_torque - k |angle|``)."""
         s = self.spec
-        for joint, angle in zip(self.joints, angles, strict=True):
-            pb.setJointMotorControl2(
-                self.body_id,
-                joint,
-                pb.POSITION_CONTROL,
-                targetPosition=float(angle),
-                force=s.max_torque,
-                positionGain=s.position_gain,
-                velocityGain=s.velocity_gain,
-                maxVelocity=s.max_joint_speed,
-                physicsClientId=self.client,
-            )
+        body, client, control = self.body_id, self.client, pb.setJointMotorControl2
+        mode, gain, damping, speed = (
+            pb.POSITION_CONTROL,
+            s.position_gain,
+            s.velocity_gain,
+            s.max_joint_speed,
+        )
+        # 16 calls per control step: positional arguments parse faster than keywords
+        for joint, angle, stiffness in zip(self.joints, angles, self._skin_list, strict=True):
+            angle = float(angle)
+            force = s.max_torque - stiffness * abs(angle)
+            control(body, joint, mode, angle, 0.0, force, gain, damping, speed, client)
 
-    def apply_sleeve(self) -> None:
-        """Apply the skin's bending torque (-k q about each lateral joint, on the link behind
-        the joint, and its reaction on the link ahead) for the coming physics step; PyBullet
-        clears external torques after every step."""
-        k = self.spec.sleeve_stiffness
-        if k == 0:
-            return
-        c, body, angles = self.client, self.body_id, self._angles_now
-        apply, frame = pb.applyExternalTorque, pb.LINK_FRAME
-        # 16 calls per physics sub-step: positional arguments (physicsClientId last) parse
-        # faster than keywords
-        for joint in self._sleeve_joints:
-            torque = -k * angles[joint]
-            apply(body, joint, (0.0, 0.0, torque), frame, c)
-            apply(body, joint - 1, (0.0, 0.0, -torque), frame, c)
-
-    def read_joints(self) -> tuple[float, ...]:
-        """Read the joints after a physics step; return the motors' torques (N floats).
-
-        Plain tuples, not arrays: this runs every physics sub-step."""
+    def motor_torques(self) -> tuple[float, ...]:
+        """The motors' torques after a physics step (N floats; plain tuples, not arrays: this
+        runs every physics sub-step). Also keeps the joint angles for the skin's share."""
         states = pb.getJointStates(self.body_id, self.joints, physicsClientId=self.client)
         self._angles_now, _, _, torques = zip(*states, strict=True)
         return torques
 
-    def measured_torques(self) -> np.ndarray:
-        """(N,) ``tau_ext``: the torque each joint transmits to its load (see the module doc)."""
-        return np.array(self.read_joints())
+    def transmitted_torques(self, motor_torques: np.ndarray) -> np.ndarray:
+        """(N,) the true ``tau_ext`` (see the module doc): the motors' torques (over the step)
+        plus the skin's ``k q`` at the last reading (the motor holds the skin's bend too),
+        within the joints' limit."""
+        measured = np.add(motor_torques, np.multiply(self._skin_stiffness, self._angles_now))
+        return np.clip(measured, -self.spec.max_torque, self.spec.max_torque, out=measured)
 
     def joint_angles(self) -> np.ndarray:
         states = pb.getJointStates(self.body_id, self.joints, physicsClientId=self.client)

@@ -1,11 +1,14 @@
 """The simulated world of one trial: a PyBullet client (DIRECT), the ground, pegs and the snake.
 
 One control step of the robot (dt = pi/160 s) is ``substeps`` physics steps with the joints
-position-controlled to the commanded angles; the returned ``tau_ext`` is each joint's measured
-torque (:meth:`SnakeBody.measured_torques`), averaged over the control step (the robot's
-series-elastic elements filter it the
-same way). Each :meth:`SnakeWorld.reset` rebuilds the simulation from scratch, so a trial's
-outcome depends only on its arena and commands, never on what ran before in the process.
+position-controlled to the commanded angles. The returned ``tau_ext`` is what the robot's torque
+sensors (:class:`~common.sim.torque_sensor.TorqueSensor`: filter, offsets, drift and noise,
+seeded by the arena's seed) read of the torque each joint transmitted over the step
+(:meth:`SnakeBody.transmitted_torques`, kept as ``true_torques``): the motor's torque averaged
+over the sub-steps (PyBullet's velocity-level motor swings by several N m within a step; its mean
+is the load) plus the skin's. Each :meth:`SnakeWorld.reset` rebuilds the simulation from
+scratch, so a trial's outcome depends only on its arena and commands, never on what ran before
+in the process.
 
 Positions follow the hardware logs' convention: ``(x, height, y)``, the ground plane being
 coordinates 0 and 2 (PyBullet's z-up world is converted at this boundary).
@@ -21,6 +24,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from common.sim.peg_array import Arena
 from common.sim.snake_body import SnakeBody, SnakeBodySpec
+from common.sim.torque_sensor import TorqueSensor, TorqueSensorSpec
 
 #: Control period of the robot, s (shape-control.md's dt).
 CONTROL_DT = math.pi / 160
@@ -44,6 +48,10 @@ class WorldSpec(BaseModel):
         description="friction scale along the module's (axis, side, up); (1, 1, 1) = isotropic",
     )
     peg_friction: float = Field(default=0.1, ge=0, le=2, description="body-peg friction")
+    sensor: TorqueSensorSpec = Field(
+        default_factory=TorqueSensorSpec,
+        description="the torque sensors' errors (TorqueSensorSpec.ideal(): true torques)",
+    )
 
     @property
     def physics_dt(self) -> float:
@@ -68,6 +76,10 @@ class SnakeWorld:
         self.arena: Arena | None = None
         self.peg_ids: list[int] = []
         self.physics_steps = 0
+        body = self.spec.body
+        self.sensor = TorqueSensor(self.spec.sensor, body.n_modules, body.is_lateral())
+        #: (N,) the joints' true torques at the end of the last step (before the sensors)
+        self.true_torques = np.zeros(body.n_modules)
 
     # ------------------------------------------------------------ lifecycle
 
@@ -107,6 +119,8 @@ class SnakeWorld:
         self.body.reset_pose(arena.head_xy, arena.heading, angles)
         self.arena = arena
         self.physics_steps = 0
+        self.sensor.reset(arena.seed)
+        self.true_torques = np.zeros(spec.body.n_modules)
 
     def _build_ground(self) -> None:
         c = self.client
@@ -161,23 +175,21 @@ class SnakeWorld:
     # ----------------------------------------------------------------- step
 
     def step(self, angles: np.ndarray) -> np.ndarray:
-        """Command ``angles`` for one control step; return the mean measured ``tau_ext`` (N,)."""
+        """Command ``angles`` for one control step; return the sensors' ``tau_ext`` (N,)."""
         body = self._require_body()
         body.command(angles)
         client, substeps = self.client, self.spec.substeps
-        apply_sleeve, read_joints, step_physics = (
-            body.apply_sleeve,
-            body.read_joints,
-            pb.stepSimulation,
-        )
+        read_motors, step_physics = body.motor_torques, pb.stepSimulation
         readings = []
         for _ in range(substeps):
-            apply_sleeve()
             step_physics(client)
-            readings.append(read_joints())
+            readings.append(read_motors())
         self.physics_steps += substeps
-        # summed sub-step by sub-step, in order (the rows of an axis-0 reduction)
-        return np.add.reduce(np.array(readings), axis=0) / substeps
+        # the motors' torque averaged over the step (summed in order, the rows of an axis-0
+        # reduction), plus the skin's share at the step's end
+        motors = np.add.reduce(np.array(readings), axis=0) / substeps
+        self.true_torques = body.transmitted_torques(motors)
+        return self.sensor.read(self.true_torques, self.spec.control_dt)
 
     def _require_body(self) -> SnakeBody:
         if self.body is None:
