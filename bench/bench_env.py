@@ -7,12 +7,12 @@ wall time mostly measures the other tenants), least of ``--repeat`` interleaved 
 
 - ``physics``: only ``pybullet.stepSimulation`` x substeps per control step, the bodies holding
   a recorded gait (the physical limit: what any controller must at least pay);
-- ``world``: :meth:`SnakeWorld.step` (joint commands, the skin torques, the torque readout and
-  the physics) replaying the same recorded commanded angles;
+- ``world``: :meth:`SnakeWorld.step` (joint commands, the physics, the torque readout every
+  sub-step and the torque sensors' model) replaying the same recorded commanded angles;
 - ``env``: ``SnakeWindowsEnv.step`` with a fixed action (controller, observation, reward, info,
   checks on top of ``world``); ``env_over_own_physics`` divides an env run by the CPU time it
-  spent inside ``stepSimulation`` itself (``physics`` replays the motion without the skin
-  torques, so its bodies move, and collide, slightly differently).
+  spent inside ``stepSimulation`` itself (the same bodies; the replayed motion of ``physics``
+  is the same command sequence, so it differs only in what the sensors feed back).
 
 Then ``--trials`` 15-s compliant trials with ``generate_trials(workers=2)`` (wall time, 2 worker
 processes) for trials per minute on the 2 cores.
@@ -52,7 +52,7 @@ def _recorded_angles(steps: int) -> np.ndarray:
 
 def _time_env(steps: int, clock_physics: bool = False) -> tuple[float, float]:
     """CPU time of ``steps`` env steps; with ``clock_physics``, also the part of it spent inside
-    ``stepSimulation`` (the env's own physics: the same motion, skin torques included). The
+    ``stepSimulation`` (the env's own physics). The
     clock calls around every sub-step (~1 us each) slow the run, so the timed ``env`` runs are
     separate runs without them."""
     env = SnakeWindowsEnv(episode_seconds=steps * np.pi / 160 + 1)
