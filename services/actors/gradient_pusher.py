@@ -4,11 +4,14 @@ Each gradient goes out as a :class:`GradientPacket` frame stamped with the weigh
 computed on and a per-actor sequence number (the learner rejects stale and duplicate packets).
 While no learner subscribes (it restarts, or is not up yet) packets wait in a small bounded
 buffer; the oldest are dropped (and counted) first, because old gradients go stale anyway.
+Whether a learner subscribes is kept up to date by a matching listener: asking Zenoh's
+``matching_status`` costs ~30 us of CPU under traffic, and an actor asks twice per rollout.
 """
 
 from __future__ import annotations
 
 import logging
+import threading
 import time
 from collections import deque
 from collections.abc import Sequence
@@ -45,15 +48,26 @@ class GradientPusher:
         self._publisher = session.declare_publisher(
             keys.learner_gradients, congestion_control=zenoh.CongestionControl.BLOCK
         )
+        self._matching_lock = threading.Lock()
+        self._matching: bool | None = None  # None until the listener has reported once
+        self._listener = self._publisher.declare_matching_listener(self._on_matching)
+        current = bool(self._publisher.matching_status.matching)
+        with self._matching_lock:
+            if self._matching is None:  # the listener's report, if any, is the newer one
+                self._matching = current
         self._pending: deque[bytes] = deque()
         self._max_pending = settings.max_pending_gradients
         self.seq = sequence_start()
         self.sent = 0
         self.dropped = 0
 
+    def _on_matching(self, status: zenoh.MatchingStatus) -> None:
+        with self._matching_lock:
+            self._matching = bool(status.matching)
+
     def learner_present(self) -> bool:
         """Whether a learner subscribes to the gradients right now."""
-        return bool(self._publisher.matching_status.matching)
+        return bool(self._matching)
 
     def push(
         self,
@@ -101,4 +115,5 @@ class GradientPusher:
         return len(self._pending)
 
     def close(self) -> None:
+        self._listener.undeclare()
         self._publisher.undeclare()
