@@ -98,6 +98,7 @@ def main() -> None:
     )
     parser.add_argument("--offline-lambda", default="0.95", help="a number, or 'none'")
     parser.add_argument("--max-grad-norm", type=float, default=0.0, help="learner clip, 0 = off")
+    parser.add_argument("--awr-beta", type=float, default=A3CSettings().awr_beta)
     parser.add_argument("--eval-trials", type=int, default=0)
     parser.add_argument("--eval-seconds", type=float, default=10.0)
     parser.add_argument("--seed", type=int, default=0)
@@ -110,11 +111,16 @@ def main() -> None:
     lam = None if args.offline_lambda == "none" else float(args.offline_lambda)
     results = {}
     for loss in args.losses.split(","):
-        settings = A3CSettings(offline_policy_loss=loss, offline_lambda=lam).for_logged_data()
+        settings = A3CSettings(
+            offline_policy_loss=loss, offline_lambda=lam, awr_beta=args.awr_beta
+        ).for_logged_data()
         began = time.perf_counter()
         model, rows = train(settings, args.updates, args.max_grad_norm, args.seed, trials, starts)
         took = time.perf_counter() - began
-        print(f"== {loss} (lambda {lam}, clip {args.max_grad_norm}): {took:.0f} s")
+        print(
+            f"== {loss} (lambda {lam}, awr_beta {args.awr_beta}, clip {args.max_grad_norm}):"
+            f" {took:.0f} s"
+        )
         for row in rows:
             print("  " + "  ".join(f"{k} {v:.4g}" for k, v in row.items()))
         result = {"rows": rows, "greedy_actions": action_histogram(model, trials)}

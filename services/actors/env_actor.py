@@ -1,11 +1,12 @@
 """``env`` actor: one gymnasium environment copy (any registered id) as an A3C worker.
 
 The loop: act with the current copy for up to ``n_steps`` steps or until the episode ends, stream
-each transition to replay, take the newest weights, push the rollout's gradient computed on them.
-Taking them first (``A3CSettings.sync_before_gradient``) is what lets a slow simulated snake
-train beside fast offline workers: its 89-step rollout takes ~1.8 s while the learner moves
-~300 versions on, so a gradient on the rollout's own weights would always be rejected as stale;
-the price is that the rollout's actions come from weights slightly older than the gradient's. Row
+each transition to replay, ask the learner for its newest weights if the rollout was slow, push
+the rollout's gradient computed on them. Asking first (``A3CSettings.refresh_after_s``) is what
+lets a slow simulated snake train beside fast offline workers: its 89-step rollout takes ~2 s
+while the learner moves ~300 versions on, so a gradient on the rollout's own weights is rejected
+as stale (all of them in the 10-minute paper run of ``docs/results.md``, none with the get); the
+price is that the rollout's actions come from weights slightly older than the gradient's. Row
 environments (``seasnake/SnakeWindows-v0``: obs ``(6, 7)``, ``MultiDiscrete([9] * 6)``) apply the
 one policy to every row, as the paper's windows share one network.
 """
@@ -64,7 +65,7 @@ def run_env_actor(
         obs, _ = env.reset(seed=seed)
         rollout = RolloutBuilder()
         episode_return, finished = 0.0, []
-        last_log = time.monotonic()
+        last_log = rollout_began = time.monotonic()
         while not ctx.stop.is_set() and (max_steps is None or counters["env_steps"] < max_steps):
             assert worker.model is not None
             action = worker.model.act(obs)
@@ -82,7 +83,11 @@ def run_env_actor(
                 episode_return = 0.0
             if ended or len(rollout) >= settings.n_steps:
                 steps = len(rollout)
-                if settings.sync_before_gradient:
+                took = time.monotonic() - rollout_began
+                if settings.refresh_after_s is not None and took > settings.refresh_after_s:
+                    # ask, rather than take what the subscriber last decoded (it ran behind by
+                    # a whole rollout in the paper preset)
+                    worker.source.fetch()
                     worker.sync()
                 batch = rollout.drain(obs, terminated)
                 worker.learn(
@@ -98,6 +103,7 @@ def run_env_actor(
                     obs, _ = env.reset()
                 if not worker.wait_for_learner():
                     break
+                rollout_began = time.monotonic()
             if time.monotonic() - last_log > log_every_s:
                 last_log = time.monotonic()
                 mean = float(np.mean(recent)) if recent else float("nan")

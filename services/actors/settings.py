@@ -40,10 +40,12 @@ class A3CSettings(BaseModel):
         gt=0,
         description="clip the gradient's norm before pushing it (None: off; the learner clips)",
     )
-    sync_before_gradient: bool = Field(
-        default=True,
-        description="env actors take the newest weights before computing a rollout's gradient "
-        "(else a slow rollout's gradient lags the learner by its whole duration)",
+    refresh_after_s: float | None = Field(
+        default=0.25,
+        gt=0,
+        description="an env actor whose rollout took longer than this asks the learner for its "
+        "newest weights before computing the gradient (else the gradient lags the learner by "
+        "the rollout's whole duration); None: never",
     )
     policy_loss: PolicyLoss = Field(
         default="a3c", description="policy term on the actor's own rollouts (paper: a3c)"
