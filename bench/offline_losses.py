@@ -2,7 +2,7 @@
 
 The offline actor's own code path (``services.actors.offline.logged_batch`` and
 ``services.actors.a3c.compute_gradient``) in one process, without the bus: a fresh window policy
-(the learner's seed-0 initial weights, Adam lr 1e-4, the learner's gradient clipping) learns from
+(the learner's seed-0 initial weights, Adam lr 1e-4, clipping with ``--max-grad-norm``) learns from
 uniformly sampled 89-step episodes of all 6 windows of the 16 hardware trials, one gradient per
 sampled episode start (as ``seasnake actor offline`` does). For each loss it prints entropy,
 policy/value loss and gradient norm over the updates, then (``--eval-trials``) the greedy
