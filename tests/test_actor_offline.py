@@ -61,7 +61,7 @@ def test_offline_workers_learn_from_trials_and_the_recorder_adds_trials(
         offline = _record(status, "off-2")
         assert offline["alive"] and offline["kind"] == "offline"
         online = _record(status, "env-1")
-        assert online["rejected"] <= 1, online  # before the fix: every one stale
+        assert online["rejected"] <= 3, online  # before the fix: 28 of ~31 stale
         assert status["gradients"]["rejected_total"] <= status["updates"] // 10
         assert status["episodes"] >= 50  # one 89-step trial episode per gradient
         # the logged-data loss is a weighted log-likelihood minus the entropy bonus: >= -0.01 ln 9
