@@ -9,9 +9,11 @@
 3. aggregate env steps/s with 1, 2 and 4 CartPole actor processes.
 
 The learner runs with a negligible learning rate so the policy (and so the episode lengths)
-stay the same across every measurement. Everything runs on its own router on a free port.
+stay the same across every measurement. Everything runs on its own router on a free port, in a
+process of its own as in a deployment (a router inside the benchmark's process would put its
+routing of every frame into the env actor's CPU figure).
 
-    .venv/bin/python bench/bench_actors.py [--seconds 15]
+    .venv/bin/python bench/bench_actors.py [--seconds 15] [--cartpole-only]
 """
 
 from __future__ import annotations
@@ -59,6 +61,30 @@ def spawn(args: list[str], env: dict[str, str]) -> subprocess.Popen:
         [sys.executable, *args], cwd=REPO, env=env, stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL, start_new_session=True,
     )  # fmt: skip
+
+
+ROUTER_MAIN = (
+    "import signal, sys\n"
+    "from common.bus import start_router\n"
+    "signal.signal(signal.SIGTERM, lambda *_: None)\n"
+    "router = start_router([sys.argv[1]])\n"
+    "signal.pause()\n"
+    "router.close()\n"
+)
+
+
+def spawn_router(endpoint: str) -> subprocess.Popen:
+    """A Zenoh router process on ``endpoint``, once it accepts connections."""
+    proc = spawn(["-c", ROUTER_MAIN, endpoint], dict(os.environ))
+    host, port = endpoint.removeprefix("tcp/").rsplit(":", 1)
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline and proc.poll() is None:
+        with socket.socket() as sock:
+            if sock.connect_ex((host, int(port))) == 0:
+                return proc
+        time.sleep(0.05)
+    halt([proc])
+    raise RuntimeError(f"the router on {endpoint} did not start")
 
 
 def halt(procs: list[subprocess.Popen]) -> None:
@@ -134,6 +160,9 @@ def bench_env_actor(
         "networked_cpu": max(networked_cpu),
         "ratio_cpu": max(networked_cpu) / max(local_cpu),
         "ratio_median": statistics.median(n / b for n, b in zip(networked, local, strict=True)),
+        "ratio_cpu_median": statistics.median(
+            n / b for n, b in zip(networked_cpu, local_cpu, strict=True)
+        ),
     }
 
 
@@ -219,10 +248,19 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=20_000, help="env steps per round")
     parser.add_argument("--snake-steps", type=int, default=500, help="snake env steps per round")
     parser.add_argument("--rounds", type=int, default=3)
+    parser.add_argument(
+        "--cartpole-only", action="store_true", help="only the CartPole env actor comparison"
+    )
+    parser.add_argument(
+        "--embedded-router",
+        action="store_true",
+        help="run the router inside this process (how the figures before 13 Dec 12:30 were made)",
+    )
     args = parser.parse_args()
     torch.set_num_threads(1)
     endpoint = f"tcp/127.0.0.1:{free_port()}"
-    router = start_router([endpoint])
+    embedded = start_router([endpoint]) if args.embedded_router else None
+    router = spawn(["-c", "pass"], dict(os.environ)) if embedded else spawn_router(endpoint)
     bus = BusSettings(zenoh_connect=[endpoint], namespace=f"bench{os.getpid()}")
     env = {**os.environ, "SEASNAKE_ZENOH_CONNECT": endpoint, "SEASNAKE_NAMESPACE": bus.namespace}
     load = os.getloadavg()[0]
@@ -235,6 +273,18 @@ def main() -> None:
         wait_for_json(session, Keys(bus.namespace).replay_status, 60)
         session.close()
         env_result = bench_env_actor(bus, args.steps, args.rounds)
+        if args.cartpole_only:
+            r = env_result
+            print(f"load average at start: {load:.1f}")
+            print(
+                f"CartPole-v1 env actor: {r['networked']:,.0f} env steps/s against "
+                f"{r['local']:,.0f} without the bus ({r['ratio']:.2f}); per CPU second "
+                f"{r['networked_cpu']:,.0f} against {r['local_cpu']:,.0f} ({r['ratio_cpu']:.2f}); "
+                f"medians of the paired rounds' ratios {r['ratio_median']:.2f} (wall), "
+                f"{r['ratio_cpu_median']:.2f} (CPU)"
+            )
+            print(f"raw: env {env_result}")
+            return
         scaling = bench_scaling(bus, env, args.seconds)
         halt([learner])
         learner = spawn(["-m", "cli.app", "learner", "--lr", FROZEN_LR], env)  # window policy
@@ -244,8 +294,9 @@ def main() -> None:
         snake = bench_env_actor(bus, args.snake_steps, args.rounds, "seasnake/SnakeWindows-v0")
         windows = bench_windows(bus, env, args.seconds)
     finally:
-        halt([learner, replay])
-        router.close()
+        halt([learner, replay, router])
+        if embedded is not None:
+            embedded.close()
         subprocess.run(["rm", "-rf", str(replay_dir)], check=False)
     print(f"load average at start: {load:.1f}")
     print("| measure | seasnake | baseline | ratio |")
