@@ -154,8 +154,12 @@ def test_a_preset_overrides_the_options_the_compose_command_already_has(tmp_path
     for process in plan:
         options = [a.split("=", 1)[0] for a in process["argv"] if a.startswith("--")]
         assert len(options) == len(set(options)), process["argv"]
-    learner = next(p for p in _print_plan("--run-dir", str(tmp_path)) if p["service"] == "learner")
-    assert learner["argv"][3:] == [
+    services = load_services(COMPOSE, env={})
+    default = build_plan(
+        services, load_preset("default", COMPOSE), router_endpoint=ENDPOINT, run_dir=tmp_path
+    )
+    learner = next(p for p in default if p.service == "learner")
+    assert learner.argv[3:] == [
         "learner", "--checkpoint-dir", str(tmp_path / "checkpoints"),
         "--env", "CartPole-v1", "--lr", "0.001",
     ]  # fmt: skip
