@@ -332,3 +332,21 @@ def test_an_actor_started_before_its_router_waits_for_it(tmp_path: Path, namespa
             router.close()
     assert actor.returncode == 0, log.read_text()
     assert "Traceback" not in log.read_text()
+
+
+def test_first_sync_after_published_weights_takes_them(bus_session, namespace: str) -> None:
+    """Published weights are decoded lazily, when the worker asks: the first sync() after they
+    arrive must take them (it used to read the source's generation before the decode, so it
+    reported no change and the rollout's gradient went out on the old version)."""
+    keys = Keys(namespace)
+    ctx = ActorContext(bus_session, keys, "a1", "env", threading.Event())
+    worker = A3CWorker(ctx, same_shape_check(SPEC))
+    try:
+        assert worker.source.offer(_weights(3, 3.0)) and worker.sync() and worker.version == 3
+        worker.source.newer.clear()
+        bus_session.put(keys.learner_weights, _weights(5, 5.0))
+        wait_until(worker.source.newer.is_set, 10, what="the published frame to arrive")
+        assert worker.sync() and worker.version == 5
+        assert not worker.sync()  # nothing newer since
+    finally:
+        worker.close()

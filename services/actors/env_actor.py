@@ -1,12 +1,12 @@
 """``env`` actor: one gymnasium environment copy (any registered id) as an A3C worker.
 
 The loop: act with the current copy for up to ``n_steps`` steps or until the episode ends, stream
-each transition to replay, ask the learner for its newest weights if the rollout was slow, push
-the rollout's gradient computed on them. Asking first (``A3CSettings.refresh_after_s``) is what
-lets a slow simulated snake train beside fast offline workers: its 89-step rollout takes ~2 s
-while the learner moves ~300 versions on, so a gradient on the rollout's own weights is rejected
-as stale (all of them in the 10-minute paper run of ``docs/results.md``, none with the get); the
-price is that the rollout's actions come from weights slightly older than the gradient's. Row
+each transition to replay, take the newest weights the subscriber holds if the rollout was slow,
+push the rollout's gradient computed on them. Taking them first (``A3CSettings.refresh_after_s``)
+is what lets a slow simulated snake train beside fast offline workers: its 89-step rollout takes
+~2 s while the learner moves ~300 versions on, so a gradient on the rollout's own weights is
+rejected as stale (all of them in the 10-minute paper run of ``docs/results.md``); the price is
+that the rollout's actions come from weights slightly older than the gradient's. Row
 environments (``seasnake/SnakeWindows-v0``: obs ``(6, 7)``, ``MultiDiscrete([9] * 6)``) apply the
 one policy to every row, as the paper's windows share one network.
 """
@@ -85,10 +85,7 @@ def run_env_actor(
                 steps = len(rollout)
                 took = time.monotonic() - rollout_began
                 if settings.refresh_after_s is not None and took > settings.refresh_after_s:
-                    # ask, rather than take what the subscriber last decoded (it ran behind by
-                    # a whole rollout in the paper preset)
-                    worker.source.fetch()
-                    worker.sync()
+                    worker.sync()  # the newest weights the subscriber holds
                 batch = rollout.drain(obs, terminated)
                 worker.learn(
                     batch.obs,

@@ -43,9 +43,9 @@ class A3CSettings(BaseModel):
     refresh_after_s: float | None = Field(
         default=0.25,
         gt=0,
-        description="an env actor whose rollout took longer than this asks the learner for its "
-        "newest weights before computing the gradient (else the gradient lags the learner by "
-        "the rollout's whole duration); None: never",
+        description="an env actor whose rollout took longer than this takes the newest weights "
+        "before computing the gradient (else the gradient lags the learner by the rollout's "
+        "whole duration); None: never",
     )
     policy_loss: PolicyLoss = Field(
         default="a3c", description="policy term on the actor's own rollouts (paper: a3c)"

@@ -76,8 +76,10 @@ class A3CWorker:
 
     def sync(self) -> bool:
         """Take the newest weights if the source has new ones; ``True`` if taken."""
-        generation = self.source.generation
+        # get_variables() first: it decodes the newest frame, which bumps the generation (read
+        # before it, the first sync after new weights arrived would see no change)
         held = self.source.get_variables()
+        generation = self.source.generation
         spec = self.source.spec
         if held is None or spec is None or generation == self._generation:
             return False
