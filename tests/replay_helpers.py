@@ -9,6 +9,9 @@ from pathlib import Path
 import numpy as np
 import processes
 
+from common.keys import Keys
+from services.replay.client import ReplayClient
+
 
 def transition_arrays(count: int = 256, obs_dim: int = 7, tag: float = 0.0) -> dict:
     """A valid batch; ``tag`` is written into every reward so a batch can be recognised."""
@@ -39,3 +42,18 @@ def running_server(bus_env: dict, data_dir: Path, *extra: str) -> Iterator:
         output = processes.stop(proc)
         if proc.returncode not in (0, -15):
             print(output)
+
+
+def client(bus_session, namespace: str) -> ReplayClient:
+    """A replay client on the test's namespace (10 s per request)."""
+    return ReplayClient(bus_session, Keys(namespace), timeout=10.0)
+
+
+def wait_status(replay: ReplayClient, condition, what: str, deadline_s: float = 30.0) -> dict:
+    """Poll the replay status until ``condition(status)`` holds; return that status."""
+
+    def check():
+        status = replay.status()
+        return status if status is not None and condition(status) else None
+
+    return processes.wait_until(check, deadline_s, what=what)

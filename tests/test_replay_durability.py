@@ -8,31 +8,18 @@ from __future__ import annotations
 import signal
 
 import processes
-from replay_helpers import running_server, start_server, transition_arrays
+from replay_helpers import client, running_server, start_server, transition_arrays, wait_status
 
-from common.keys import Keys
 from services.replay.client import ReplayClient
 
 BATCHES, ROWS = 12, 32
-
-
-def _client(bus_session, namespace) -> ReplayClient:
-    return ReplayClient(bus_session, Keys(namespace), timeout=10.0)
-
-
-def _wait_status(replay: ReplayClient, condition, what: str, deadline_s: float = 30.0) -> dict:
-    def check():
-        status = replay.status()
-        return status if status is not None and condition(status) else None
-
-    return processes.wait_until(check, deadline_s, what=what)
 
 
 def _stream_all(replay: ReplayClient, actor_id: str) -> dict:
     """Stream the batches and wait until the server has written every one of them."""
     for seq in range(BATCHES):
         replay.stream(transition_arrays(ROWS, tag=seq), actor_id=actor_id, seq=seq, env_id="e7")
-    return _wait_status(
+    return wait_status(
         replay, lambda s: s["transitions_stored"] == BATCHES * ROWS, "the streamed batches"
     )
 
@@ -44,14 +31,14 @@ def test_streamed_batches_are_fsynced_by_the_timer_and_survive_kill_9(
     a few intervals (a timer that stopped firing, or fired far later, fails it); after kill -9
     the restarted server has all of them."""
     data = tmp_path / "data"
-    replay = _client(bus_session, namespace)
+    replay = client(bus_session, namespace)
     proc = start_server(bus_env, data)
     try:
-        first = _wait_status(replay, lambda s: True, "the replay status")
+        first = wait_status(replay, lambda s: True, "the replay status")
         interval = first["durability"]["stream_fsync_s"]
         assert interval == 1.0  # the documented default
         _stream_all(replay, "fire")
-        synced = _wait_status(
+        synced = wait_status(
             replay,
             lambda s: s["durability"]["unsynced_batches"] == 0,
             "the stream timer's fsync",
@@ -62,7 +49,7 @@ def test_streamed_batches_are_fsynced_by_the_timer_and_survive_kill_9(
     finally:
         processes.stop(proc)
     with running_server(bus_env, data):
-        status = _wait_status(replay, lambda s: True, "the restarted server")
+        status = wait_status(replay, lambda s: True, "the restarted server")
         assert status["transitions"] == BATCHES * ROWS
         assert status["recovery"]["transitions"] == BATCHES * ROWS
         for seq in range(BATCHES):
@@ -77,9 +64,9 @@ def test_an_acknowledged_insert_fsyncs_the_streamed_batches_before_it(
     """With the timer an hour away, streamed batches wait unsynced (and say so in status); the
     next acknowledged insert's group commit fsyncs them with it."""
     env = dict(bus_env, SEASNAKE_REPLAY_STREAM_FSYNC_S="3600")
-    replay = _client(bus_session, namespace)
+    replay = client(bus_session, namespace)
     with running_server(env, tmp_path / "data"):
-        _wait_status(replay, lambda s: True, "the replay status")
+        wait_status(replay, lambda s: True, "the replay status")
         written = _stream_all(replay, "fire")
         assert written["durability"]["unsynced_batches"] == BATCHES
         assert written["durability"]["stream_fsyncs"] == 0

@@ -13,7 +13,7 @@ import processes
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from mcap.reader import make_reader
-from replay_helpers import running_server, start_server, transition_arrays
+from replay_helpers import client, running_server, start_server, transition_arrays, wait_status
 
 from common.codec import encode
 from common.keys import Keys
@@ -22,18 +22,6 @@ from services.replay.client import ReplayClient, ReplayUnavailable
 from services.replay.records import TransitionBlock
 from services.replay.recovery import scan_segment
 from services.replay.storage import SEGMENT_DIR, SegmentWriter
-
-
-def client(bus_session, namespace) -> ReplayClient:
-    return ReplayClient(bus_session, Keys(namespace), timeout=10.0)
-
-
-def wait_status(replay: ReplayClient, condition, what: str, deadline_s: float = 30.0) -> dict:
-    def check():
-        status = replay.status()
-        return status if status is not None and condition(status) else None
-
-    return processes.wait_until(check, deadline_s, what=what)
 
 
 def test_inserts_retries_bad_input_and_sampling(bus_env, bus_session, namespace, tmp_path):
