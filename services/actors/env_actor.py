@@ -1,12 +1,13 @@
 """``env`` actor: one gymnasium environment copy (any registered id) as an A3C worker.
 
 The loop: act with the current copy for up to ``n_steps`` steps or until the episode ends, stream
-each transition to replay, take the newest weights the subscriber holds if the rollout was slow,
-push the rollout's gradient computed on them. Taking them first (``A3CSettings.refresh_after_s``)
-is what lets a slow simulated snake train beside fast offline workers: its 89-step rollout takes
-~2 s while the learner moves ~300 versions on, so a gradient on the rollout's own weights is
-rejected as stale (all of them in the 10-minute paper run of ``docs/results.md``); the price is
-that the rollout's actions come from weights slightly older than the gradient's. Row
+each transition to replay, take the newest weights if the rollout was slow (asking the learner
+for them when it moved on by more than ``refresh_versions`` meanwhile), push the rollout's
+gradient computed on them. Refreshing first (``A3CSettings.refresh_after_s``) is what
+lets a slow simulated snake train beside fast offline workers: its 89-step rollout takes ~2 s
+while the learner moves ~300 versions on, so a gradient on the rollout's own weights is rejected
+as stale (all of them in the 10-minute paper run of ``docs/results.md``, none with the get); the
+price is that the rollout's actions come from weights slightly older than the gradient's. Row
 environments (``seasnake/SnakeWindows-v0``: obs ``(6, 7)``, ``MultiDiscrete([9] * 6)``) apply the
 one policy to every row, as the paper's windows share one network.
 """
@@ -66,6 +67,7 @@ def run_env_actor(
         rollout = RolloutBuilder()
         episode_return, finished = 0.0, []
         last_log = rollout_began = time.monotonic()
+        rollout_version = worker.version
         while not ctx.stop.is_set() and (max_steps is None or counters["env_steps"] < max_steps):
             assert worker.model is not None
             action = worker.model.act(obs)
@@ -86,6 +88,11 @@ def run_env_actor(
                 took = time.monotonic() - rollout_began
                 if settings.refresh_after_s is not None and took > settings.refresh_after_s:
                     worker.sync()  # the newest weights the subscriber holds
+                    if worker.version - rollout_version > settings.refresh_versions:
+                        # the learner moved on fast during the rollout, and its newest
+                        # published frame can trail it by a backlog: ask it
+                        worker.source.fetch()
+                        worker.sync()
                 batch = rollout.drain(obs, terminated)
                 worker.learn(
                     batch.obs,
@@ -101,6 +108,7 @@ def run_env_actor(
                 if not worker.wait_for_learner():
                     break
                 rollout_began = time.monotonic()
+                rollout_version = worker.version
             if time.monotonic() - last_log > log_every_s:
                 last_log = time.monotonic()
                 mean = float(np.mean(recent)) if recent else float("nan")

@@ -47,6 +47,13 @@ class A3CSettings(BaseModel):
         "before computing the gradient (else the gradient lags the learner by the rollout's "
         "whole duration); None: never",
     )
+    refresh_versions: int = Field(
+        default=8,
+        ge=0,
+        description="after a slow rollout, also ask the learner for its weights (a get) when "
+        "they show it moved on by more than this many versions during the rollout (its "
+        "published frames can trail a busy learner)",
+    )
     policy_loss: PolicyLoss = Field(
         default="a3c", description="policy term on the actor's own rollouts (paper: a3c)"
     )
