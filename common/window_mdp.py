@@ -89,10 +89,11 @@ def shared_reward(
     ``squared=False`` uses plain distances (the paper's equation; the released code squared them).
     """
     origin = np.asarray(origin, dtype=np.float64)
+    a, b = GROUND_PLANE
     # plain floats: this runs every control step, and numpy's per-call cost dominates at (3,)
-    x, _, y = (np.asarray(pos, dtype=np.float64) - origin).tolist()
-    x0, _, y0 = (np.asarray(prev_pos, dtype=np.float64) - origin).tolist()
-    now, before = x * x + y * y, x0 * x0 + y0 * y0
+    d = (np.asarray(pos, dtype=np.float64) - origin).tolist()
+    d0 = (np.asarray(prev_pos, dtype=np.float64) - origin).tolist()
+    now, before = d[a] * d[a] + d[b] * d[b], d0[a] * d0[a] + d0[b] * d0[b]
     if not squared:
         now, before = math.sqrt(now), math.sqrt(before)
     return float(math.tanh(REWARD_GAIN * (now - before)))
