@@ -35,17 +35,17 @@ import torch
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from common.bus import open_session, start_router, wait_for_json  # noqa: E402
-from common.bus_settings import BusSettings  # noqa: E402
-from common.codec import decode  # noqa: E402
-from common.keys import Keys  # noqa: E402
-from common.messages.body import BodyStep  # noqa: E402
-from common.messages.learner import GradientPacket  # noqa: E402
-from services.actors.a3c import RolloutBuilder, compute_gradient  # noqa: E402
-from services.actors.env_actor import make_env, run_env_actor  # noqa: E402
-from services.actors.runtime import ActorContext  # noqa: E402
-from services.actors.settings import A3CSettings  # noqa: E402
-from services.actors.worker import A3CWorker  # noqa: E402
+from seasnake.common.bus import open_session, start_router, wait_for_json  # noqa: E402
+from seasnake.common.bus_settings import BusSettings  # noqa: E402
+from seasnake.common.codec import decode  # noqa: E402
+from seasnake.common.keys import Keys  # noqa: E402
+from seasnake.common.messages.body import BodyStep  # noqa: E402
+from seasnake.common.messages.learner import GradientPacket  # noqa: E402
+from seasnake.services.actors.a3c import RolloutBuilder, compute_gradient  # noqa: E402
+from seasnake.services.actors.env_actor import make_env, run_env_actor  # noqa: E402
+from seasnake.services.actors.runtime import ActorContext  # noqa: E402
+from seasnake.services.actors.settings import A3CSettings  # noqa: E402
+from seasnake.services.actors.worker import A3CWorker  # noqa: E402
 
 FROZEN_LR = "1e-12"
 
@@ -65,7 +65,7 @@ def spawn(args: list[str], env: dict[str, str]) -> subprocess.Popen:
 
 ROUTER_MAIN = (
     "import signal, sys\n"
-    "from common.bus import start_router\n"
+    "from seasnake.common.bus import start_router\n"
     "signal.signal(signal.SIGTERM, lambda *_: None)\n"
     "router = start_router([sys.argv[1]])\n"
     "signal.pause()\n"
@@ -184,8 +184,8 @@ def count_over(session, key: str, frame_type, seconds: float, field: str | None)
 
 
 def bench_windows(bus: BusSettings, env: dict[str, str], seconds: float) -> dict[str, float]:
-    import common.envs  # noqa: F401
-    from common.model import ActorCritic, window_policy_spec
+    import seasnake.common.envs  # noqa: F401
+    from seasnake.common.model import ActorCritic, window_policy_spec
 
     model = ActorCritic(window_policy_spec())
     snake = gym.make("seasnake/SnakeWindows-v0", seed=0)
@@ -198,8 +198,11 @@ def bench_windows(bus: BusSettings, env: dict[str, str], seconds: float) -> dict
             obs, _ = snake.reset()
     local = steps / (time.perf_counter() - start)
     snake.close()
-    procs = [spawn(["-m", "services.actors", "body", "--seed", "0"], env)]
-    procs += [spawn(["-m", "services.actors", "window", "--window", str(j)], env) for j in range(6)]
+    procs = [spawn(["-m", "seasnake.services.actors", "body", "--seed", "0"], env)]
+    procs += [
+        spawn(["-m", "seasnake.services.actors", "window", "--window", str(j)], env)
+        for j in range(6)
+    ]
     session = open_session(bus)
     keys = Keys(bus.namespace)
     try:
@@ -221,7 +224,10 @@ def bench_scaling(bus: BusSettings, env: dict[str, str], seconds: float) -> dict
     keys = Keys(bus.namespace)
     for count in (1, 2, 4):
         procs = [
-            spawn(["-m", "services.actors", "env", "--env", "CartPole-v1", "--seed", str(i)], env)
+            spawn(
+                ["-m", "seasnake.services.actors", "env", "--env", "CartPole-v1", "--seed", str(i)],
+                env,
+            )
             for i in range(count)
         ]
         session = open_session(bus)
@@ -265,8 +271,10 @@ def main() -> None:
     env = {**os.environ, "SEASNAKE_ZENOH_CONNECT": endpoint, "SEASNAKE_NAMESPACE": bus.namespace}
     load = os.getloadavg()[0]
     replay_dir = Path(f"/tmp/seasnake-bench-actors-{os.getpid()}")
-    replay = spawn(["-m", "cli.app", "replay", "--data-dir", str(replay_dir)], env)
-    learner = spawn(["-m", "cli.app", "learner", "--env", "CartPole-v1", "--lr", FROZEN_LR], env)
+    replay = spawn(["-m", "seasnake.cli.app", "replay", "--data-dir", str(replay_dir)], env)
+    learner = spawn(
+        ["-m", "seasnake.cli.app", "learner", "--env", "CartPole-v1", "--lr", FROZEN_LR], env
+    )
     try:
         session = open_session(bus)
         wait_for_json(session, Keys(bus.namespace).learner_status, 60)
@@ -287,7 +295,9 @@ def main() -> None:
             return
         scaling = bench_scaling(bus, env, args.seconds)
         halt([learner])
-        learner = spawn(["-m", "cli.app", "learner", "--lr", FROZEN_LR], env)  # window policy
+        learner = spawn(
+            ["-m", "seasnake.cli.app", "learner", "--lr", FROZEN_LR], env
+        )  # window policy
         session = open_session(bus)
         wait_for_json(session, Keys(bus.namespace).learner_status, 60)
         session.close()

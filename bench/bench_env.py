@@ -31,9 +31,9 @@ from pathlib import Path
 import numpy as np
 import pybullet as pb
 
-from common.envs.snake_windows import SnakeWindowsEnv
-from common.shape_control import NO_CHANGE
-from common.sim_trials import generate_trials
+from seasnake.common.envs.snake_windows import SnakeWindowsEnv
+from seasnake.common.shape_control import NO_CHANGE
+from seasnake.common.sim_trials import generate_trials
 
 ARENA = 3
 

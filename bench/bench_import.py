@@ -21,10 +21,10 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from common.hardware_import import find_snake_files, import_snake_file
-from common.legacy_log import load_restricted
-from common.shape_control import ShapeController
-from common.trial_db import read_trials, write_trials
+from seasnake.common.hardware_import import find_snake_files, import_snake_file
+from seasnake.common.legacy_log import load_restricted
+from seasnake.common.shape_control import ShapeController
+from seasnake.common.trial_db import read_trials, write_trials
 
 DEFAULT_DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "hardware-trials"
 

@@ -1,6 +1,7 @@
 """Benchmark: gradient packets applied per second and publish->applied latency, over the bus.
 
-The distributed figure runs a real learner process (``python -m services.learner``) behind a
+The distributed figure runs a real learner process (``python -m seasnake.services.learner``) behind
+a
 Zenoh router embedded in this process; this process plays the actors (encodes and puts
 ``GradientPacket`` frames of the paper's window network) and one weights subscriber (as an
 actor would be). The baseline is the same work done in-process in the same run: the same
@@ -38,13 +39,13 @@ import zenoh
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from common.bus import open_session, query_json, start_router  # noqa: E402
-from common.bus_settings import BusSettings  # noqa: E402
-from common.codec import decode, encode  # noqa: E402
-from common.keys import Keys  # noqa: E402
-from common.messages.learner import GradientPacket, WeightsMessage  # noqa: E402
-from common.model import window_policy_spec  # noqa: E402
-from services.learner.apply import GradientApplier  # noqa: E402
+from seasnake.common.bus import open_session, query_json, start_router  # noqa: E402
+from seasnake.common.bus_settings import BusSettings  # noqa: E402
+from seasnake.common.codec import decode, encode  # noqa: E402
+from seasnake.common.keys import Keys  # noqa: E402
+from seasnake.common.messages.learner import GradientPacket, WeightsMessage  # noqa: E402
+from seasnake.common.model import window_policy_spec  # noqa: E402
+from seasnake.services.learner.apply import GradientApplier  # noqa: E402
 
 BIG = 10**12
 
@@ -110,7 +111,7 @@ def distributed(args: argparse.Namespace) -> dict:
         [
             sys.executable,
             "-m",
-            "services.learner",
+            "seasnake.services.learner",
             "--max-staleness",
             str(BIG),
             "--publish-every",

@@ -3,7 +3,7 @@
 
     .venv/bin/python bench/bench_replay.py [--batches 400] [--episodes 1000] [--recovery 1000000]
 
-Runs its own Zenoh router on a free loopback port and a real ``python -m services.replay``
+Runs its own Zenoh router on a free loopback port and a real ``python -m seasnake.services.replay``
 process; prints a Markdown table (the one in docs/benchmarks.md).
 """
 
@@ -30,23 +30,23 @@ sys.path.insert(0, str(REPO))
 from mcap.reader import make_reader  # noqa: E402
 from mcap.writer import CompressionType, Writer  # noqa: E402
 
-from common.bus import open_session, start_router  # noqa: E402
-from common.bus_settings import BusSettings  # noqa: E402
-from common.codec import decode, encode  # noqa: E402
-from common.keys import Keys  # noqa: E402
-from common.messages.replay import EpisodeRequest, InsertAck, TransitionBatch  # noqa: E402
-from services.replay.client import ReplayClient  # noqa: E402
-from services.replay.index import TransitionIndex  # noqa: E402
-from services.replay.records import (  # noqa: E402
+from seasnake.common.bus import open_session, start_router  # noqa: E402
+from seasnake.common.bus_settings import BusSettings  # noqa: E402
+from seasnake.common.codec import decode, encode  # noqa: E402
+from seasnake.common.keys import Keys  # noqa: E402
+from seasnake.common.messages.replay import EpisodeRequest, InsertAck, TransitionBatch  # noqa: E402
+from seasnake.services.replay.client import ReplayClient  # noqa: E402
+from seasnake.services.replay.index import TransitionIndex  # noqa: E402
+from seasnake.services.replay.records import (  # noqa: E402
     SCHEMA_BYTES,
     SCHEMA_NAME,
     TOPIC,
     TransitionBlock,
     encode_record,
 )
-from services.replay.recovery import recover  # noqa: E402
-from services.replay.seen_keys import SeenKeys  # noqa: E402
-from services.replay.storage import SEGMENT_DIR, SegmentWriter  # noqa: E402
+from seasnake.services.replay.recovery import recover  # noqa: E402
+from seasnake.services.replay.seen_keys import SeenKeys  # noqa: E402
+from seasnake.services.replay.storage import SEGMENT_DIR, SegmentWriter  # noqa: E402
 
 BATCH = 256
 OBS = 7
@@ -173,8 +173,8 @@ def episode_latency(replay: ReplayClient, count: int) -> dict[str, float]:
 
 def local_episode_baseline(trials_db: Path, count: int) -> dict[str, float]:
     """The no-server alternative: the raw reader loads the database, then the cutter cuts."""
-    from common.trial_db import read_trials
-    from common.window_mdp import cut_episode, valid_starts
+    from seasnake.common.trial_db import read_trials
+    from seasnake.common.window_mdp import cut_episode, valid_starts
 
     started = time.perf_counter()
     trials = list(read_trials(trials_db))
@@ -262,7 +262,7 @@ def main() -> None:
         results["raw_write_fsync_each"] = args.batches * BATCH / raw_fsync_s
 
         server = subprocess.Popen(
-            [sys.executable, "-m", "services.replay", "--data-dir", str(work / "data"),
+            [sys.executable, "-m", "seasnake.services.replay", "--data-dir", str(work / "data"),
              "--ingest", str(HARDWARE)],
             cwd=REPO, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
             start_new_session=True,
@@ -293,8 +293,8 @@ def main() -> None:
         status = replay.status()
         results["status_group"] = {k: status[k] for k in ("transitions", "files", "bytes")}
 
-        from common.hardware_import import import_snake_file
-        from common.trial_db import write_trials
+        from seasnake.common.hardware_import import import_snake_file
+        from seasnake.common.trial_db import write_trials
 
         trials_db = work / "hardware.mcap"
         write_trials(trials_db, [import_snake_file(p) for p in sorted(HARDWARE.rglob("*.snake"))])

@@ -25,8 +25,8 @@ import time
 import numpy as np
 import pybullet as pb
 
-from common.envs.snake_windows import SnakeWindowsEnv
-from common.shape_control import NO_CHANGE
+from seasnake.common.envs.snake_windows import SnakeWindowsEnv
+from seasnake.common.shape_control import NO_CHANGE
 
 ARENA = 3
 

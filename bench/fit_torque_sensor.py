@@ -1,6 +1,8 @@
-"""Fit of the torque-sensor model (``common.sim.torque_sensor``) to the robot's compliant logs.
+"""Fit of the torque-sensor model (``seasnake.common.sim.torque_sensor``) to the robot's compliant
+logs.
 
-The defaults of :class:`~common.sim.torque_sensor.TorqueSensorSpec` are this script's output,
+The defaults of :class:`~seasnake.common.sim.torque_sensor.TorqueSensorSpec` are this script's
+output,
 rounded (``spec`` in the JSON). Run it on the 8 compliant logs:
 
     .venv/bin/python bench/fit_torque_sensor.py [--logs DIR] [--json]
@@ -148,7 +150,7 @@ def _kurtosis(values: np.ndarray) -> float:
 def fit_torque_sensor(paths: Sequence[Path | str]) -> dict[str, object]:
     """Fit the sensor model to the compliant logs at ``paths``: ``{"spec": ..., "evidence": ...}``
     where ``spec`` holds :class:`TorqueSensorSpec` fields (unrounded)."""
-    from common.hardware_import import import_snake_file
+    from seasnake.common.hardware_import import import_snake_file
 
     trials = [import_snake_file(Path(p)) for p in paths]
     if len(trials) < 3:

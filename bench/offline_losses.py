@@ -1,12 +1,13 @@
 """Which policy loss makes offline training on the hardware trials converge: a measurement.
 
-The offline actor's own code path (``services.actors.offline.logged_batch`` and
-``services.actors.a3c.compute_gradient``) in one process, without the bus: a fresh window policy
+The offline actor's own code path (``seasnake.services.actors.offline.logged_batch`` and
+``seasnake.services.actors.a3c.compute_gradient``) in one process, without the bus: a fresh window
+policy
 (the learner's seed-0 initial weights, Adam lr 1e-4, clipping with ``--max-grad-norm``) learns from
 uniformly sampled 89-step episodes of all 6 windows of the 16 hardware trials, one gradient per
 sampled episode start (as ``seasnake actor offline`` does). For each loss it prints entropy,
 policy/value loss and gradient norm over the updates, then (``--eval-trials``) the greedy
-policy's cycles/m on simulated arenas (``common.evaluation.evaluate``, lower is better).
+policy's cycles/m on simulated arenas (``seasnake.common.evaluation.evaluate``, lower is better).
 
     .venv/bin/python bench/offline_losses.py --updates 10000 --eval-trials 3 --eval-seconds 10
 """
@@ -26,12 +27,12 @@ import torch
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from common.model import ActorCritic, window_policy_spec  # noqa: E402
-from common.window_mdp import cut_episode, valid_starts  # noqa: E402
-from services.actors.a3c import compute_gradient  # noqa: E402
-from services.actors.offline import logged_batch  # noqa: E402
-from services.actors.settings import A3CSettings  # noqa: E402
-from services.replay.ingest import load_paths  # noqa: E402
+from seasnake.common.model import ActorCritic, window_policy_spec  # noqa: E402
+from seasnake.common.window_mdp import cut_episode, valid_starts  # noqa: E402
+from seasnake.services.actors.a3c import compute_gradient  # noqa: E402
+from seasnake.services.actors.offline import logged_batch  # noqa: E402
+from seasnake.services.actors.settings import A3CSettings  # noqa: E402
+from seasnake.services.replay.ingest import load_paths  # noqa: E402
 
 TRIALS = REPO.parent / "shared" / "data" / "hardware-trials"
 LENGTH = 89
@@ -129,14 +130,14 @@ def main() -> None:
             args.save.mkdir(parents=True, exist_ok=True)
             torch.save(model.state_dict(), args.save / f"{loss}.pt")
         if args.eval_trials:
-            from common.evaluation import evaluate
+            from seasnake.common.evaluation import evaluate
 
             scored = evaluate(model, trials=args.eval_trials, seed=0, seconds=args.eval_seconds)
             result["eval"] = scored.to_json()
             print(f"  eval cycles/m {np.round(scored.trials, 2).tolist()} mean {scored.mean:.2f}")
         results[loss] = result
     if args.eval_trials:
-        from common.evaluation import evaluate
+        from seasnake.common.evaluation import evaluate
 
         compliant = evaluate(
             "compliant", trials=args.eval_trials, seed=0, seconds=args.eval_seconds

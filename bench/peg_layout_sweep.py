@@ -37,7 +37,7 @@ def hole_next_to_start(arena, body, angles: np.ndarray) -> float:
     """Largest distance to the nearest peg centre over ground points within 0.3 m of the start
     pose's centre line (2 cm grid): a peg taken out for the start pose leaves a hole of about a
     lattice spacing (0.25 m) where the body can curl up with nothing to push on."""
-    from common.sim.peg_array import _segment_distances, body_outline
+    from seasnake.common.sim.peg_array import _segment_distances, body_outline
 
     if len(arena.pegs) == 0:
         return math.inf
@@ -52,12 +52,12 @@ def run_trial(job: tuple[int, float, dict]) -> dict:
     """One compliant trial of ``seed`` with the given PegArraySpec fields; arrays and figures."""
     import torch
 
-    from common.shape_control import ShapeController
-    from common.shape_params import ShapeParams
-    from common.sim.peg_array import PegArraySpec, sample_arena
-    from common.sim.robot import SimulatedSnake, start_angles
-    from common.sim.world import SnakeWorld, WorldSpec
-    from common.window_mdp import cycles_per_metre
+    from seasnake.common.shape_control import ShapeController
+    from seasnake.common.shape_params import ShapeParams
+    from seasnake.common.sim.peg_array import PegArraySpec, sample_arena
+    from seasnake.common.sim.robot import SimulatedSnake, start_angles
+    from seasnake.common.sim.world import SnakeWorld, WorldSpec
+    from seasnake.common.window_mdp import cycles_per_metre
 
     torch.set_num_threads(1)
     seed, seconds, fields = job

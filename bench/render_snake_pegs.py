@@ -15,10 +15,10 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from common.shape_control import ShapeController
-from common.sim.peg_array import sample_arena
-from common.sim.robot import SimulatedSnake, start_angles
-from common.sim.world import SnakeWorld
+from seasnake.common.shape_control import ShapeController
+from seasnake.common.sim.peg_array import sample_arena
+from seasnake.common.sim.robot import SimulatedSnake, start_angles
+from seasnake.common.sim.world import SnakeWorld
 
 REPO = Path(__file__).resolve().parents[1]
 

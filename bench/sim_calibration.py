@@ -26,7 +26,7 @@ DORSAL = slice(1, 15, 2)  # joints 2, ..., 14 (16 holds the tail at -pi/2)
 
 def figures(trials: list) -> dict[str, object]:
     """The calibration figures of a list of Trial records."""
-    from common.window_mdp import cycles_per_metre
+    from seasnake.common.window_mdp import cycles_per_metre
 
     tau = np.concatenate([t.tau_ext for t in trials])
     lateral = np.abs(tau[:, LATERAL]).ravel()
@@ -63,9 +63,9 @@ def figures(trials: list) -> dict[str, object]:
 
 
 def _sim(job: tuple[int, float, dict, dict]):
-    from common.sim.peg_array import PegArraySpec
-    from common.sim.world import WorldSpec
-    from common.sim_trials import run_compliant_trial
+    from seasnake.common.sim.peg_array import PegArraySpec
+    from seasnake.common.sim.world import WorldSpec
+    from seasnake.common.sim_trials import run_compliant_trial
 
     seed, seconds, pegs, world = job
     return run_compliant_trial(
@@ -79,7 +79,7 @@ def _sim(job: tuple[int, float, dict, dict]):
 
 def open_ground(seconds: float, world: dict) -> dict[str, float]:
     """Displacement per gait cycle and energy on open ground (no pegs)."""
-    from common.window_mdp import cycles_per_metre
+    from seasnake.common.window_mdp import cycles_per_metre
 
     trial = _sim((1, seconds, {"peg_density": 0.0}, world))
     per_cycle = 1.0 / cycles_per_metre(trial.position)
@@ -102,7 +102,7 @@ def main() -> None:
     parser.add_argument("--world", default="{}", help="WorldSpec fields as JSON (a sweep)")
     args = parser.parse_args()
 
-    from common.hardware_import import import_snake_file
+    from seasnake.common.hardware_import import import_snake_file
 
     real = [import_snake_file(p) for p in sorted(COMPLIANT_LOGS.glob("*.snake"))]
     jobs = [

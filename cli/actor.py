@@ -1,4 +1,4 @@
-"""``seasnake actor KIND``: start one A3C actor (also ``python -m services.actors KIND``).
+"""``seasnake actor KIND``: start one A3C actor (also ``python -m seasnake.services.actors KIND``).
 
 Every option can also come from a ``SEASNAKE_*`` environment variable (as ``deploy/compose.yaml``
 configures them); ``--connect tcp/HOST:PORT`` joins a running session from another shell.
@@ -43,7 +43,7 @@ EnvKwargs = Annotated[
 
 
 def _bus(connect: str | None, namespace: str | None) -> Any:
-    from common.bus_settings import BusSettings
+    from seasnake.common.bus_settings import BusSettings
 
     overrides: dict[str, Any] = {}
     if connect:
@@ -57,7 +57,7 @@ def _bus(connect: str | None, namespace: str | None) -> Any:
 
 
 def _settings(n_steps: int, gamma: float, entropy_coef: float) -> Any:
-    from services.actors.settings import A3CSettings
+    from seasnake.services.actors.settings import A3CSettings
 
     try:
         return A3CSettings(n_steps=n_steps, gamma=gamma, entropy_coef=entropy_coef)
@@ -95,8 +95,8 @@ def env_command(
     actor_id: ActorId = None,
 ) -> None:
     """One environment copy (any registered gymnasium id) as an A3C worker."""
-    from services.actors.env_actor import run_env_actor
-    from services.actors.runtime import actor_runtime, setup_logging
+    from seasnake.services.actors.env_actor import run_env_actor
+    from seasnake.services.actors.runtime import actor_runtime, setup_logging
 
     setup_logging()
     kwargs = _json_kwargs(env_kwargs)
@@ -126,8 +126,8 @@ def body_command(
     actor_id: ActorId = None,
 ) -> None:
     """One simulated snake whose 6 windows are `window` actors."""
-    from services.actors.body import run_body
-    from services.actors.runtime import actor_runtime, setup_logging
+    from seasnake.services.actors.body import run_body
+    from seasnake.services.actors.runtime import actor_runtime, setup_logging
 
     setup_logging()
     kwargs = _json_kwargs(env_kwargs)
@@ -159,8 +159,8 @@ def window_command(
     actor_id: ActorId = None,
 ) -> None:
     """The A3C worker of one window of a `body`."""
-    from services.actors.runtime import actor_runtime, setup_logging
-    from services.actors.window_worker import run_window
+    from seasnake.services.actors.runtime import actor_runtime, setup_logging
+    from seasnake.services.actors.window_worker import run_window
 
     setup_logging()
     window = replica if window is None else window
@@ -189,8 +189,8 @@ def offline_command(
     actor_id: ActorId = None,
 ) -> None:
     """The paper's training: A3C gradients on trial episodes sampled from replay."""
-    from services.actors.offline import run_offline
-    from services.actors.runtime import actor_runtime, setup_logging
+    from seasnake.services.actors.offline import run_offline
+    from seasnake.services.actors.runtime import actor_runtime, setup_logging
 
     setup_logging()
     if source not in (None, "hardware", "sim"):
@@ -215,8 +215,8 @@ def recorder_command(
     actor_id: ActorId = None,
 ) -> None:
     """Compliant-controller trials in the simulator, uploaded to replay as they finish."""
-    from services.actors.recorder import run_recorder
-    from services.actors.runtime import actor_runtime, setup_logging
+    from seasnake.services.actors.recorder import run_recorder
+    from seasnake.services.actors.runtime import actor_runtime, setup_logging
 
     setup_logging()
     with actor_runtime("recorder", _bus(connect, namespace), actor_id) as ctx:

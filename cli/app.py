@@ -8,7 +8,17 @@ from __future__ import annotations
 
 import typer
 
-from cli import actor, evaluate, learner, replay, status, trials, trials_generate, up
+from seasnake.cli import (
+    actor,
+    evaluate,
+    experiment,
+    learner,
+    replay,
+    status,
+    trials,
+    trials_generate,
+    up,
+)
 
 app = typer.Typer(
     name="seasnake",
@@ -24,6 +34,7 @@ status.register(app)
 replay.register(app)
 actor.register(app)
 up.register(app)
+app.add_typer(experiment.app, name="experiment")
 
 
 def main() -> None:

@@ -29,7 +29,7 @@ def eval_command(
     as_json: bool = typer.Option(False, "--json", help="machine-readable output"),
 ) -> None:
     """Score controllers in simulation: per trial cycles/m (lower is better), mean, variance."""
-    from common.evaluation import evaluate, plot_results
+    from seasnake.common.evaluation import evaluate, plot_results
 
     if plot is not None and not plot.parent.is_dir():  # before minutes of simulation
         typer.echo(f"error: --plot {plot}: no folder {plot.parent}", err=True)

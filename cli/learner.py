@@ -1,7 +1,8 @@
-"""`seasnake learner`: run the A3C learner (the same as ``python -m services.learner``).
+"""`seasnake learner`: run the A3C learner (the same as ``python -m seasnake.services.learner``).
 
 Flags override ``SEASNAKE_LEARNER_*`` environment variables, which override the defaults of
-:class:`services.learner.settings.LearnerSettings`; the bus comes from ``SEASNAKE_ZENOH_*`` /
+:class:`seasnake.services.learner.settings.LearnerSettings`; the bus comes from
+``SEASNAKE_ZENOH_*`` /
 ``SEASNAKE_NAMESPACE`` or ``--connect`` / ``--namespace``.
 """
 
@@ -83,9 +84,9 @@ def learner(
     """Run the learner until SIGTERM / Ctrl-C (a final checkpoint is written)."""
     from pydantic import ValidationError
 
-    from common.bus_settings import BusSettings
-    from services.learner.service import RouterUnreachableError, run_learner
-    from services.learner.settings import LearnerSettings
+    from seasnake.common.bus_settings import BusSettings
+    from seasnake.services.learner.service import RouterUnreachableError, run_learner
+    from seasnake.services.learner.settings import LearnerSettings
 
     logging.basicConfig(
         level=log_level.upper(), format="%(asctime)s %(name)s %(levelname)s %(message)s"
@@ -131,7 +132,7 @@ def register(app: typer.Typer) -> None:
 
 
 def standalone() -> None:
-    """``python -m services.learner``: the same command on its own."""
+    """``python -m seasnake.services.learner``: the same command on its own."""
     app = typer.Typer(add_completion=False, pretty_exceptions_enable=False)
     app.command(help=HELP)(learner)
-    app(prog_name="python -m services.learner")
+    app(prog_name="python -m seasnake.services.learner")

@@ -1,7 +1,8 @@
 """``seasnake replay``: run the replay server, ingest trials into it, ask it for an episode.
 
 ``seasnake replay [--data-dir DIR] [--ingest PATH]...`` runs the server (like
-``python -m services.replay``); ``seasnake replay ingest PATH...`` and ``seasnake replay sample``
+``python -m seasnake.services.replay``); ``seasnake replay ingest PATH...`` and ``seasnake replay
+sample``
 talk to a running one over the bus (``SEASNAKE_ZENOH_CONNECT``, ``SEASNAKE_NAMESPACE``).
 """
 
@@ -14,7 +15,7 @@ from typing import Any, NoReturn, TypeVar
 
 import typer
 
-from services.replay.__main__ import (
+from seasnake.services.replay.__main__ import (
     AllowUnverifiedOption,
     CapacityOption,
     DataDirOption,
@@ -42,10 +43,10 @@ def _ask_server(request: Callable[[Any], T]) -> T:
     no server answers."""
     import zenoh
 
-    from common.bus import session_scope
-    from common.bus_settings import BusSettings
-    from common.keys import Keys
-    from services.replay.client import ReplayClient, ReplayUnavailable
+    from seasnake.common.bus import session_scope
+    from seasnake.common.bus_settings import BusSettings
+    from seasnake.common.keys import Keys
+    from seasnake.services.replay.client import ReplayClient, ReplayUnavailable
 
     bus = BusSettings()
     try:
@@ -74,7 +75,7 @@ def serve_command(
     """Run the replay server (without a subcommand) until Ctrl-C / SIGTERM."""
     if ctx.invoked_subcommand is not None:
         return
-    from services.replay.__main__ import main
+    from seasnake.services.replay.__main__ import main
 
     main(data_dir, ingest, allow_unverified, capacity, segment_bytes)
 
@@ -116,7 +117,7 @@ def sample_command(
     as_json: bool = typer.Option(False, "--json", help="Machine-readable output."),
 ) -> None:
     """Ask a running server for one named episode (same output as `seasnake trials episode`)."""
-    from common.messages.replay import EpisodeRequest
+    from seasnake.common.messages.replay import EpisodeRequest
 
     if window < 0 or start < 0 or length < 1:
         _fail("--window and --start must be >= 0 and --length >= 1")

@@ -14,14 +14,14 @@ from typing import TYPE_CHECKING, Annotated, Any
 import typer
 
 if TYPE_CHECKING:
-    from common.keys import Keys
+    from seasnake.common.keys import Keys
 
 SERVICES = ("learner", "replay")
 
 
 def fetch_status(session: Any, namespace: str, timeout: float) -> dict[str, Any | None]:
     """Ask the learner and the replay status keys at once; ``None`` for no (JSON) answer."""
-    from common.keys import Keys
+    from seasnake.common.keys import Keys
 
     keys = Keys(namespace)
     pending = {
@@ -168,9 +168,9 @@ def status(
     from rich.console import Console
     from rich.live import Live
 
-    from common.bus import open_session
-    from common.bus_settings import BusSettings
-    from common.keys import Keys
+    from seasnake.common.bus import open_session
+    from seasnake.common.bus_settings import BusSettings
+    from seasnake.common.keys import Keys
 
     bus_given = {"zenoh_connect": connect, "namespace": namespace}
     bus = BusSettings(**{k: v for k, v in bus_given.items() if v is not None})

@@ -49,9 +49,9 @@ def import_command(
     from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
 
-    from common.hardware_import import find_snake_files, import_snake_file
-    from common.legacy_log import LegacyLogError
-    from common.trial_db import TrialDBError, TrialWriter
+    from seasnake.common.hardware_import import find_snake_files, import_snake_file
+    from seasnake.common.legacy_log import LegacyLogError
+    from seasnake.common.trial_db import TrialDBError, TrialWriter
 
     files = find_snake_files(paths)
     missing = [p for p in files if not p.is_file()]
@@ -104,7 +104,7 @@ def import_command(
 
 
 def _infos(db: Path) -> list[dict[str, Any]]:
-    from common.trial_db import TrialDBError, trial_infos
+    from seasnake.common.trial_db import TrialDBError, trial_infos
 
     try:
         return trial_infos(db)
@@ -144,7 +144,7 @@ def info_command(
 
 
 def _trials(db: Path, names: list[str] | None = None):
-    from common.trial_db import TrialDBError, read_trials
+    from seasnake.common.trial_db import TrialDBError, read_trials
 
     try:
         yield from read_trials(db, names=names)
@@ -163,7 +163,7 @@ def score_command(
     """Gait cycles per metre of every trial (lower is better), with mean and variance."""
     import numpy as np
 
-    from common.window_mdp import cycles_per_metre
+    from seasnake.common.window_mdp import cycles_per_metre
 
     rows = []
     for trial in _trials(db):
@@ -202,7 +202,7 @@ def episode_command(
     as_json: bool = typer.Option(False, "--json", help="machine-readable output"),
 ) -> None:
     """One window's (state, action, reward) episode cut from a stored trial."""
-    from common.window_mdp import EpisodeError, cut_episode
+    from seasnake.common.window_mdp import EpisodeError, cut_episode
 
     found = next(iter(_trials(db, names=[trial_name])), None)
     if found is None:

@@ -38,9 +38,9 @@ def generate_command(
         TimeRemainingColumn,
     )
 
-    from common.sim_trials import generate_trials
-    from common.trial_db import TrialDBError
-    from common.window_mdp import cycles_per_metre
+    from seasnake.common.sim_trials import generate_trials
+    from seasnake.common.trial_db import TrialDBError
+    from seasnake.common.window_mdp import cycles_per_metre
 
     if out.exists() and out.is_dir():
         typer.echo(f"error: {out}: is a folder, expected a file path", err=True)

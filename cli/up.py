@@ -12,6 +12,8 @@ from typing import Annotated
 
 import typer
 
+from seasnake.deploy import COMPOSE_FILE
+
 
 def _parse_scale(values: list[str]) -> dict[str, int]:
     scale = {}
@@ -24,9 +26,9 @@ def _parse_scale(values: list[str]) -> dict[str, int]:
 
 
 def up(
-    file: Annotated[Path, typer.Option("-f", "--file", help="compose file")] = Path(
-        "deploy/compose.yaml"
-    ),
+    file: Annotated[
+        Path, typer.Option("-f", "--file", help="compose file (default: the installed one)")
+    ] = COMPOSE_FILE,
     preset: Annotated[
         str,
         typer.Option(
@@ -58,7 +60,7 @@ def up(
     """Run a local training session: embedded router + the compose file's services."""
     import logging
 
-    from services.launcher.session import SessionError, SessionOptions, run_session
+    from seasnake.services.launcher.session import SessionError, SessionOptions, run_session
 
     logging.basicConfig(level=logging.WARNING, format="%(name)s %(levelname)s %(message)s")
     if not file.is_file():

@@ -1,3 +1,5 @@
 """Shared building blocks: messages, bus, model, controller, simulation, environments."""
 
-from common import envs as envs  # registers the seasnake/* gymnasium ids (no simulator import)
+from seasnake.common import (
+    envs as envs,
+)  # registers the seasnake/* gymnasium ids (no simulator import)

@@ -18,7 +18,7 @@ from typing import Any
 
 import zenoh
 
-from common.bus_settings import DEFAULT_ROUTER, BusSettings
+from seasnake.common.bus_settings import DEFAULT_ROUTER, BusSettings
 
 
 def _config(mode: str, connect: list[str], listen: list[str]) -> zenoh.Config:

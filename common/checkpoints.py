@@ -24,7 +24,7 @@ from typing import Any
 
 import torch
 
-from common.model import ActorCritic, ModelSpec
+from seasnake.common.model import ActorCritic, ModelSpec
 
 FORMAT = "seasnake-learner-checkpoint"
 FORMAT_VERSION = 1

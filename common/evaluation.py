@@ -4,11 +4,13 @@ Every controller evaluated with the same ``seed`` meets the same arrays from ide
 (trial ``i`` uses arena ``evaluation_seeds(seed, trials)[i]``, the body resting in the pose of the
 controller's first command): the compliant controller in compliant mode with the robot's gains,
 a learned policy through ``seasnake/SnakeWindows-v0``, each window choosing its increment from
-its own state row (greedy by default). Scores are :func:`common.window_mdp.cycles_per_metre`
+its own state row (greedy by default). Scores are
+:func:`seasnake.common.window_mdp.cycles_per_metre`
 (lower is better); ``variance`` is the population variance over the trials, as the paper's
 Figure 4 reports mean and variance.
 
-Arena seeds live in their own stream, apart from :func:`common.sim_trials.trial_seed`, so an
+Arena seeds live in their own stream, apart from :func:`seasnake.common.sim_trials.trial_seed`, so
+an
 evaluation never reuses the arrays of a training database generated with the same seed.
 """
 
@@ -21,10 +23,10 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from common.window_mdp import cycles_per_metre
+from seasnake.common.window_mdp import cycles_per_metre
 
 if TYPE_CHECKING:
-    from common.model import ActorCritic
+    from seasnake.common.model import ActorCritic
 
 COMPLIANT = "compliant"
 
@@ -75,7 +77,7 @@ def _load(policy: str | Path | ActorCritic) -> tuple[str, ActorCritic | None]:
     if isinstance(policy, str) and policy == COMPLIANT:
         return COMPLIANT, None
     if isinstance(policy, str | Path):
-        from common.checkpoints import latest_checkpoint, load_policy
+        from seasnake.common.checkpoints import latest_checkpoint, load_policy
 
         path = Path(policy)
         if path.is_dir():  # a learner's checkpoint folder: its newest checkpoint
@@ -92,7 +94,7 @@ def _load(policy: str | Path | ActorCritic) -> tuple[str, ActorCritic | None]:
 def _check_fits_windows(model: ActorCritic) -> None:
     """A learned policy must be a per-window one (7-number state in, 9 increments out); a
     network trained on another environment is a clear ValueError before any simulation."""
-    from common.model import window_policy_spec
+    from seasnake.common.model import window_policy_spec
 
     spec, want = model.spec, window_policy_spec()
     fields = ("obs_dim", "action_kind", "n_actions")
@@ -111,7 +113,7 @@ def _ground_progress(positions: np.ndarray) -> float:
 
 
 def _compliant_positions(arena_seed: int, seconds: float) -> np.ndarray:
-    from common.sim_trials import run_compliant_trial
+    from seasnake.common.sim_trials import run_compliant_trial
 
     trial = run_compliant_trial(arena_seed, seconds, randomize_gains=False)
     return trial.position
@@ -122,7 +124,7 @@ def _policy_positions(
 ) -> np.ndarray:
     import torch
 
-    from common.envs.snake_windows import SnakeWindowsEnv
+    from seasnake.common.envs.snake_windows import SnakeWindowsEnv
 
     torch.manual_seed(arena_seed)
     env = SnakeWindowsEnv(episode_seconds=seconds)

@@ -1,4 +1,4 @@
-"""Import of the robot's ``.snake`` logs into :class:`~common.trial_db.Trial` records.
+"""Import of the robot's ``.snake`` logs into :class:`~seasnake.common.trial_db.Trial` records.
 
 A compliant-controller log is *rebuilt and verified*: the controller of ``shape-control.md`` is
 re-run on the logged joint torques and must reproduce the logged shape forces and commanded
@@ -20,10 +20,16 @@ from pathlib import Path
 import numpy as np
 from pydantic import ValidationError
 
-from common.legacy_log import N_MODULES, N_WINDOWS, LegacyLog, LegacyLogError, read_legacy_log
-from common.shape_control import A_STEP, O_STEP, ShapeController
-from common.shape_params import ShapeParams
-from common.trial_db import Trial
+from seasnake.common.legacy_log import (
+    N_MODULES,
+    N_WINDOWS,
+    LegacyLog,
+    LegacyLogError,
+    read_legacy_log,
+)
+from seasnake.common.shape_control import A_STEP, O_STEP, ShapeController
+from seasnake.common.shape_params import ShapeParams
+from seasnake.common.trial_db import Trial
 
 REPRODUCTION_TOLERANCE = 1e-9
 SNAKE_SUFFIX = ".snake"

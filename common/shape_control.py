@@ -27,7 +27,7 @@ from typing import Literal
 
 import numpy as np
 
-from common.shape_params import ShapeParams
+from seasnake.common.shape_params import ShapeParams
 
 #: Step sizes of the window agents' shape increments.
 A_STEP = 0.005

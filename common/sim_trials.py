@@ -2,7 +2,8 @@
 
 This is the paper's 310-trial database made in simulation: each trial is one seeded arena and,
 with ``randomize_gains``, the diagonals of M, B and K drawn uniformly from [0.5, 5]. Trials are
-:class:`~common.trial_db.Trial` records with ``source="sim"``, so everything that reads hardware
+:class:`~seasnake.common.trial_db.Trial` records with ``source="sim"``, so everything that reads
+hardware
 imports (``seasnake trials info/score/episode``, the replay server) reads them unchanged.
 
 Determinism: a trial depends only on its seed (the arena, the gains and the physics are all
@@ -24,12 +25,12 @@ from pathlib import Path
 
 import numpy as np
 
-from common.shape_control import ShapeController
-from common.shape_params import ShapeParams
-from common.sim.peg_array import PegArraySpec, sample_arena
-from common.sim.robot import SimulatedSnake, start_angles
-from common.sim.world import SnakeWorld, WorldSpec
-from common.trial_db import Trial, TrialWriter, write_trials
+from seasnake.common.shape_control import ShapeController
+from seasnake.common.shape_params import ShapeParams
+from seasnake.common.sim.peg_array import PegArraySpec, sample_arena
+from seasnake.common.sim.robot import SimulatedSnake, start_angles
+from seasnake.common.sim.world import SnakeWorld, WorldSpec
+from seasnake.common.trial_db import Trial, TrialWriter, write_trials
 
 #: The paper's range for the randomized admittance diagonals.
 GAIN_RANGE = (0.5, 5.0)

@@ -49,7 +49,7 @@ from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 from pydantic import ValidationError
 
-from common.shape_params import ShapeParams
+from seasnake.common.shape_params import ShapeParams
 
 PROFILE = "seasnake.trials"
 FORMAT_VERSION = 1

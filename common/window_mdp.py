@@ -3,7 +3,8 @@
 Each of the W windows is one agent. Its state at a control step is the 7-number state the
 controller reports (:meth:`ShapeController.window_states`), its actions are 9 discrete shape
 increments, and all windows share one reward from the robot's motion in the ground plane.
-Offline episodes are cut from stored :class:`~common.trial_db.Trial` records with exactly the
+Offline episodes are cut from stored :class:`~seasnake.common.trial_db.Trial` records with exactly
+the
 indexing of ``shape-control.md`` (an episode of length L from start k0 needs steps k0..k0+L).
 
 The score of a trial is gait cycles per metre (lower is better), as the released scoring did it.
@@ -16,8 +17,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from common.shape_control import A_STEP, ACTION_INCREMENTS, NO_CHANGE, O_STEP
-from common.trial_db import Trial
+from seasnake.common.shape_control import A_STEP, ACTION_INCREMENTS, NO_CHANGE, O_STEP
+from seasnake.common.trial_db import Trial
 
 __all__ = [
     "ACTION_INCREMENTS",

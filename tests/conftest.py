@@ -36,7 +36,7 @@ def free_port() -> int:
 @pytest.fixture(scope="session")
 def zenoh_router() -> Iterator[str]:
     """A real Zenoh router (in this process) on a free loopback port; yields its endpoint."""
-    from common.bus import start_router
+    from seasnake.common.bus import start_router
 
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     router = start_router([endpoint])
@@ -62,14 +62,14 @@ def bus_env(zenoh_router: str, namespace: str) -> dict[str, str]:
 
 @pytest.fixture
 def bus_settings(zenoh_router: str, namespace: str):
-    from common.bus_settings import BusSettings
+    from seasnake.common.bus_settings import BusSettings
 
     return BusSettings(zenoh_connect=[zenoh_router], namespace=namespace)
 
 
 @pytest.fixture
 def bus_session(bus_settings):
-    from common.bus import open_session
+    from seasnake.common.bus import open_session
 
     session = open_session(bus_settings)
     try:

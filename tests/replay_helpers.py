@@ -9,8 +9,8 @@ from pathlib import Path
 import numpy as np
 import processes
 
-from common.keys import Keys
-from services.replay.client import ReplayClient
+from seasnake.common.keys import Keys
+from seasnake.services.replay.client import ReplayClient
 
 
 def transition_arrays(count: int = 256, obs_dim: int = 7, tag: float = 0.0) -> dict:
@@ -27,9 +27,9 @@ def transition_arrays(count: int = 256, obs_dim: int = 7, tag: float = 0.0) -> d
 
 
 def start_server(bus_env: dict, data_dir: Path, *extra: str):
-    """Start ``python -m services.replay`` on ``data_dir`` (the caller stops it)."""
+    """Start ``python -m seasnake.services.replay`` on ``data_dir`` (the caller stops it)."""
     return processes.start(
-        ["-m", "services.replay", "--data-dir", str(data_dir), *extra], env=bus_env
+        ["-m", "seasnake.services.replay", "--data-dir", str(data_dir), *extra], env=bus_env
     )
 
 

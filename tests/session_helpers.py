@@ -9,8 +9,8 @@ from pathlib import Path
 
 import zenoh
 
-from common.codec import FrameError, decode
-from common.messages.learner import GradientPacket
+from seasnake.common.codec import FrameError, decode
+from seasnake.common.messages.learner import GradientPacket
 
 
 def processes_with_env(name: str, value: str) -> list[int]:

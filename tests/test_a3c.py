@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 import torch
 
-from common.model import ActorCritic, ModelSpec, window_policy_spec
-from services.actors.a3c import (
+from seasnake.common.model import ActorCritic, ModelSpec, window_policy_spec
+from seasnake.services.actors.a3c import (
     RolloutBuilder,
     a3c_loss,
     compute_gradient,
@@ -16,8 +16,8 @@ from services.actors.a3c import (
     policy_weights,
     state_values,
 )
-from services.actors.offline import episode_returns, logged_batch
-from services.actors.settings import A3CSettings
+from seasnake.services.actors.offline import episode_returns, logged_batch
+from seasnake.services.actors.settings import A3CSettings
 
 
 def test_settings_default_to_the_paper() -> None:

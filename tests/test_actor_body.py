@@ -8,10 +8,10 @@ import json
 import numpy as np
 from processes import start, stop, wait_until
 
-from common.codec import decode, encode
-from common.keys import Keys
-from common.messages.body import BodyStep, WindowAction
-from services.actors.body import NO_CHANGE, ActionCollector
+from seasnake.common.codec import decode, encode
+from seasnake.common.keys import Keys
+from seasnake.common.messages.body import BodyStep, WindowAction
+from seasnake.services.actors.body import NO_CHANGE, ActionCollector
 
 
 def _action(window: int, step: int, action: int, body_id: str = "b") -> bytes:
@@ -47,9 +47,9 @@ def test_window_worker_answers_valid_steps_and_counts_bad_ones(
     bus_env: dict[str, str], bus_session, namespace: str
 ) -> None:
     keys = Keys(namespace)
-    learner = start(["-m", "cli.app", "learner"], env=bus_env)
+    learner = start(["-m", "seasnake.cli.app", "learner"], env=bus_env)
     window = start(
-        ["-m", "services.actors", "window", "--window", "4", "--body-id", "b",
+        ["-m", "seasnake.services.actors", "window", "--window", "4", "--body-id", "b",
          "--actor-id", "w4"],
         env=bus_env,
     )  # fmt: skip
@@ -104,8 +104,8 @@ def test_window_worker_answers_valid_steps_and_counts_bad_ones(
 
 def _weights_queryable(bus_session, keys: Keys):
     """A stand-in learner that answers the weights get with version 1 of the window policy."""
-    from common.messages.learner import WeightsMessage
-    from common.model import ActorCritic, window_policy_spec
+    from seasnake.common.messages.learner import WeightsMessage
+    from seasnake.common.model import ActorCritic, window_policy_spec
 
     spec = window_policy_spec()
     params = ActorCritic(spec).flat_params()
@@ -123,7 +123,8 @@ def test_window_worker_without_window_flag_serves_its_replica_number(
     env["SEASNAKE_REPLICA"] = "3"  # what `seasnake up` sets for replica 3 of a service
     learner = _weights_queryable(bus_session, keys)
     window = start(
-        ["-m", "services.actors", "window", "--body-id", "b", "--actor-id", "w-r3"], env=env
+        ["-m", "seasnake.services.actors", "window", "--body-id", "b", "--actor-id", "w-r3"],
+        env=env,
     )
     answers: list[WindowAction] = []
     sub = bus_session.declare_subscriber(
@@ -156,7 +157,8 @@ def test_body_refuses_a_deadline_that_is_not_positive(bus_env: dict[str, str]) -
     from processes import REPO
 
     result = subprocess.run(
-        [sys.executable, "-m", "services.actors", "body", "--deadline", "0", "--max-steps", "1"],
+        [sys.executable, "-m", "seasnake.services.actors", "body", "--deadline", "0",
+         "--max-steps", "1"],
         cwd=REPO, env=bus_env, capture_output=True, text=True, timeout=120,
     )  # fmt: skip
     assert result.returncode == 2, result.stderr

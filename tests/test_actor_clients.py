@@ -13,18 +13,18 @@ import numpy as np
 import pytest
 from processes import start, stop, wait_until
 
-from common.bus import query_json
-from common.codec import decode, encode
-from common.keys import Keys
-from common.messages.learner import GradientPacket, WeightsMessage
-from common.messages.replay import TransitionBatch
-from common.model import ActorCritic, ModelSpec
-from services.actors.gradient_pusher import GradientPusher
-from services.actors.replay_adder import ReplayAdder
-from services.actors.runtime import ActorContext
-from services.actors.settings import BusClientSettings
-from services.actors.variable_source import BusVariableSource
-from services.actors.worker import A3CWorker, same_shape_check
+from seasnake.common.bus import query_json
+from seasnake.common.codec import decode, encode
+from seasnake.common.keys import Keys
+from seasnake.common.messages.learner import GradientPacket, WeightsMessage
+from seasnake.common.messages.replay import TransitionBatch
+from seasnake.common.model import ActorCritic, ModelSpec
+from seasnake.services.actors.gradient_pusher import GradientPusher
+from seasnake.services.actors.replay_adder import ReplayAdder
+from seasnake.services.actors.runtime import ActorContext
+from seasnake.services.actors.settings import BusClientSettings
+from seasnake.services.actors.variable_source import BusVariableSource
+from seasnake.services.actors.worker import A3CWorker, same_shape_check
 
 SPEC = ModelSpec(obs_dim=4, action_kind="discrete", n_actions=2)
 
@@ -162,10 +162,10 @@ def test_env_actor_waits_for_the_learner_and_survives_its_restart(
     tmp_path: Path, bus_env: dict[str, str], bus_session, namespace: str
 ) -> None:
     keys = Keys(namespace)
-    learner_args = ["-m", "cli.app", "learner", "--env", "CartPole-v1", "--lr", "0.001",
+    learner_args = ["-m", "seasnake.cli.app", "learner", "--env", "CartPole-v1", "--lr", "0.001",
                     "--checkpoint-dir", str(tmp_path)]  # fmt: skip
     actor = start(
-        ["-m", "services.actors", "env", "--env", "CartPole-v1", "--actor-id", "patient"],
+        ["-m", "seasnake.services.actors", "env", "--env", "CartPole-v1", "--actor-id", "patient"],
         env=bus_env,
     )
     learner = None
@@ -209,12 +209,12 @@ def test_env_actor_trains_continuous_and_row_policies(
 ) -> None:
     """Continuous actions (Gaussian policy) and the snake's 6 rows sharing the window policy."""
     keys = Keys(namespace)
-    learner = start(["-m", "cli.app", "learner", *learner_env], env=bus_env)
+    learner = start(["-m", "seasnake.cli.app", "learner", *learner_env], env=bus_env)
     actor = None
     try:
         wait_until(lambda: query_json(bus_session, keys.learner_status, 1.0), 60, what="learner")
         actor = start(
-            ["-m", "services.actors", "env", "--env", env_id, "--max-steps", "400",
+            ["-m", "seasnake.services.actors", "env", "--env", env_id, "--max-steps", "400",
              "--actor-id", "a"],
             env=bus_env,
         )  # fmt: skip
@@ -261,7 +261,7 @@ def test_env_actor_follows_a_learner_killed_and_resumed_from_an_older_checkpoint
     tmp_path: Path, bus_env: dict[str, str], bus_session, namespace: str
 ) -> None:
     keys = Keys(namespace)
-    learner_args = ["-m", "cli.app", "learner", "--env", "CartPole-v1", "--lr", "0.001",
+    learner_args = ["-m", "seasnake.cli.app", "learner", "--env", "CartPole-v1", "--lr", "0.001",
                     "--checkpoint-dir", str(tmp_path), "--checkpoint-every-updates", "10",
                     "--checkpoint-every-s", "0"]  # fmt: skip
     learner = start(learner_args, env=bus_env)
@@ -269,7 +269,15 @@ def test_env_actor_follows_a_learner_killed_and_resumed_from_an_older_checkpoint
     try:
         wait_until(lambda: query_json(bus_session, keys.learner_status, 1.0), 60, what="learner")
         actor = start(
-            ["-m", "services.actors", "env", "--env", "CartPole-v1", "--actor-id", "follower"],
+            [
+                "-m",
+                "seasnake.services.actors",
+                "env",
+                "--env",
+                "CartPole-v1",
+                "--actor-id",
+                "follower",
+            ],
             env=bus_env,
         )
         wait_until(
@@ -299,14 +307,14 @@ def test_an_actor_started_before_its_router_waits_for_it(tmp_path: Path, namespa
     with a zenoh.ZError traceback), then joins once a router listens there."""
     from conftest import free_port
 
-    from common.bus import open_session, start_router
-    from common.bus_settings import BusSettings
+    from seasnake.common.bus import open_session, start_router
+    from seasnake.common.bus_settings import BusSettings
 
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     log = tmp_path / "actor.log"
     with log.open("wb") as out:
         actor = start(
-            ["-m", "services.actors", "env", "--env", "CartPole-v1", "--connect", endpoint,
+            ["-m", "seasnake.services.actors", "env", "--env", "CartPole-v1", "--connect", endpoint,
              "--namespace", namespace, "--actor-id", "early"],
             stdout=out,
         )  # fmt: skip

@@ -9,8 +9,8 @@ from pathlib import Path
 
 from processes import start, stop, wait_until
 
-from common.bus import query_json
-from common.keys import Keys
+from seasnake.common.bus import query_json
+from seasnake.common.keys import Keys
 
 
 def _record(status: dict, actor_id: str) -> dict:
@@ -22,9 +22,9 @@ def test_offline_workers_learn_from_trials_and_the_recorder_adds_trials(
 ) -> None:
     keys = Keys(namespace)
     procs = {
-        "learner": start(["-m", "cli.app", "learner"], env=bus_env),
+        "learner": start(["-m", "seasnake.cli.app", "learner"], env=bus_env),
         "replay": start(
-            ["-m", "cli.app", "replay", "--data-dir", str(tmp_path / "rp"),
+            ["-m", "seasnake.cli.app", "replay", "--data-dir", str(tmp_path / "rp"),
              "--ingest", str(hardware_trials)],
             env=bus_env,
         ),
@@ -37,19 +37,19 @@ def test_offline_workers_learn_from_trials_and_the_recorder_adds_trials(
         )  # fmt: skip
         wait_until(lambda: query_json(bus_session, keys.learner_status, 1.0), 60, what="learner")
         procs["offline"] = start(
-            ["-m", "services.actors", "offline", "--window", "2", "--actor-id", "off-2",
+            ["-m", "seasnake.services.actors", "offline", "--window", "2", "--actor-id", "off-2",
              "--seed", "1"],
             env=bus_env,
         )  # fmt: skip
         procs["recorder"] = start(
-            ["-m", "services.actors", "recorder", "--seconds", "2", "--max-trials", "1",
+            ["-m", "seasnake.services.actors", "recorder", "--seconds", "2", "--max-trials", "1",
              "--actor-id", "rec"],
             env=bus_env,
         )  # fmt: skip
         # a slow online snake beside the fast offline worker: its ~2-s rollouts must not all be
         # stale (it takes the newest weights before computing each gradient)
         procs["env"] = start(
-            ["-m", "services.actors", "env", "--actor-id", "env-1", "--seed", "0",
+            ["-m", "seasnake.services.actors", "env", "--actor-id", "env-1", "--seed", "0",
              "--n-steps", "40", "--env-kwargs", '{"episode_seconds": 5}'],
             env=bus_env,
         )  # fmt: skip
@@ -93,13 +93,13 @@ def test_offline_worker_counts_an_episode_reply_with_non_integer_actions(
 
     import numpy as np
 
-    from common.codec import encode
-    from common.messages.learner import WeightsMessage
-    from common.messages.replay import EpisodeBatch
-    from common.model import ActorCritic, window_policy_spec
-    from services.actors.offline import run_offline
-    from services.actors.runtime import ActorContext
-    from services.actors.settings import BusClientSettings
+    from seasnake.common.codec import encode
+    from seasnake.common.messages.learner import WeightsMessage
+    from seasnake.common.messages.replay import EpisodeBatch
+    from seasnake.common.model import ActorCritic, window_policy_spec
+    from seasnake.services.actors.offline import run_offline
+    from seasnake.services.actors.runtime import ActorContext
+    from seasnake.services.actors.settings import BusClientSettings
 
     keys = Keys(namespace)
     spec = window_policy_spec()

@@ -9,11 +9,11 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from common.bus import query_json
-from common.bus_settings import BusSettings
-from common.codec import FRAME_REASONS, FrameError, decode, encode, require
-from common.keys import Keys
-from common.messages.learner import GradientPacket
+from seasnake.common.bus import query_json
+from seasnake.common.bus_settings import BusSettings
+from seasnake.common.codec import FRAME_REASONS, FrameError, decode, encode, require
+from seasnake.common.keys import Keys
+from seasnake.common.messages.learner import GradientPacket
 
 
 def _packet() -> GradientPacket:

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import torch
 
-from common.checkpoints import (
+from seasnake.common.checkpoints import (
     CheckpointError,
     checkpoint_name,
     latest_checkpoint,
@@ -19,7 +19,7 @@ from common.checkpoints import (
     prune_checkpoints,
     save_checkpoint,
 )
-from common.model import ActorCritic, window_policy_spec
+from seasnake.common.model import ActorCritic, window_policy_spec
 
 
 def _trained() -> tuple[ActorCritic, torch.optim.Adam]:

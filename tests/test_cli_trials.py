@@ -14,15 +14,15 @@ import pytest
 from mcap.reader import make_reader
 from test_legacy_log import hostile_snake_bytes, write_snake, write_synthetic_snake
 
-from common.legacy_log import read_legacy_log
-from common.trial_db import read_trials
+from seasnake.common.legacy_log import read_legacy_log
+from seasnake.common.trial_db import read_trials
 
 REPO = Path(__file__).resolve().parents[1]
 
 
 def seasnake(*args: str | Path, timeout: float = 120) -> subprocess.CompletedProcess[str]:
     return subprocess.run(
-        [sys.executable, "-m", "cli.app", *map(str, args)],
+        [sys.executable, "-m", "seasnake.cli.app", *map(str, args)],
         cwd=REPO,
         capture_output=True,
         text=True,

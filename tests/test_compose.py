@@ -14,9 +14,9 @@ import jsonschema
 import pytest
 import yaml
 
-from services.launcher.compose import interpolate, load_services
-from services.launcher.plan import build_plan
-from services.launcher.presets import available_presets, load_preset
+from seasnake.services.launcher.compose import interpolate, load_services
+from seasnake.services.launcher.plan import build_plan
+from seasnake.services.launcher.presets import available_presets, load_preset
 
 REPO = Path(__file__).resolve().parents[1]
 COMPOSE = REPO / "deploy" / "compose.yaml"
@@ -67,14 +67,14 @@ def test_every_service_command_is_a_seasnake_entry_point_that_answers_help() -> 
             continue
         seen.add(entry)
         result = subprocess.run(
-            [sys.executable, "-m", "cli.app", *command[1:], "--help"],
+            [sys.executable, "-m", "seasnake.cli.app", *command[1:], "--help"],
             cwd=REPO, capture_output=True, text=True, timeout=60,
         )  # fmt: skip
         assert result.returncode == 0, f"{name}: {result.stderr}"
         assert "Usage:" in result.stdout, name
     assert len(seen) >= 7  # learner, replay and the five actor kinds
     result = subprocess.run(
-        [sys.executable, "-m", "services.actors", "window", "--help"],
+        [sys.executable, "-m", "seasnake.services.actors", "window", "--help"],
         cwd=REPO, capture_output=True, text=True, timeout=60,
     )  # fmt: skip
     assert result.returncode == 0 and "--window" in result.stdout
@@ -82,7 +82,8 @@ def test_every_service_command_is_a_seasnake_entry_point_that_answers_help() -> 
 
 def _print_plan(*args: str) -> list[dict]:
     result = subprocess.run(
-        [sys.executable, "-m", "cli.app", "up", "--print-plan", "--listen", ENDPOINT, *args],
+        [sys.executable, "-m", "seasnake.cli.app", "up", "--print-plan", "--listen", ENDPOINT,
+         *args],
         cwd=REPO, capture_output=True, text=True, timeout=60,
     )  # fmt: skip
     assert result.returncode == 0, result.stderr
@@ -98,7 +99,7 @@ def test_up_runs_the_compose_services_with_their_commands_env_and_replicas(tmp_p
         counts[process["service"]] = counts.get(process["service"], 0) + 1
         service = services[process["service"]]
         argv = process["argv"]
-        assert argv[:3] == [sys.executable, "-m", "cli.app"]
+        assert argv[:3] == [sys.executable, "-m", "seasnake.cli.app"]
         local = [a.replace(str(tmp_path / "checkpoints"), "/data/checkpoints") for a in argv[3:]]
         local = [a.replace(str(tmp_path / "replay-data"), "/data/replay") for a in local]
         shared_trials = (COMPOSE.parent / "../../shared/data/hardware-trials").resolve()
@@ -127,7 +128,7 @@ def test_scale_and_presets_adjust_the_plan(tmp_path: Path) -> None:
     actor = next(p for p in default if p["service"] == "actor")
     assert actor["env"]["SEASNAKE_ENV_ID"] == "CartPole-v1"
     bad = subprocess.run(
-        [sys.executable, "-m", "cli.app", "up", "--print-plan", "--scale", "nosuch=2"],
+        [sys.executable, "-m", "seasnake.cli.app", "up", "--print-plan", "--scale", "nosuch=2"],
         cwd=REPO, capture_output=True, text=True, timeout=60,
     )  # fmt: skip
     assert bad.returncode == 2 and "no such service 'nosuch'" in bad.stderr
@@ -166,7 +167,7 @@ def test_a_preset_overrides_the_options_the_compose_command_already_has(tmp_path
 
 
 def test_merging_preset_options_replaces_in_place_and_appends_the_rest() -> None:
-    from services.launcher.plan import merge_options
+    from seasnake.services.launcher.plan import merge_options
 
     command = ["seasnake", "actor", "x", "--a", "1", "--flag", "--b=2", "--a", "3"]
     assert merge_options(command, ["--a", "9", "--b", "8", "--c", "7", "--flag"]) == [
@@ -220,7 +221,7 @@ def _up_one_service(tmp_path: Path, service: str, duration: float) -> subprocess
         sock.bind(("127.0.0.1", 0))
         endpoint = f"tcp/127.0.0.1:{sock.getsockname()[1]}"
     return subprocess.run(
-        [sys.executable, "-m", "cli.app", "up", "-f", str(compose), "--preset", "full",
+        [sys.executable, "-m", "seasnake.cli.app", "up", "-f", str(compose), "--preset", "full",
          "--duration", str(duration), "--listen", endpoint, "--run-dir", str(tmp_path / "run")],
         cwd=REPO, capture_output=True, text=True, timeout=120,
     )  # fmt: skip
@@ -260,7 +261,7 @@ def test_a_malformed_service_is_a_compose_error_naming_the_field(
 ) -> None:
     """Wrong YAML types used to surface as AttributeError/TypeError tracebacks (or, for a volumes
     string, to be read character by character)."""
-    from services.launcher.compose import ComposeError
+    from seasnake.services.launcher.compose import ComposeError
 
     compose = tmp_path / "compose.yaml"
     compose.write_text(f"services:\n  a: {service}\n")
@@ -271,7 +272,7 @@ def test_a_malformed_service_is_a_compose_error_naming_the_field(
 def test_the_closing_learner_line_survives_an_odd_status_reply() -> None:
     """The status JSON comes over the bus: a ``rejected`` that is not a mapping must not end the
     session's last lines with an AttributeError (after the processes were stopped)."""
-    from services.launcher.session import _learner_summary
+    from seasnake.services.launcher.session import _learner_summary
 
     line = _learner_summary({"version": 7, "updates": 7, "gradients": {"rejected": [1, 2]}})
     assert line.startswith("learner: version 7, 7 updates") and "rejected gradients: none" in line

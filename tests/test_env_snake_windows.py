@@ -8,9 +8,9 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-import common  # noqa: F401 - importing the package registers the environments
-from common.envs import SNAKE_WINDOWS_ID
-from common.envs.snake_windows import SnakeWindowsEnv
+import seasnake.common  # noqa: F401 - importing the package registers the environments
+from seasnake.common.envs import SNAKE_WINDOWS_ID
+from seasnake.common.envs.snake_windows import SnakeWindowsEnv
 
 SHORT = {"peg_density": 20.0, "episode_seconds": 0.5}
 

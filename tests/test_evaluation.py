@@ -12,10 +12,10 @@ import numpy as np
 import torch
 from processes import REPO
 
-from common.envs.snake_windows import SnakeWindowsEnv
-from common.evaluation import evaluate, evaluation_seeds
-from common.model import ActorCritic, window_policy_spec
-from common.sim_trials import run_compliant_trial
+from seasnake.common.envs.snake_windows import SnakeWindowsEnv
+from seasnake.common.evaluation import evaluate, evaluation_seeds
+from seasnake.common.model import ActorCritic, window_policy_spec
+from seasnake.common.sim_trials import run_compliant_trial
 
 
 def test_every_controller_starts_identically_in_the_same_arrays() -> None:
@@ -43,7 +43,7 @@ def test_compliant_and_learned_policy_scores(tmp_path: Path) -> None:
 
 def run_eval(*args: str) -> subprocess.CompletedProcess[str]:
     return subprocess.run(
-        [sys.executable, "-m", "cli.app", "eval", *args],
+        [sys.executable, "-m", "seasnake.cli.app", "eval", *args],
         cwd=REPO,
         capture_output=True,
         text=True,
@@ -52,7 +52,7 @@ def run_eval(*args: str) -> subprocess.CompletedProcess[str]:
 
 
 def test_cli_eval_json_compare_and_plot(tmp_path: Path) -> None:
-    from common.checkpoints import save_checkpoint
+    from seasnake.common.checkpoints import save_checkpoint
 
     model = ActorCritic(window_policy_spec())
     checkpoint = save_checkpoint(
@@ -104,8 +104,8 @@ def test_a_policy_trained_on_another_environment_is_a_clear_error(tmp_path: Path
     error naming the mismatch (exit 2), not a reshape RuntimeError from inside the rollout."""
     import pytest
 
-    from common.checkpoints import save_checkpoint
-    from common.model import ModelSpec
+    from seasnake.common.checkpoints import save_checkpoint
+    from seasnake.common.model import ModelSpec
 
     cartpole = ActorCritic(ModelSpec(obs_dim=4, action_kind="discrete", n_actions=2))
     with pytest.raises(ValueError, match="does not fit seasnake/SnakeWindows-v0"):
@@ -121,7 +121,7 @@ def test_a_policy_trained_on_another_environment_is_a_clear_error(tmp_path: Path
 def test_a_checkpoint_folder_evaluates_its_newest_checkpoint(tmp_path: Path) -> None:
     """The README's ``seasnake eval --policy runs/<time>/checkpoints``: the folder's newest
     checkpoint is scored (it used to be "no such checkpoint")."""
-    from common.checkpoints import checkpoint_name, save_checkpoint
+    from seasnake.common.checkpoints import checkpoint_name, save_checkpoint
 
     torch.manual_seed(0)
     model = ActorCritic(window_policy_spec())

@@ -8,16 +8,16 @@ import numpy as np
 import pytest
 from test_legacy_log import write_synthetic_snake
 
-from common.hardware_import import (
+from seasnake.common.hardware_import import (
     REPRODUCTION_TOLERANCE,
     find_snake_files,
     import_snake_file,
     increments_to_actions,
 )
-from common.legacy_log import LegacyLogError, read_legacy_log
-from common.shape_control import ShapeController
-from common.shape_params import ShapeParams
-from common.trial_db import read_trials, trials_to_bytes
+from seasnake.common.legacy_log import LegacyLogError, read_legacy_log
+from seasnake.common.shape_control import ShapeController
+from seasnake.common.shape_params import ShapeParams
+from seasnake.common.trial_db import read_trials, trials_to_bytes
 
 
 @pytest.fixture(scope="module")

@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 import torch
 
-from common.messages.learner import GradientPacket
-from common.model import ActorCritic, window_policy_spec
-from services.learner.actor_registry import ActorRegistry
-from services.learner.apply import GradientApplier, ModelMismatchError, Rejected
-from services.learner.sequences import SeenSequences
+from seasnake.common.messages.learner import GradientPacket
+from seasnake.common.model import ActorCritic, window_policy_spec
+from seasnake.services.learner.actor_registry import ActorRegistry
+from seasnake.services.learner.apply import GradientApplier, ModelMismatchError, Rejected
+from seasnake.services.learner.sequences import SeenSequences
 
 
 def _packet(seq: int, version: int = 0, actor: str = "a") -> GradientPacket:
@@ -144,7 +144,7 @@ def test_actor_registry_counts_applied_packets_only() -> None:
 
 
 def test_env_flag_builds_the_model_from_the_env_spaces() -> None:
-    from services.learner.settings import LearnerSettings
+    from seasnake.services.learner.settings import LearnerSettings
 
     cartpole = LearnerSettings(env="CartPole-v1", actor_hidden=(16, 16)).model_spec()
     assert (cartpole.obs_dim, cartpole.n_actions, cartpole.rows) == (4, 2, 0)
@@ -155,7 +155,7 @@ def test_env_flag_builds_the_model_from_the_env_spaces() -> None:
 
 
 def test_restore_keeps_adam_state_but_takes_the_new_learning_rate(tmp_path) -> None:
-    from common.checkpoints import load_checkpoint, save_checkpoint
+    from seasnake.common.checkpoints import load_checkpoint, save_checkpoint
 
     applier = GradientApplier(window_policy_spec(), lr=1e-4)
     grad = np.full(applier.num_params, 0.5, np.float32)
@@ -177,9 +177,9 @@ def test_restore_keeps_adam_state_but_takes_the_new_learning_rate(tmp_path) -> N
 
 
 def test_a_flood_is_counted_as_queue_full_not_buffered() -> None:
-    from common.codec import encode
-    from services.learner.service import LearnerService
-    from services.learner.settings import LearnerSettings
+    from seasnake.common.codec import encode
+    from seasnake.services.learner.service import LearnerService
+    from seasnake.services.learner.settings import LearnerSettings
 
     service = LearnerService(LearnerSettings(queue_size=4))
     grad = np.zeros(service.applier.num_params, np.float32)
@@ -199,8 +199,8 @@ def test_a_flood_is_counted_as_queue_full_not_buffered() -> None:
 
 
 def test_an_unusable_checkpoint_dir_is_counted_not_fatal(bus_settings, tmp_path) -> None:
-    from services.learner.service import LearnerService
-    from services.learner.settings import LearnerSettings
+    from seasnake.services.learner.service import LearnerService
+    from seasnake.services.learner.settings import LearnerSettings
 
     not_a_dir = tmp_path / "file"
     not_a_dir.write_text("in the way")

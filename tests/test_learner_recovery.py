@@ -10,16 +10,16 @@ import numpy as np
 import zenoh
 from processes import start, stop, wait_until
 
-from common.bus import query_bytes, query_json
-from common.checkpoints import (
+from seasnake.common.bus import query_bytes, query_json
+from seasnake.common.checkpoints import (
     checkpoint_name,
     latest_checkpoint,
     list_checkpoints,
     load_checkpoint,
     load_policy,
 )
-from common.codec import decode, encode
-from common.messages.learner import GradientPacket, WeightsMessage
+from seasnake.common.codec import decode, encode
+from seasnake.common.messages.learner import GradientPacket, WeightsMessage
 
 # Back-to-back 23 KB puts with the default congestion control (DROP) can be lost in
 # transit; a sender that must not lose gradients blocks instead.
@@ -30,7 +30,7 @@ def _start(bus_env: dict[str, str], directory: Path):
     return start(
         [
             "-m",
-            "services.learner",
+            "seasnake.services.learner",
             "--checkpoint-dir",
             str(directory),
             "--checkpoint-every-updates",
@@ -63,7 +63,7 @@ def _send(session, keys, seqs: range, version: int) -> None:
 def test_kill_9_then_restart_resumes_from_the_checkpoint(
     bus_env, bus_session, bus_settings, tmp_path: Path
 ) -> None:
-    from common.keys import Keys
+    from seasnake.common.keys import Keys
 
     keys = Keys(bus_settings.namespace)
     proc = _start(bus_env, tmp_path)

@@ -19,13 +19,13 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from processes import start, stop, wait_until
 
-from common.bus import open_session, query_bytes, query_json
-from common.bus_settings import BusSettings
-from common.codec import decode, encode
-from common.keys import Keys
-from common.messages.learner import GradientPacket, WeightsMessage
-from common.model import ActorCritic
-from services.learner.apply import GradientApplier
+from seasnake.common.bus import open_session, query_bytes, query_json
+from seasnake.common.bus_settings import BusSettings
+from seasnake.common.codec import decode, encode
+from seasnake.common.keys import Keys
+from seasnake.common.messages.learner import GradientPacket, WeightsMessage
+from seasnake.common.model import ActorCritic
+from seasnake.services.learner.apply import GradientApplier
 
 MAX_STALENESS = 10
 
@@ -40,7 +40,8 @@ def learner(zenoh_router: str):
     namespace = f"t{uuid.uuid4().hex[:10]}"
     env = dict(os.environ, SEASNAKE_ZENOH_CONNECT=zenoh_router, SEASNAKE_NAMESPACE=namespace)
     proc = start(
-        ["-m", "services.learner", "--max-staleness", str(MAX_STALENESS), "--seed", "0"], env=env
+        ["-m", "seasnake.services.learner", "--max-staleness", str(MAX_STALENESS), "--seed", "0"],
+        env=env,
     )
     session = open_session(BusSettings(zenoh_connect=[zenoh_router], namespace=namespace))
     keys = Keys(namespace)
@@ -325,7 +326,7 @@ def test_no_router_is_a_clear_error_not_a_traceback() -> None:
     from conftest import free_port
     from typer.testing import CliRunner
 
-    from cli.app import app
+    from seasnake.cli.app import app
 
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     result = CliRunner().invoke(

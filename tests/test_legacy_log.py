@@ -17,9 +17,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from common.legacy_log import LegacyLogError, LegacyStruct, load_restricted, read_legacy_log
-from common.shape_control import ACTION_INCREMENTS, ShapeController
-from common.shape_params import ShapeParams
+from seasnake.common.legacy_log import (
+    LegacyLogError,
+    LegacyStruct,
+    load_restricted,
+    read_legacy_log,
+)
+from seasnake.common.shape_control import ACTION_INCREMENTS, ShapeController
+from seasnake.common.shape_params import ShapeParams
 
 COMPLIANT_HEADER = (
     "tau_Ext, tau_Applied, snakeNom, snakeCompl, windows, commanded_angles, current_time, "

@@ -10,7 +10,7 @@ import signal
 import processes
 from replay_helpers import client, running_server, start_server, transition_arrays, wait_status
 
-from services.replay.client import ReplayClient
+from seasnake.services.replay.client import ReplayClient
 
 BATCHES, ROWS = 12, 32
 

@@ -11,10 +11,10 @@ from hypothesis import given
 from hypothesis import strategies as st
 from replay_helpers import transition_arrays
 
-from services.replay.index import SampleError, TransitionIndex
-from services.replay.rate_limiter import RateLimiter
-from services.replay.records import TransitionBlock
-from services.replay.seen_keys import SeenKeys
+from seasnake.services.replay.index import SampleError, TransitionIndex
+from seasnake.services.replay.rate_limiter import RateLimiter
+from seasnake.services.replay.records import TransitionBlock
+from seasnake.services.replay.seen_keys import SeenKeys
 
 
 def block(seq: int, count: int, env_id: str = "e", kind: str = "env") -> TransitionBlock:

@@ -15,13 +15,18 @@ from hypothesis import strategies as st
 from mcap.reader import make_reader
 from replay_helpers import client, running_server, start_server, transition_arrays, wait_status
 
-from common.codec import encode
-from common.keys import Keys
-from common.messages.replay import EpisodeRequest, InsertAck, TransitionBatch, TransitionRequest
-from services.replay.client import ReplayClient, ReplayUnavailable
-from services.replay.records import TransitionBlock
-from services.replay.recovery import scan_segment
-from services.replay.storage import SEGMENT_DIR, SegmentWriter
+from seasnake.common.codec import encode
+from seasnake.common.keys import Keys
+from seasnake.common.messages.replay import (
+    EpisodeRequest,
+    InsertAck,
+    TransitionBatch,
+    TransitionRequest,
+)
+from seasnake.services.replay.client import ReplayClient, ReplayUnavailable
+from seasnake.services.replay.records import TransitionBlock
+from seasnake.services.replay.recovery import scan_segment
+from seasnake.services.replay.storage import SEGMENT_DIR, SegmentWriter
 
 
 def test_inserts_retries_bad_input_and_sampling(bus_env, bus_session, namespace, tmp_path):

@@ -10,14 +10,14 @@ import pytest
 from mcap.reader import make_reader
 from replay_helpers import transition_arrays
 
-from services.replay.records import (
+from seasnake.services.replay.records import (
     TRANSITIONS_SCHEMA,
     TransitionBlock,
     decode_record,
     encode_record,
 )
-from services.replay.recovery import CorruptSegment, recover, scan_segment
-from services.replay.storage import SEGMENT_DIR, SegmentWriter
+from seasnake.services.replay.recovery import CorruptSegment, recover, scan_segment
+from seasnake.services.replay.storage import SEGMENT_DIR, SegmentWriter
 
 
 def block(seq: int, count: int = 16) -> TransitionBlock:

@@ -15,12 +15,12 @@ import pytest
 from conftest import free_port
 from replay_helpers import running_server
 
-from common.hardware_import import import_snake_file
-from common.keys import Keys
-from common.messages.replay import EpisodeRequest
-from common.trial_db import trials_to_bytes, write_trials
-from common.window_mdp import cut_episode, valid_starts
-from services.replay.client import ReplayClient
+from seasnake.common.hardware_import import import_snake_file
+from seasnake.common.keys import Keys
+from seasnake.common.messages.replay import EpisodeRequest
+from seasnake.common.trial_db import trials_to_bytes, write_trials
+from seasnake.common.window_mdp import cut_episode, valid_starts
+from seasnake.services.replay.client import ReplayClient
 
 FILES = (
     "compliant/forward-50443.snake",
@@ -48,7 +48,7 @@ def wait_trials(replay: ReplayClient, count: int) -> dict:
 
 
 def seasnake(*args: str, env: dict) -> subprocess.CompletedProcess:
-    command = [sys.executable, "-m", "cli.app", *args]
+    command = [sys.executable, "-m", "seasnake.cli.app", *args]
     return subprocess.run(command, env=env, capture_output=True, text=True, timeout=120)
 
 

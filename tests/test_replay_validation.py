@@ -8,9 +8,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from replay_helpers import transition_arrays
 
-from common.codec import FRAME_REASONS, FrameError, encode
-from common.messages.replay import EpisodeRequest, TransitionBatch
-from services.replay.validation import validate_batch
+from seasnake.common.codec import FRAME_REASONS, FrameError, encode
+from seasnake.common.messages.replay import EpisodeRequest, TransitionBatch
+from seasnake.services.replay.validation import validate_batch
 
 LIMITS = {"max_bytes": 1 << 20, "max_batch": 1024, "max_obs_elements": 64}
 REASONS = set(FRAME_REASONS)

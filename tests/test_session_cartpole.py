@@ -12,9 +12,9 @@ from conftest import free_port
 from processes import start, stop, wait_until
 from session_helpers import GradientLog, port_open, processes_with_env
 
-from common.bus import open_session, query_json
-from common.bus_settings import BusSettings
-from common.keys import Keys
+from seasnake.common.bus import open_session, query_json
+from seasnake.common.bus_settings import BusSettings
+from seasnake.common.keys import Keys
 
 ENV_STEP_BUDGET = 200_000  # CartPole steps (all actors) to reach a mean return of 195
 GOAL = 195.0
@@ -39,7 +39,7 @@ def test_cartpole_session_learns_lets_an_actor_join_and_stops_cleanly(
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     env = {**os.environ, "SEASNAKE_NAMESPACE": namespace}
     up = start(
-        ["-m", "cli.app", "up", "--listen", endpoint, "--run-dir", str(tmp_path),
+        ["-m", "seasnake.cli.app", "up", "--listen", endpoint, "--run-dir", str(tmp_path),
          "--duration", "600"],
         env=env,
     )  # fmt: skip
@@ -69,8 +69,8 @@ def test_cartpole_session_learns_lets_an_actor_join_and_stops_cleanly(
 
             # an extra actor joins from another shell and shows in status within seconds
             joined = start(
-                ["-m", "cli.app", "actor", "env", "--env", "CartPole-v1", "--connect", endpoint,
-                 "--namespace", namespace, "--actor-id", "joiner"],
+                ["-m", "seasnake.cli.app", "actor", "env", "--env", "CartPole-v1", "--connect",
+                 endpoint, "--namespace", namespace, "--actor-id", "joiner"],
             )  # fmt: skip
             wait_until(
                 lambda: "joiner" in _alive(query_json(session, keys.learner_status, 1.0)),
@@ -124,7 +124,7 @@ def test_killing_the_launcher_leaves_no_orphans(tmp_path: Path, namespace: str) 
     preset = tmp_path / "replay-only.yaml"
     preset.write_text("duration: 300\nservices: [replay]\n")
     up = start(
-        ["-m", "cli.app", "up", "--preset", str(preset), "--listen", endpoint,
+        ["-m", "seasnake.cli.app", "up", "--preset", str(preset), "--listen", endpoint,
          "--run-dir", str(tmp_path), "--namespace", namespace],
     )  # fmt: skip
     try:

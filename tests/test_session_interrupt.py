@@ -55,7 +55,7 @@ def test_ctrl_c_during_the_closing_evaluation_ends_cleanly(tmp_path: Path, names
     preset.write_text(PRESET)
     run_dir = tmp_path / "run"
     up = start(
-        ["-m", "cli.app", "up", "-f", str(compose), "--preset", str(preset),
+        ["-m", "seasnake.cli.app", "up", "-f", str(compose), "--preset", str(preset),
          "--listen", f"tcp/127.0.0.1:{free_port()}", "--run-dir", str(run_dir),
          "--namespace", namespace],
         env={**os.environ, "PYTHONUNBUFFERED": "1"},

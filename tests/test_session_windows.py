@@ -11,8 +11,8 @@ from pathlib import Path
 
 from processes import start, stop, wait_until
 
-from common.bus import query_json
-from common.keys import Keys
+from seasnake.common.bus import query_json
+from seasnake.common.keys import Keys
 
 
 def _alive(status: dict | None) -> dict[str, str]:
@@ -27,7 +27,15 @@ def _record(status: dict, actor_id: str) -> dict:
 
 def _window(index: int, bus_env: dict[str, str]) -> object:
     return start(
-        ["-m", "services.actors", "window", "--window", str(index), "--actor-id", f"w{index}"],
+        [
+            "-m",
+            "seasnake.services.actors",
+            "window",
+            "--window",
+            str(index),
+            "--actor-id",
+            f"w{index}",
+        ],
         env=bus_env,
     )
 
@@ -38,17 +46,18 @@ def test_window_session_learns_streams_and_survives_a_lost_window(
     keys = Keys(namespace)
     procs = {
         "learner": start(
-            ["-m", "cli.app", "learner", "--checkpoint-dir", str(tmp_path / "ck")], env=bus_env
+            ["-m", "seasnake.cli.app", "learner", "--checkpoint-dir", str(tmp_path / "ck")],
+            env=bus_env,
         ),
         "replay": start(
-            ["-m", "cli.app", "replay", "--data-dir", str(tmp_path / "rp")], env=bus_env
+            ["-m", "seasnake.cli.app", "replay", "--data-dir", str(tmp_path / "rp")], env=bus_env
         ),
     }
     try:
         wait_until(lambda: query_json(bus_session, keys.learner_status, 1.0), 60, what="learner")
         wait_until(lambda: query_json(bus_session, keys.replay_status, 1.0), 60, what="replay")
         procs["body"] = start(
-            ["-m", "services.actors", "body", "--actor-id", "body", "--seed", "3",
+            ["-m", "seasnake.services.actors", "body", "--actor-id", "body", "--seed", "3",
              "--deadline", "0.2"],
             env=bus_env,
         )  # fmt: skip

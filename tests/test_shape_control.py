@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 from pydantic import ValidationError
 
-from common.shape_control import ACTION_INCREMENTS, NO_CHANGE, ShapeController
-from common.shape_params import ShapeParams
+from seasnake.common.shape_control import ACTION_INCREMENTS, NO_CHANGE, ShapeController
+from seasnake.common.shape_params import ShapeParams
 
 
 def test_params_defaults_follow_the_spec_table() -> None:

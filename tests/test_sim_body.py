@@ -8,12 +8,12 @@ import numpy as np
 import pybullet as pb
 import pytest
 
-from common.shape_control import ShapeController
-from common.shape_params import ShapeParams
-from common.sim.peg_array import Arena
-from common.sim.robot import SimulatedSnake
-from common.sim.snake_body import SnakeBodySpec
-from common.sim.world import SnakeWorld, WorldSpec
+from seasnake.common.shape_control import ShapeController
+from seasnake.common.shape_params import ShapeParams
+from seasnake.common.sim.peg_array import Arena
+from seasnake.common.sim.robot import SimulatedSnake
+from seasnake.common.sim.snake_body import SnakeBodySpec
+from seasnake.common.sim.world import SnakeWorld, WorldSpec
 
 BODY = SnakeBodySpec()
 

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from pydantic import ValidationError
 
-from common.sim.peg_array import (
+from seasnake.common.sim.peg_array import (
     PegArraySpec,
     _covered_rectangle,
     _lattice,
@@ -17,8 +17,8 @@ from common.sim.peg_array import (
     body_outline,
     sample_arena,
 )
-from common.sim.robot import start_angles
-from common.sim.snake_body import SnakeBodySpec
+from seasnake.common.sim.robot import start_angles
+from seasnake.common.sim.snake_body import SnakeBodySpec
 
 BODY = SnakeBodySpec()
 POSE = start_angles()

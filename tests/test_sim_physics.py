@@ -6,10 +6,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from common.shape_control import ShapeController
-from common.sim.peg_array import PegArraySpec, sample_arena
-from common.sim.robot import SimulatedSnake, start_angles
-from common.sim.world import SnakeWorld, WorldSpec
+from seasnake.common.shape_control import ShapeController
+from seasnake.common.sim.peg_array import PegArraySpec, sample_arena
+from seasnake.common.sim.robot import SimulatedSnake, start_angles
+from seasnake.common.sim.world import SnakeWorld, WorldSpec
 
 CYCLE = 177  # control steps per gait cycle (the score's offset)
 

@@ -13,20 +13,20 @@ from pathlib import Path
 import numpy as np
 from processes import REPO, start, stop, wait_until
 
-from common.shape_control import ShapeController
-from common.sim_trials import (
+from seasnake.common.shape_control import ShapeController
+from seasnake.common.sim_trials import (
     generate_trials,
     parts_dir,
     randomized_params,
     run_compliant_trial,
 )
-from common.trial_db import read_trials
-from common.window_mdp import cut_episode
+from seasnake.common.trial_db import read_trials
+from seasnake.common.window_mdp import cut_episode
 
 
 def seasnake(*args: str) -> subprocess.CompletedProcess[str]:
     return subprocess.run(
-        [sys.executable, "-m", "cli.app", *args],
+        [sys.executable, "-m", "seasnake.cli.app", *args],
         cwd=REPO,
         capture_output=True,
         text=True,
@@ -108,7 +108,7 @@ def _generation(out: Path) -> subprocess.Popen:
     return start(
         [
             "-m",
-            "cli.app",
+            "seasnake.cli.app",
             "trials",
             "generate",
             "--trials",
@@ -153,7 +153,7 @@ def test_a_killed_run_leaves_readable_trials(tmp_path: Path) -> None:
 
 KILLED_DURING_SECOND_PART = """
 import os, sys
-import common.sim_trials as sim_trials
+import seasnake.common.sim_trials as sim_trials
 
 real_write = sim_trials.write_trials
 calls = []

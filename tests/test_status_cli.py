@@ -14,12 +14,12 @@ import pytest
 import zenoh
 from processes import REPO, start, stop, wait_until
 
-from common.bus import query_json
-from common.codec import encode
-from common.keys import Keys
-from common.messages.learner import GradientPacket
-from services.learner.service import LearnerService
-from services.learner.settings import LearnerSettings
+from seasnake.common.bus import query_json
+from seasnake.common.codec import encode
+from seasnake.common.keys import Keys
+from seasnake.common.messages.learner import GradientPacket
+from seasnake.services.learner.service import LearnerService
+from seasnake.services.learner.settings import LearnerSettings
 
 REPLAY_STATUS = {"service": "replay", "episodes": 3, "tables": {"online": 5, "offline": 2}}
 
@@ -30,7 +30,7 @@ BLOCK = {"congestion_control": zenoh.CongestionControl.BLOCK}
 
 def _seasnake(*args: str, env: dict[str, str]) -> subprocess.CompletedProcess:
     return subprocess.run(
-        [sys.executable, "-m", "cli.app", *args],
+        [sys.executable, "-m", "seasnake.cli.app", *args],
         cwd=REPO,
         env=env,
         capture_output=True,
@@ -110,7 +110,7 @@ def test_watch_refreshes_until_interrupted(services, bus_env, tmp_path) -> None:
     out = tmp_path / "watch.txt"
     with out.open("wb") as handle:
         proc = start(
-            ["-m", "cli.app", "status", "--watch", "--interval", "0.2"],
+            ["-m", "seasnake.cli.app", "status", "--watch", "--interval", "0.2"],
             env=bus_env,
             stdout=handle,
         )

@@ -14,7 +14,7 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 from pydantic import ValidationError
 
-from common.sim.torque_sensor import (
+from seasnake.common.sim.torque_sensor import (
     ROBOT_JOINT_BIAS,
     SensorKindSpec,
     TorqueSensor,

@@ -14,8 +14,8 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 from mcap.reader import make_reader
 
-from common.shape_params import ShapeParams
-from common.trial_db import (
+from seasnake.common.shape_params import ShapeParams
+from seasnake.common.trial_db import (
     STEP_SCHEMA,
     TRIAL_SCHEMA,
     Trial,

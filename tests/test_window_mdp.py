@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from common.shape_params import ShapeParams
-from common.trial_db import Trial
-from common.window_mdp import (
+from seasnake.common.shape_params import ShapeParams
+from seasnake.common.trial_db import Trial
+from seasnake.common.window_mdp import (
     ACTION_INCREMENTS,
     NO_CHANGE,
     EpisodeError,

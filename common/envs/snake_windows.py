@@ -9,7 +9,7 @@ fresh randomized peg array; it is truncated, never terminated, unless the physic
 
 Arrays are reproducible: ``reset(seed=s)`` seeds the environment, and each reset draws its
 arena from the environment's generator; ``reset(options={"arena_seed": k})`` picks the arena of
-trial ``k`` directly (the arena :func:`common.sim_trials.run_compliant_trial` uses for seed
+trial ``k`` directly (the arena :func:`seasnake.common.sim_trials.run_compliant_trial` uses for seed
 ``k``), so a policy and the compliant controller can be compared from identical starts.
 
 ``info``: ``position`` (3,) in the logs' frame ``(x, height, y)``, ``progress`` (ground-plane
@@ -25,12 +25,12 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from common.shape_control import ShapeController
-from common.shape_params import ShapeParams
-from common.sim.peg_array import PegArraySpec, sample_arena
-from common.sim.robot import SimulatedSnake, start_angles
-from common.sim.world import SnakeWorld, WorldSpec
-from common.window_mdp import shared_reward
+from seasnake.common.shape_control import ShapeController
+from seasnake.common.shape_params import ShapeParams
+from seasnake.common.sim.peg_array import PegArraySpec, sample_arena
+from seasnake.common.sim.robot import SimulatedSnake, start_angles
+from seasnake.common.sim.world import SnakeWorld, WorldSpec
+from seasnake.common.window_mdp import shared_reward
 
 #: Arena seeds drawn by resets without ``arena_seed`` stay below this.
 _ARENA_SEEDS = 2**31 - 1
@@ -133,7 +133,8 @@ class SnakeWindowsEnv(gym.Env):
         return self._snake.observe().astype(np.float32)
 
     def _info(self) -> dict[str, Any]:
-        # the ground plane is coordinates 0 and 2 (common.window_mdp.ground_plane), in floats
+        # the ground plane is coordinates 0 and 2 (seasnake.common.window_mdp.ground_plane), in
+        # floats
         x, _, y = self._position.tolist()
         x0, _, y0 = self._origin.tolist()
         return {

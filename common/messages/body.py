@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pydantic import Field
 
-from common.codec import Message
+from seasnake.common.codec import Message
 
 
 class BodyStep(Message):

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from pydantic import Field
 
-from common.codec import Message
-from common.model import ModelSpec
+from seasnake.common.codec import Message
+from seasnake.common.model import ModelSpec
 
 
 class GradientPacket(Message):

@@ -6,7 +6,7 @@ from typing import Literal
 
 from pydantic import Field
 
-from common.codec import Message
+from seasnake.common.codec import Message
 
 
 class TransitionBatch(Message):

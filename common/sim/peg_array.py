@@ -38,7 +38,7 @@ from typing import Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from common.sim.snake_body import SnakeBodySpec, planar_joint_positions
+from seasnake.common.sim.snake_body import SnakeBodySpec, planar_joint_positions
 
 #: ``poisson`` layout: pegs per square ``poisson_distance`` of a maximal Poisson-disk sample
 #: (random sequential placement to saturation covers 55 % of the plane with discs of that

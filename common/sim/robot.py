@@ -17,10 +17,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from common.shape_control import NO_CHANGE, ShapeController
-from common.shape_params import ShapeParams
-from common.sim.peg_array import Arena
-from common.sim.world import SnakeWorld
+from seasnake.common.shape_control import NO_CHANGE, ShapeController
+from seasnake.common.shape_params import ShapeParams
+from seasnake.common.sim.peg_array import Arena
+from seasnake.common.sim.world import SnakeWorld
 
 
 def start_angles(params: ShapeParams | None = None) -> np.ndarray:

@@ -11,7 +11,8 @@ Sign conventions (tested in ``tests/test_sim_body.py``):
 - a positive lateral angle turns the rest of the body to the left (counter-clockwise seen from
   above); a negative dorsal angle raises it;
 - :meth:`SnakeBody.transmitted_torques` gives the true ``tau_ext``, what the robot's
-  series-elastic elements measure (their sensors' errors are :mod:`common.sim.torque_sensor`'s):
+  series-elastic elements measure (their sensors' errors are
+  :mod:`seasnake.common.sim.torque_sensor`'s):
   the torque each joint transmits to hold its commanded angle against the load of the
   environment beyond it, the skin included (positive about the joint axis). A load resisting a
   bend shows as a torque of the bend's sign. The sign is the one under which the compliant

@@ -2,7 +2,7 @@
 
 One control step of the robot (dt = pi/160 s) is ``substeps`` physics steps with the joints
 position-controlled to the commanded angles. The returned ``tau_ext`` is what the robot's torque
-sensors (:class:`~common.sim.torque_sensor.TorqueSensor`: filter, offsets, drift and noise,
+sensors (:class:`~seasnake.common.sim.torque_sensor.TorqueSensor`: filter, offsets, drift and noise,
 seeded by the arena's seed) read of the torque each joint transmitted over the step
 (:meth:`SnakeBody.transmitted_torques`, kept as ``true_torques``): the motor's torque averaged
 over the sub-steps (PyBullet's velocity-level motor swings by several N m within a step; its mean
@@ -22,9 +22,9 @@ import numpy as np
 import pybullet as pb
 from pydantic import BaseModel, ConfigDict, Field
 
-from common.sim.peg_array import Arena
-from common.sim.snake_body import SnakeBody, SnakeBodySpec
-from common.sim.torque_sensor import TorqueSensor, TorqueSensorSpec
+from seasnake.common.sim.peg_array import Arena
+from seasnake.common.sim.snake_body import SnakeBody, SnakeBodySpec
+from seasnake.common.sim.torque_sensor import TorqueSensor, TorqueSensorSpec
 
 #: Control period of the robot, s (shape-control.md's dt).
 CONTROL_DT = math.pi / 160

@@ -16,7 +16,8 @@ Paper (Sartoretti et al. 2018, after Mnih et al. 2016), for a rollout s_0..s_{T-
 
   with ``w_t = A_t`` for the paper's on-policy loss (``policy_loss="a3c"``). On *logged*
   actions that term has no minimum: for ``A_t < 0`` it lowers log pi(a_t) without bound. The
-  off-policy choices (:data:`~services.actors.settings.PolicyLoss`) use a weight that is never
+  off-policy choices (:data:`~seasnake.services.actors.settings.PolicyLoss`) use a weight that is
+  never
   negative (``awr``: ``min(exp(z_t / beta_w), w_max)`` with z_t the batch-standardized
   advantage; ``crr_binary``: ``1[A_t > 0]``), so the term is a weighted log-likelihood,
   bounded below by 0, or ``truncated_is``:
@@ -43,8 +44,8 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from common.model import ActorCritic
-from services.actors.settings import A3CSettings
+from seasnake.common.model import ActorCritic
+from seasnake.services.actors.settings import A3CSettings
 
 
 def discounted_returns(

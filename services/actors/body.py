@@ -19,12 +19,12 @@ from typing import Any
 import numpy as np
 import zenoh
 
-from common.codec import FrameError, decode, encode
-from common.messages.body import BodyStep, WindowAction
-from services.actors.env_actor import make_env
-from services.actors.replay_adder import ReplayAdder
-from services.actors.runtime import ActorContext
-from services.actors.settings import BusClientSettings
+from seasnake.common.codec import FrameError, decode, encode
+from seasnake.common.messages.body import BodyStep, WindowAction
+from seasnake.services.actors.env_actor import make_env
+from seasnake.services.actors.replay_adder import ReplayAdder
+from seasnake.services.actors.runtime import ActorContext
+from seasnake.services.actors.settings import BusClientSettings
 
 log = logging.getLogger("seasnake.actors.body")
 

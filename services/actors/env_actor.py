@@ -22,12 +22,12 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from common.model import ModelSpec
-from services.actors.a3c import RolloutBuilder
-from services.actors.replay_adder import ReplayAdder
-from services.actors.runtime import ActorContext
-from services.actors.settings import A3CSettings, BusClientSettings
-from services.actors.worker import A3CWorker, same_shape_check
+from seasnake.common.model import ModelSpec
+from seasnake.services.actors.a3c import RolloutBuilder
+from seasnake.services.actors.replay_adder import ReplayAdder
+from seasnake.services.actors.runtime import ActorContext
+from seasnake.services.actors.settings import A3CSettings, BusClientSettings
+from seasnake.services.actors.worker import A3CWorker, same_shape_check
 
 log = logging.getLogger("seasnake.actors.env")
 
@@ -35,7 +35,7 @@ log = logging.getLogger("seasnake.actors.env")
 def make_env(env_id: str, env_kwargs: dict[str, Any] | None = None) -> gym.Env:
     """``gymnasium.make`` after importing the project's registrations."""
     if env_id.startswith("seasnake/"):
-        import common.envs  # noqa: F401 - registers seasnake/* ids
+        import seasnake.common.envs  # noqa: F401 - registers seasnake/* ids
 
     return gym.make(env_id, **(env_kwargs or {}))
 

@@ -19,12 +19,12 @@ from collections.abc import Sequence
 import numpy as np
 import zenoh
 
-from common.codec import encode
-from common.keys import Keys
-from common.messages.learner import GradientPacket
-from services.actors.a3c import LossStats
-from services.actors.runtime import sequence_start
-from services.actors.settings import BusClientSettings
+from seasnake.common.codec import encode
+from seasnake.common.keys import Keys
+from seasnake.common.messages.learner import GradientPacket
+from seasnake.services.actors.a3c import LossStats
+from seasnake.services.actors.runtime import sequence_start
+from seasnake.services.actors.settings import BusClientSettings
 
 log = logging.getLogger("seasnake.actors.gradients")
 

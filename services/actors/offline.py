@@ -18,13 +18,13 @@ from typing import Any, Literal
 import numpy as np
 import zenoh
 
-from common.codec import FrameError, decode, encode, require
-from common.messages.replay import EpisodeBatch, EpisodeRequest
-from common.model import ActorCritic, window_policy_spec
-from services.actors.a3c import discounted_returns, lambda_returns, state_values
-from services.actors.runtime import ActorContext
-from services.actors.settings import A3CSettings, BusClientSettings
-from services.actors.worker import A3CWorker, same_shape_check
+from seasnake.common.codec import FrameError, decode, encode, require
+from seasnake.common.messages.replay import EpisodeBatch, EpisodeRequest
+from seasnake.common.model import ActorCritic, window_policy_spec
+from seasnake.services.actors.a3c import discounted_returns, lambda_returns, state_values
+from seasnake.services.actors.runtime import ActorContext
+from seasnake.services.actors.settings import A3CSettings, BusClientSettings
+from seasnake.services.actors.worker import A3CWorker, same_shape_check
 
 log = logging.getLogger("seasnake.actors.offline")
 

@@ -16,17 +16,17 @@ from typing import Any
 import numpy as np
 import zenoh
 
-from common.codec import FrameError, decode, encode
-from common.messages.replay import InsertAck, TrialUpload
-from services.actors.runtime import ActorContext, sequence_start
-from services.actors.settings import BusClientSettings
+from seasnake.common.codec import FrameError, decode, encode
+from seasnake.common.messages.replay import InsertAck, TrialUpload
+from seasnake.services.actors.runtime import ActorContext, sequence_start
+from seasnake.services.actors.settings import BusClientSettings
 
 log = logging.getLogger("seasnake.actors.recorder")
 
 
 def trial_frame(actor_id: str, seq: int, trial: Any) -> bytes:
     """A TrialUpload frame holding ``trial`` as MCAP bytes."""
-    from common.trial_db import write_trials
+    from seasnake.common.trial_db import write_trials
 
     buffer = io.BytesIO()
     write_trials(buffer, [trial])
@@ -55,7 +55,7 @@ def run_recorder(
     upload_timeout_s: float = 30.0,
 ) -> dict[str, Any]:
     """Record and upload compliant trials until stopped (or ``max_trials``); return counters."""
-    from common.sim_trials import run_compliant_trial
+    from seasnake.common.sim_trials import run_compliant_trial
 
     clients = clients or BusClientSettings()
     counters: Counter[str] = Counter()

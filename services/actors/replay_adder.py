@@ -13,12 +13,12 @@ from collections import deque
 import numpy as np
 import zenoh
 
-from common.codec import encode
-from common.keys import Keys
-from common.messages.replay import TransitionBatch
-from common.roles import Adder
-from services.actors.runtime import sequence_start
-from services.actors.settings import BusClientSettings
+from seasnake.common.codec import encode
+from seasnake.common.keys import Keys
+from seasnake.common.messages.replay import TransitionBatch
+from seasnake.common.roles import Adder
+from seasnake.services.actors.runtime import sequence_start
+from seasnake.services.actors.settings import BusClientSettings
 
 log = logging.getLogger("seasnake.actors.replay")
 

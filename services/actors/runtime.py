@@ -22,9 +22,9 @@ from dataclasses import dataclass
 
 import zenoh
 
-from common.bus import open_session
-from common.bus_settings import BusSettings
-from common.keys import Keys
+from seasnake.common.bus import open_session
+from seasnake.common.bus_settings import BusSettings
+from seasnake.common.keys import Keys
 
 log = logging.getLogger("seasnake.actors")
 

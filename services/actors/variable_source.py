@@ -23,12 +23,12 @@ import numpy as np
 import torch
 import zenoh
 
-from common.codec import FrameError, decode, require
-from common.keys import Keys
-from common.messages.learner import WeightsMessage
-from common.model import ActorCritic, ModelSpec
-from common.roles import VariableSource
-from services.actors.settings import BusClientSettings
+from seasnake.common.codec import FrameError, decode, require
+from seasnake.common.keys import Keys
+from seasnake.common.messages.learner import WeightsMessage
+from seasnake.common.model import ActorCritic, ModelSpec
+from seasnake.common.roles import VariableSource
+from seasnake.services.actors.settings import BusClientSettings
 
 log = logging.getLogger("seasnake.actors.weights")
 

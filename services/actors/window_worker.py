@@ -16,13 +16,13 @@ from typing import Any
 
 import numpy as np
 
-from common.codec import FrameError, decode, encode, require
-from common.messages.body import BodyStep, WindowAction
-from common.model import window_policy_spec
-from services.actors.a3c import RolloutBuilder
-from services.actors.runtime import ActorContext
-from services.actors.settings import A3CSettings, BusClientSettings
-from services.actors.worker import A3CWorker, same_shape_check
+from seasnake.common.codec import FrameError, decode, encode, require
+from seasnake.common.messages.body import BodyStep, WindowAction
+from seasnake.common.model import window_policy_spec
+from seasnake.services.actors.a3c import RolloutBuilder
+from seasnake.services.actors.runtime import ActorContext
+from seasnake.services.actors.settings import A3CSettings, BusClientSettings
+from seasnake.services.actors.worker import A3CWorker, same_shape_check
 
 log = logging.getLogger("seasnake.actors.window")
 

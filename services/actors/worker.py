@@ -15,12 +15,12 @@ from collections.abc import Callable, Sequence
 import numpy as np
 import torch
 
-from common.model import ActorCritic, ModelSpec
-from services.actors.a3c import LossStats, compute_gradient
-from services.actors.gradient_pusher import GradientPusher
-from services.actors.runtime import ActorContext
-from services.actors.settings import A3CSettings, BusClientSettings
-from services.actors.variable_source import BusVariableSource
+from seasnake.common.model import ActorCritic, ModelSpec
+from seasnake.services.actors.a3c import LossStats, compute_gradient
+from seasnake.services.actors.gradient_pusher import GradientPusher
+from seasnake.services.actors.runtime import ActorContext
+from seasnake.services.actors.settings import A3CSettings, BusClientSettings
+from seasnake.services.actors.variable_source import BusVariableSource
 
 log = logging.getLogger("seasnake.actors.worker")
 

@@ -15,10 +15,10 @@ from typing import Any
 
 import zenoh
 
-from common.bus import query_json
-from common.codec import FrameError, decode
-from common.keys import Keys
-from common.messages.learner import GradientPacket
+from seasnake.common.bus import query_json
+from seasnake.common.codec import FrameError, decode
+from seasnake.common.keys import Keys
+from seasnake.common.messages.learner import GradientPacket
 
 
 @dataclass

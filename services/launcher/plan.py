@@ -16,8 +16,8 @@ from pathlib import Path
 
 from pydantic import BaseModel, Field
 
-from services.launcher.compose import ComposeError, ServiceDef
-from services.launcher.presets import Preset
+from seasnake.services.launcher.compose import ComposeError, ServiceDef
+from seasnake.services.launcher.presets import Preset
 
 
 class ProcessSpec(BaseModel):
@@ -40,7 +40,7 @@ def resolve_executable(command: list[str]) -> list[str]:
         raise ComposeError("a service has an empty command")
     head, rest = command[0], command[1:]
     if head == "seasnake":
-        return [sys.executable, "-m", "cli.app", *rest]
+        return [sys.executable, "-m", "seasnake.cli.app", *rest]
     if head in ("python", "python3"):
         return [sys.executable, *rest]
     return list(command)

@@ -22,15 +22,16 @@ from pathlib import Path
 import zenoh
 from pydantic import BaseModel, Field
 
-from common.bus import open_session, query_json, start_router
-from common.bus_settings import BusSettings
-from common.keys import Keys
-from services.launcher.compose import ComposeError, load_services
-from services.launcher.monitor import SessionMonitor, status_line
-from services.launcher.plan import ProcessSpec, build_plan
-from services.launcher.presets import Preset, PresetError, load_preset
-from services.launcher.summary import checkpoint_dir_of, summarize
-from services.launcher.supervisor import Supervisor
+from seasnake.common.bus import open_session, query_json, start_router
+from seasnake.common.bus_settings import BusSettings
+from seasnake.common.keys import Keys
+from seasnake.deploy import COMPOSE_FILE
+from seasnake.services.launcher.compose import ComposeError, load_services
+from seasnake.services.launcher.monitor import SessionMonitor, status_line
+from seasnake.services.launcher.plan import ProcessSpec, build_plan
+from seasnake.services.launcher.presets import Preset, PresetError, load_preset
+from seasnake.services.launcher.summary import checkpoint_dir_of, summarize
+from seasnake.services.launcher.supervisor import Supervisor
 
 log = logging.getLogger("seasnake.launcher")
 DEFAULT_LISTEN = "tcp/127.0.0.1:7447"
@@ -38,7 +39,7 @@ INTERRUPTED_EXIT = 130  # 128 + SIGINT, what a shell reports for a Ctrl-C
 
 
 class SessionOptions(BaseModel):
-    compose_file: Path = Path("deploy/compose.yaml")
+    compose_file: Path = COMPOSE_FILE
     preset: str = "default"
     scale: dict[str, int] = Field(default_factory=dict)
     duration: float | None = Field(default=None, gt=0)

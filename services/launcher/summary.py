@@ -1,7 +1,7 @@
 """The end of a session: which checkpoint it left and how good that policy is.
 
 Gym presets (CartPole) run a few greedy episodes of the final checkpoint; snake presets score it
-against the compliant controller with ``common.evaluation.evaluate`` on a couple of short
+against the compliant controller with ``seasnake.common.evaluation.evaluate`` on a couple of short
 simulated trials (cycles per metre, lower is better). When that is not possible the learner's
 recent mean return stands in, and the reason is said.
 """
@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from services.launcher.presets import EvaluationSpec
+from seasnake.services.launcher.presets import EvaluationSpec
 
 log = logging.getLogger("seasnake.launcher")
 
@@ -32,8 +32,8 @@ def checkpoint_dir_of(argv: list[str], env: dict[str, str]) -> Path | None:
 
 def gym_returns(checkpoint: Path, env_id: str, episodes: int, seed: int = 0) -> list[float]:
     """Greedy episode returns of a checkpoint's policy on a gymnasium environment."""
-    from common.checkpoints import load_policy
-    from services.actors.env_actor import make_env
+    from seasnake.common.checkpoints import load_policy
+    from seasnake.services.actors.env_actor import make_env
 
     policy = load_policy(checkpoint)
     env = make_env(env_id)
@@ -62,7 +62,7 @@ def summarize(
     checkpoint = None
     if checkpoint_dir is not None:
         try:
-            from common.checkpoints import latest_checkpoint
+            from seasnake.common.checkpoints import latest_checkpoint
 
             checkpoint = latest_checkpoint(checkpoint_dir)
         except (ImportError, OSError, ValueError) as exc:
@@ -81,7 +81,7 @@ def summarize(
                 f"max {max(returns):.0f})"
             )
         else:
-            from common.evaluation import evaluate
+            from seasnake.common.evaluation import evaluate
 
             learned = evaluate(checkpoint, trials=spec.trials, seed=0, seconds=spec.seconds)
             compliant = evaluate("compliant", trials=spec.trials, seed=0, seconds=spec.seconds)

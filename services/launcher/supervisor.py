@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO
 
-from services.launcher.plan import ProcessSpec, local_env
+from seasnake.services.launcher.plan import ProcessSpec, local_env
 
 log = logging.getLogger("seasnake.launcher")
 

@@ -1,6 +1,6 @@
-"""``python -m services.learner``: run the learner service (see ``cli/learner.py``)."""
+"""``python -m seasnake.services.learner``: run the learner service (see ``cli/learner.py``)."""
 
-from cli.learner import standalone
+from seasnake.cli.learner import standalone
 
 if __name__ == "__main__":
     standalone()

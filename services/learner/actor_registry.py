@@ -14,7 +14,7 @@ from collections import deque
 from dataclasses import dataclass, field
 from typing import Any
 
-from common.messages.learner import GradientPacket
+from seasnake.common.messages.learner import GradientPacket
 
 
 @dataclass

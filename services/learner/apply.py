@@ -21,10 +21,10 @@ from typing import Any
 import numpy as np
 import torch
 
-from common.codec import FRAME_REASONS, FrameError, require
-from common.messages.learner import GradientPacket
-from common.model import ActorCritic, ModelSpec
-from services.learner.sequences import SeenSequences
+from seasnake.common.codec import FRAME_REASONS, FrameError, require
+from seasnake.common.messages.learner import GradientPacket
+from seasnake.common.model import ActorCritic, ModelSpec
+from seasnake.services.learner.sequences import SeenSequences
 
 REJECTION_REASONS = (
     *FRAME_REASONS,

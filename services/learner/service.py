@@ -30,9 +30,9 @@ from typing import Any
 import torch
 import zenoh
 
-from common.bus import open_session
-from common.bus_settings import BusSettings
-from common.checkpoints import (
+from seasnake.common.bus import open_session
+from seasnake.common.bus_settings import BusSettings
+from seasnake.common.checkpoints import (
     CheckpointError,
     checkpoint_name,
     list_checkpoints,
@@ -40,14 +40,14 @@ from common.checkpoints import (
     prune_checkpoints,
     save_checkpoint,
 )
-from common.codec import FrameError, decode, encode
-from common.keys import Keys
-from common.messages.learner import GradientPacket, WeightsMessage
-from common.roles import Learner, Saveable
-from services.learner.actor_registry import ActorRegistry
-from services.learner.apply import GradientApplier, ModelMismatchError, Rejected
-from services.learner.settings import LearnerSettings
-from services.learner.status import LearnerStats
+from seasnake.common.codec import FrameError, decode, encode
+from seasnake.common.keys import Keys
+from seasnake.common.messages.learner import GradientPacket, WeightsMessage
+from seasnake.common.roles import Learner, Saveable
+from seasnake.services.learner.actor_registry import ActorRegistry
+from seasnake.services.learner.apply import GradientApplier, ModelMismatchError, Rejected
+from seasnake.services.learner.settings import LearnerSettings
+from seasnake.services.learner.status import LearnerStats
 
 log = logging.getLogger("seasnake.learner")
 
@@ -350,7 +350,7 @@ class LearnerService(Learner, Saveable):
 
     # status --------------------------------------------------------------------------------
     def status(self) -> dict[str, Any]:
-        """The status document (see :mod:`services.learner.status`)."""
+        """The status document (see :mod:`seasnake.services.learner.status`)."""
         with self._lock:
             doc = self.stats.document(
                 version=self.applier.version,

@@ -16,7 +16,7 @@ from pathlib import Path
 from pydantic import Field
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
-from common.model import ModelSpec, window_policy_spec
+from seasnake.common.model import ModelSpec, window_policy_spec
 
 
 class LearnerSettings(BaseSettings):
@@ -83,8 +83,8 @@ def spec_from_env(env_id: str, **widths: object) -> ModelSpec:
 
     import gymnasium
 
-    if importlib.util.find_spec("common.envs") is not None:
-        import common.envs  # noqa: F401 - registers seasnake/* ids
+    if importlib.util.find_spec("seasnake.common.envs") is not None:
+        import seasnake.common.envs  # noqa: F401 - registers seasnake/* ids
 
     try:
         env = gymnasium.make(env_id)

@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from common.messages.learner import GradientPacket
+from seasnake.common.messages.learner import GradientPacket
 
 RECENT = 1000
 

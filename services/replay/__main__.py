@@ -1,4 +1,4 @@
-"""``python -m services.replay``: run the replay server until SIGTERM / SIGINT.
+"""``python -m seasnake.services.replay``: run the replay server until SIGTERM / SIGINT.
 
 Bus settings come from ``SEASNAKE_*`` (see ``common/bus_settings.py``), the server's own from
 ``SEASNAKE_REPLAY_*`` (``services/replay/settings.py``); flags override both.
@@ -15,8 +15,8 @@ from typing import Annotated
 
 import typer
 
-from common.bus_settings import BusSettings
-from services.replay.settings import ReplaySettings
+from seasnake.common.bus_settings import BusSettings
+from seasnake.services.replay.settings import ReplaySettings
 
 
 def serve(
@@ -28,7 +28,7 @@ def serve(
     """Run a replay server in this process until a termination signal arrives."""
     import zenoh
 
-    from services.replay.server import ReplayServer
+    from seasnake.services.replay.server import ReplayServer
 
     log = logging.getLogger("seasnake.replay")
 
@@ -78,7 +78,8 @@ def settings_from_flags(
     return ReplaySettings(**overrides)
 
 
-# The server's flags, declared once for ``python -m services.replay`` and ``seasnake replay``.
+# The server's flags, declared once for ``python -m seasnake.services.replay`` and ``seasnake
+# replay``.
 DataDirOption = Annotated[
     Path | None, typer.Option(help="Data directory (env SEASNAKE_REPLAY_DATA_DIR).")
 ]

@@ -18,10 +18,10 @@ from typing import Any
 import numpy as np
 import zenoh
 
-from common.bus import query_bytes, query_json
-from common.codec import decode, encode
-from common.keys import Keys
-from common.messages.replay import (
+from seasnake.common.bus import query_bytes, query_json
+from seasnake.common.codec import decode, encode
+from seasnake.common.keys import Keys
+from seasnake.common.messages.replay import (
     EpisodeBatch,
     EpisodeRequest,
     InsertAck,

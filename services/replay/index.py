@@ -13,10 +13,10 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from services.replay.records import TransitionBlock
+from seasnake.services.replay.records import TransitionBlock
 
 if TYPE_CHECKING:
-    from common.trial_db import Trial
+    from seasnake.common.trial_db import Trial
 
 
 class SampleError(ValueError):
@@ -206,7 +206,7 @@ class TrialIndex:
         """The starts of every episode of ``length`` that needs no missing position (cached)."""
         key = (trial.name, length)
         if key not in self._starts:
-            from common.window_mdp import valid_starts
+            from seasnake.common.window_mdp import valid_starts
 
             self._starts[key] = np.asarray(valid_starts(trial, length=length), dtype=np.int64)
         return self._starts[key]

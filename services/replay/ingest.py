@@ -11,7 +11,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
-    from common.trial_db import Trial
+    from seasnake.common.trial_db import Trial
 
 SUFFIXES = (".mcap", ".snake")
 
@@ -40,11 +40,11 @@ def expand(paths: list[Path]) -> tuple[list[Path], list[str]]:
 def load_file(path: Path, allow_unverified: bool = False) -> list[Trial]:
     """The trials of one file; raises ``ValueError`` (the importers' errors) when it is bad."""
     if path.suffix == ".snake":
-        from common.hardware_import import import_snake_file
+        from seasnake.common.hardware_import import import_snake_file
 
         return [import_snake_file(path, allow_unverified=allow_unverified)]
     if path.suffix == ".mcap":
-        from common.trial_db import read_trials
+        from seasnake.common.trial_db import read_trials
 
         return list(read_trials(path))
     raise ValueError(f"{path}: not a trial file (expected .mcap or .snake)")

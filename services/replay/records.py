@@ -10,7 +10,7 @@ would be ~4x larger and ~20x slower to write)::
      "count": 256,
      "arrays": {"obs": {"dtype": "<f4", "shape": [256, 7], "base64": "..."}, ...}}
 
-The array names are those of :class:`common.messages.replay.TransitionBatch`.
+The array names are those of :class:`seasnake.common.messages.replay.TransitionBatch`.
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from common.codec import ALLOWED_DTYPES
+from seasnake.common.codec import ALLOWED_DTYPES
 
 TOPIC = "/replay/transitions"
 SCHEMA_NAME = "seasnake.replay.TransitionBatch"

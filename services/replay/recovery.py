@@ -28,7 +28,7 @@ from mcap.records import Channel, Chunk, Message, Schema
 from mcap.stream_reader import breakup_chunk
 from mcap.writer import CompressionType, Writer
 
-from services.replay.records import (
+from seasnake.services.replay.records import (
     SCHEMA_BYTES,
     SCHEMA_NAME,
     TOPIC,
@@ -36,7 +36,7 @@ from services.replay.records import (
     TransitionBlock,
     decode_record,
 )
-from services.replay.storage import (
+from seasnake.services.replay.storage import (
     PROFILE,
     QUARANTINE_DIR,
     SEGMENT_DIR,
@@ -48,7 +48,7 @@ from services.replay.storage import (
 )
 
 if TYPE_CHECKING:
-    from common.trial_db import Trial
+    from seasnake.common.trial_db import Trial
 
 log = logging.getLogger("seasnake.replay.recovery")
 
@@ -240,7 +240,7 @@ def _recover_trials(data_dir: Path, report: RecoveryReport) -> None:
     directory = data_dir / TRIAL_DIR
     if not directory.is_dir():
         return
-    from common.trial_db import TrialDBError, read_trials
+    from seasnake.common.trial_db import TrialDBError, read_trials
 
     for leftover in sorted(directory.glob("*.tmp")):
         leftover.unlink()

@@ -14,12 +14,12 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from common.messages.replay import EpisodeRequest, TransitionRequest
-from services.replay.index import SampleError, TransitionIndex, TrialIndex
+from seasnake.common.messages.replay import EpisodeRequest, TransitionRequest
+from seasnake.services.replay.index import SampleError, TransitionIndex, TrialIndex
 
 if TYPE_CHECKING:
-    from common.trial_db import Trial
-    from common.window_mdp import Episode
+    from seasnake.common.trial_db import Trial
+    from seasnake.common.window_mdp import Episode
 
 
 @dataclass(frozen=True)
@@ -97,8 +97,9 @@ class UniformEpisodeSampler:
         return [request.window]
 
     def cut(self, trials: dict[str, Trial], keys: list[EpisodeKey], length: int) -> EpisodeSample:
-        """Cut the chosen episodes with the project's one cutter (``common.window_mdp``)."""
-        from common.window_mdp import EpisodeError, cut_episode
+        """Cut the chosen episodes with the project's one cutter
+        (``seasnake.common.window_mdp``)."""
+        from seasnake.common.window_mdp import EpisodeError, cut_episode
 
         reply_bytes = len(keys) * length * (7 + 1 + 1) * 8
         if self.max_bytes is not None and reply_bytes > self.max_bytes:

@@ -4,7 +4,7 @@ Threads, each fed by a queue that the Zenoh callbacks fill (callbacks never bloc
 
 - *writer*: acknowledged inserts (``replay/insert``) and fire-and-forget batches
   (``replay/stream``); validates, deduplicates by ``(actor_id, seq)``, writes a group, flushes
-  and fsyncs once, then acks the group (see :mod:`services.replay.storage`);
+  and fsyncs once, then acks the group (see :mod:`seasnake.services.replay.storage`);
 - *ingest*: trial uploads (``replay/trials``) and paths to ingest (``replay/ingest``);
 - *episodes* / *transitions*: sample requests, each gated by its rate limiter.
 
@@ -27,11 +27,11 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import zenoh
 
-from common.bus import open_session
-from common.bus_settings import BusSettings
-from common.codec import FrameError, decode, encode, require
-from common.keys import Keys
-from common.messages.replay import (
+from seasnake.common.bus import open_session
+from seasnake.common.bus_settings import BusSettings
+from seasnake.common.codec import FrameError, decode, encode, require
+from seasnake.common.keys import Keys
+from seasnake.common.messages.replay import (
     EpisodeBatch,
     EpisodeRequest,
     InsertAck,
@@ -39,20 +39,20 @@ from common.messages.replay import (
     TransitionRequest,
     TrialUpload,
 )
-from services.replay.index import SampleError, TransitionIndex, TrialIndex
-from services.replay.ingest import load_paths
-from services.replay.metrics import RateMeter, Rejections
-from services.replay.rate_limiter import RateLimiter
-from services.replay.records import TransitionBlock
-from services.replay.recovery import RecoveryReport, recover
-from services.replay.samplers import UniformEpisodeSampler, UniformTransitionSampler
-from services.replay.seen_keys import SeenKeys
-from services.replay.settings import ReplaySettings
-from services.replay.storage import SEGMENT_DIR, TRIAL_DIR, SegmentWriter, TrialFiles
-from services.replay.validation import validate_batch
+from seasnake.services.replay.index import SampleError, TransitionIndex, TrialIndex
+from seasnake.services.replay.ingest import load_paths
+from seasnake.services.replay.metrics import RateMeter, Rejections
+from seasnake.services.replay.rate_limiter import RateLimiter
+from seasnake.services.replay.records import TransitionBlock
+from seasnake.services.replay.recovery import RecoveryReport, recover
+from seasnake.services.replay.samplers import UniformEpisodeSampler, UniformTransitionSampler
+from seasnake.services.replay.seen_keys import SeenKeys
+from seasnake.services.replay.settings import ReplaySettings
+from seasnake.services.replay.storage import SEGMENT_DIR, TRIAL_DIR, SegmentWriter, TrialFiles
+from seasnake.services.replay.validation import validate_batch
 
 if TYPE_CHECKING:
-    from common.trial_db import Trial
+    from seasnake.common.trial_db import Trial
 
 log = logging.getLogger("seasnake.replay")
 
@@ -401,7 +401,7 @@ class ReplayServer:
                 self._reply(item, key, json.dumps(self._handle_ingest(item.payload)).encode())
 
     def _handle_upload(self, payload: bytes) -> bytes:
-        from common.trial_db import TrialDBError, read_trials
+        from seasnake.common.trial_db import TrialDBError, read_trials
 
         try:
             header, arrays = decode(payload, TrialUpload, max_bytes=self.settings.max_frame_bytes)

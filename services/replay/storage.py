@@ -11,7 +11,7 @@ A segment is rotated (finished with its summary and footer, fsynced, closed) onc
 fsynced before any insert into it is acknowledged. After a restart the server never appends to
 an old segment: it starts a new one (recovery repairs a footerless segment first).
 
-Trials are written with the trial format of :mod:`common.trial_db` to a temporary name,
+Trials are written with the trial format of :mod:`seasnake.common.trial_db` to a temporary name,
 fsynced, then renamed into place (and the directory fsynced): a trial file is either complete
 or absent.
 """
@@ -27,10 +27,16 @@ from typing import IO, TYPE_CHECKING
 
 from mcap.writer import CompressionType, Writer
 
-from services.replay.records import SCHEMA_BYTES, SCHEMA_NAME, TOPIC, TransitionBlock, encode_record
+from seasnake.services.replay.records import (
+    SCHEMA_BYTES,
+    SCHEMA_NAME,
+    TOPIC,
+    TransitionBlock,
+    encode_record,
+)
 
 if TYPE_CHECKING:
-    from common.trial_db import Trial
+    from seasnake.common.trial_db import Trial
 
 SEGMENT_DIR = "transitions"
 TRIAL_DIR = "trials"
@@ -147,7 +153,7 @@ class TrialFiles:
 
     def write(self, trials: list[Trial]) -> Path:
         """Write ``trials`` durably (temporary file, fsync, rename, fsync dir); return the path."""
-        from common.trial_db import TrialWriter
+        from seasnake.common.trial_db import TrialWriter
 
         final = self.directory / f"trials-{self._next_number:06d}.mcap"
         self._next_number += 1

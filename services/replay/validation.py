@@ -10,9 +10,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from common.codec import FrameError, decode, require
-from common.messages.replay import TransitionBatch
-from services.replay.records import ARRAY_NAMES, TransitionBlock
+from seasnake.common.codec import FrameError, decode, require
+from seasnake.common.messages.replay import TransitionBatch
+from seasnake.services.replay.records import ARRAY_NAMES, TransitionBlock
 
 
 def validate_batch(

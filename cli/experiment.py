@@ -1,0 +1,14 @@
+"""``seasnake experiment NAME``: regenerate a published experiment end to end, one command each.
+
+Each experiment lives in its own module and adds its command to :data:`app` through its
+``register`` function, so this file only lists them.
+"""
+
+from __future__ import annotations
+
+import typer
+
+app = typer.Typer(
+    help="Regenerate an experiment (stages, JSON results and PNG figures) through the service.",
+    no_args_is_help=True,
+)
