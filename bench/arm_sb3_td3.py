@@ -1,0 +1,114 @@
+"""Peer baseline for the arm workload: Stable-Baselines3's TD3 on ArmTrack-v0 / PlanarArm-v0.
+
+Trains SB3 TD3 with the trajectory-tracking seed's hyperparameters (actor and critic 500-1000-500,
+learning rate 1e-3, gamma 0.9, tau 0.01, batch 32, buffer 100,000; SB3's own TD3 noise and
+delays) for ``--steps`` env steps, logs the seed's training metrics per episode (return, rolling
+accuracy ``acc = 0.01 + 0.99 acc`` on success else ``0.99 acc``, length), then tracks every path
+of :mod:`seasnake.common.tracking` with the trained deterministic policy, in this process (no
+model file is written or loaded: SB3's files are pickles).
+
+    python bench/arm_sb3_td3.py --reward final --steps 50000 --out runs/arm-sb3-final
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+
+import seasnake.common  # noqa: F401 - registers the seasnake/* ids
+from seasnake.common.tracking import SHAPES_2D, SHAPES_3D, plot_tracking, track
+
+SEED_HYPERPARAMETERS = {
+    "learning_rate": 1e-3,
+    "gamma": 0.9,
+    "tau": 0.01,
+    "batch_size": 32,
+    "buffer_size": 100_000,
+    "net_arch": [500, 1000, 500],
+}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--env", default="seasnake/ArmTrack-v0")
+    parser.add_argument("--reward", choices=["final", "original"], default="final")
+    parser.add_argument("--steps", type=int, default=50_000)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--net", type=int, nargs="+", default=SEED_HYPERPARAMETERS["net_arch"])
+    parser.add_argument("--out", type=Path, required=True)
+    args = parser.parse_args()
+
+    import torch
+    from stable_baselines3 import TD3
+    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.noise import NormalActionNoise
+
+    torch.set_num_threads(1)
+    env = gym.make(args.env, reward=args.reward)
+    n_actions = env.action_space.shape[0]
+    scale = float(env.action_space.high[0])
+    episodes: list[dict] = []
+
+    class SeedMetrics(BaseCallback):
+        """The seed's per-episode metrics: return, rolling accuracy, length."""
+
+        def __init__(self) -> None:
+            super().__init__()
+            self.acc, self.ret, self.length = 0.0, 0.0, 0
+
+        def _on_step(self) -> bool:
+            self.ret += float(self.locals["rewards"][0])
+            self.length += 1
+            if self.locals["dones"][0]:
+                info = self.locals["infos"][0]
+                success = bool(info.get("is_success")) and not info.get("TimeLimit.truncated")
+                self.acc = 0.01 + 0.99 * self.acc if success else 0.99 * self.acc
+                episodes.append({"step": self.num_timesteps, "return": self.ret,
+                                 "accuracy": self.acc, "length": self.length})  # fmt: skip
+                self.ret, self.length = 0.0, 0
+            return True
+
+    hp = SEED_HYPERPARAMETERS
+    model = TD3(
+        "MlpPolicy", env, learning_rate=hp["learning_rate"], gamma=hp["gamma"], tau=hp["tau"],
+        batch_size=hp["batch_size"], buffer_size=hp["buffer_size"],
+        action_noise=NormalActionNoise(np.zeros(n_actions), 0.1 * scale * np.ones(n_actions)),
+        policy_kwargs={"net_arch": list(args.net)}, seed=args.seed, verbose=0, device="cpu",
+    )  # fmt: skip
+    started = time.perf_counter()
+    model.learn(total_timesteps=args.steps, callback=SeedMetrics())
+    train_s = time.perf_counter() - started
+
+    tracker = env.unwrapped
+    shapes = SHAPES_3D if tracker.dims == 3 else SHAPES_2D
+    args.out.mkdir(parents=True, exist_ok=True)
+    results = {}
+    for shape in shapes:
+        result = track(tracker, lambda obs: model.predict(obs, deterministic=True)[0], shape)
+        results[shape] = result.to_json()
+        plot_tracking(result, args.out / f"track-{shape}.png")
+    summary = {
+        "library": "stable-baselines3 TD3",
+        "env": args.env,
+        "reward": args.reward,
+        "steps": args.steps,
+        "episodes": len(episodes),
+        "seed": args.seed,
+        "net_arch": list(args.net),
+        "hyperparameters": hp,
+        "train_seconds": round(train_s, 1),
+        "final_rolling_accuracy": episodes[-1]["accuracy"] if episodes else None,
+        "tracking": results,
+    }
+    (args.out / "summary.json").write_text(json.dumps(summary, indent=2))
+    (args.out / "episodes.json").write_text(json.dumps(episodes))
+    print(json.dumps(summary, indent=2))
+
+
+if __name__ == "__main__":
+    main()
