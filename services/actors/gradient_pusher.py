@@ -11,14 +11,13 @@ Whether a learner subscribes is kept up to date by a matching listener: asking Z
 from __future__ import annotations
 
 import logging
-import threading
 import time
-from collections import deque
 from collections.abc import Sequence
 
 import numpy as np
 import zenoh
 
+from seasnake.common.buffered_publisher import BufferedPublisher
 from seasnake.common.codec import encode
 from seasnake.common.keys import Keys
 from seasnake.common.messages.learner import GradientPacket
@@ -43,31 +42,22 @@ class GradientPusher:
         settings = settings or BusClientSettings()
         self.actor_id = actor_id
         self.actor_kind = actor_kind
-        # BLOCK, not Zenoh's default DROP: back-to-back gradient puts were silently lost with DROP
-        # (8 of 12 in one run), and the learner cannot count what never reaches it.
-        self._publisher = session.declare_publisher(
-            keys.learner_gradients, congestion_control=zenoh.CongestionControl.BLOCK
+        self._out = BufferedPublisher(
+            session, keys.learner_gradients, settings.max_pending_gradients
         )
-        self._matching_lock = threading.Lock()
-        self._matching: bool | None = None  # None until the listener has reported once
-        self._listener = self._publisher.declare_matching_listener(self._on_matching)
-        current = bool(self._publisher.matching_status.matching)
-        with self._matching_lock:
-            if self._matching is None:  # the listener's report, if any, is the newer one
-                self._matching = current
-        self._pending: deque[bytes] = deque()
-        self._max_pending = settings.max_pending_gradients
         self.seq = sequence_start()
-        self.sent = 0
-        self.dropped = 0
 
-    def _on_matching(self, status: zenoh.MatchingStatus) -> None:
-        with self._matching_lock:
-            self._matching = bool(status.matching)
+    @property
+    def sent(self) -> int:
+        return self._out.sent
+
+    @property
+    def dropped(self) -> int:
+        return self._out.dropped
 
     def learner_present(self) -> bool:
         """Whether a learner subscribes to the gradients right now."""
-        return bool(self._matching)
+        return self._out.subscribed()
 
     def push(
         self,
@@ -93,27 +83,15 @@ class GradientPusher:
             sent_at=time.time(),
         )
         self.seq += 1
-        self._pending.append(encode(packet, {"grad": np.asarray(grad, dtype=np.float32)}))
-        while len(self._pending) > self._max_pending:
-            self._pending.popleft()
-            self.dropped += 1
-        self.flush()
+        self._out.put(encode(packet, {"grad": np.asarray(grad, dtype=np.float32)}))
 
     def flush(self) -> int:
         """Send the buffered packets if a learner listens; return how many went out."""
-        if not self._pending or not self.learner_present():
-            return 0
-        count = 0
-        while self._pending:
-            self._publisher.put(self._pending.popleft())
-            count += 1
-        self.sent += count
-        return count
+        return self._out.flush()
 
     @property
     def pending(self) -> int:
-        return len(self._pending)
+        return self._out.pending
 
     def close(self) -> None:
-        self._listener.undeclare()
-        self._publisher.undeclare()
+        self._out.close()
