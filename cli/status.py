@@ -168,7 +168,7 @@ def status(
     from rich.console import Console
     from rich.live import Live
 
-    from seasnake.common.bus import open_session
+    from seasnake.common.bus import open_session, zenoh_error_reason
     from seasnake.common.bus_settings import BusSettings
     from seasnake.common.keys import Keys
 
@@ -188,7 +188,7 @@ def status(
     except zenoh.ZError as exc:
         typer.echo(
             f"error: cannot reach the Zenoh router at {','.join(bus.zenoh_connect)} "
-            f"({str(exc).split(' at ')[0]}). Is `seasnake up` running? Check "
+            f"({zenoh_error_reason(exc)}). Is `seasnake up` running? Check "
             "SEASNAKE_ZENOH_CONNECT (or --connect).",
             err=True,
         )

@@ -11,6 +11,8 @@ with an open Zenoh session can hang in the library's shutdown.
 from __future__ import annotations
 
 import json
+import logging
+import threading
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -19,6 +21,25 @@ from typing import Any
 import zenoh
 
 from seasnake.common.bus_settings import DEFAULT_ROUTER, BusSettings
+
+log = logging.getLogger("seasnake.bus")
+
+
+def zenoh_error_reason(exc: BaseException) -> str:
+    """The readable part of a Zenoh error: its message without the Rust source location
+    (``"Unable to connect to any of [...]!  at /root/.cargo/.../orchestrator.rs:447."``)."""
+    text = str(exc).strip()
+    for separator in ("  at /", " at /"):
+        text = text.split(separator)[0]
+    return text.strip() or type(exc).__name__
+
+
+class ConnectTimeout(ConnectionError):
+    """No router answered within the connect deadline; ``reason`` is Zenoh's last error."""
+
+    def __init__(self, endpoints: list[str], reason: str) -> None:
+        super().__init__(f"no Zenoh router at {','.join(endpoints)}: {reason}")
+        self.reason = reason
 
 
 def _config(mode: str, connect: list[str], listen: list[str]) -> zenoh.Config:
@@ -44,6 +65,33 @@ def start_router(listen: list[str] | None = None) -> zenoh.Session:
     Raises ``zenoh.ZError`` if the endpoint is taken (another router already runs there).
     """
     return zenoh.open(_config("router", [], listen or [DEFAULT_ROUTER]))
+
+
+def connect_with_backoff(
+    settings: BusSettings,
+    stop: threading.Event,
+    who: str,
+    *,
+    timeout_s: float | None = None,
+    initial_delay_s: float = 0.2,
+    max_delay_s: float = 5.0,
+) -> zenoh.Session | None:
+    """Open a session, retrying with doubling delays while no router answers (it starts later,
+    restarts, or the endpoint is wrong: the log says which endpoint). ``None`` when ``stop`` is
+    set first; :class:`ConnectTimeout` once ``timeout_s`` (if given) has passed."""
+    deadline = None if timeout_s is None else time.monotonic() + timeout_s
+    delay = initial_delay_s
+    while True:
+        try:
+            return open_session(settings)
+        except zenoh.ZError as exc:
+            reason = zenoh_error_reason(exc)
+            if deadline is not None and time.monotonic() >= deadline:
+                raise ConnectTimeout(settings.zenoh_connect, reason) from None
+            log.warning("%s: no router at %s (%s); retrying", who, settings.zenoh_connect, reason)
+        if stop.wait(delay):
+            return None
+        delay = min(delay * 2, max_delay_s)
 
 
 @contextmanager

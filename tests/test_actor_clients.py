@@ -1,12 +1,12 @@
-"""The actors' bus clients over a real router: the variable source follows the newest valid
-weights, the gradient pusher and the replay adder keep bounded buffers while their peer is away,
-and an env actor waits for an absent learner and carries on across a learner restart."""
+"""The actors' bus clients over a real router: the learner client follows the newest valid
+weights, applies its freshness policy and keeps a bounded gradient buffer while no learner
+listens, the replay adder bounds what waits for replay, and an env actor waits for an absent
+learner and carries on across a learner restart."""
 
 from __future__ import annotations
 
 import json
 import signal
-import threading
 from pathlib import Path
 
 import numpy as np
@@ -19,12 +19,13 @@ from seasnake.common.keys import Keys
 from seasnake.common.messages.learner import GradientPacket, WeightsMessage
 from seasnake.common.messages.replay import TransitionBatch
 from seasnake.common.model import ActorCritic, ModelSpec
-from seasnake.services.actors.gradient_pusher import GradientPusher
 from seasnake.services.actors.replay_adder import ReplayAdder
-from seasnake.services.actors.runtime import ActorContext
 from seasnake.services.actors.settings import BusClientSettings
-from seasnake.services.actors.variable_source import BusVariableSource
-from seasnake.services.actors.worker import A3CWorker, same_shape_check
+from seasnake.services.learner.client import (
+    LearnerClient,
+    LearnerClientSettings,
+    same_shape_check,
+)
 
 SPEC = ModelSpec(obs_dim=4, action_kind="discrete", n_actions=2)
 
@@ -34,34 +35,44 @@ def _weights(version: int, value: float) -> bytes:
     return encode(WeightsMessage(version=version, model=SPEC), {"params": params})
 
 
-def test_variable_source_keeps_the_newest_valid_weights(bus_session, namespace: str) -> None:
+def _client(session, namespace: str, **settings) -> LearnerClient:
+    return LearnerClient(
+        session, Keys(namespace), "a1", "env", same_shape_check(SPEC),
+        LearnerClientSettings(**settings),
+    )  # fmt: skip
+
+
+def test_learner_client_keeps_the_newest_valid_weights(bus_session, namespace: str) -> None:
     keys = Keys(namespace)
-    source = BusVariableSource(bus_session, keys)
+    client = _client(bus_session, namespace, backoff_initial_s=0.05, weights_timeout_s=0.3)
+    weights = client._weights
     try:
-        assert source.get_variables() is None
-        assert not source.fetch(timeout=0.3)  # no learner: nothing, no error
-        stop = threading.Event()
-        stop.set()
-        assert source.wait(stop) is False  # a stopped wait returns at once
+        assert not client.update() and client.model is None and client.version == -1
+        assert not weights.fetch()  # no learner: nothing, no error
+        client.stop.set()
+        assert client.wait_ready() is False  # a stopped wait returns at once
+        client.stop.clear()
+        with pytest.raises(RuntimeError, match="wait_ready"):
+            client.before_gradient()
         bad = np.full(ActorCritic(SPEC).num_params(), np.nan, dtype=np.float32)
-        assert not source.offer(encode(WeightsMessage(version=9, model=SPEC), {"params": bad}))
-        assert not source.offer(b"not a frame")
+        assert not weights.offer(encode(WeightsMessage(version=9, model=SPEC), {"params": bad}))
+        assert not weights.offer(b"not a frame")
         for version, value in ((1, 1.0), (3, 3.0), (2, 2.0)):
-            source.offer(_weights(version, value))
-        version, params = source.get_variables()
-        assert version == 3 and float(params[0]) == 3.0 and source.spec == SPEC
-        assert source.rejected == {"non_finite": 1, "bad_frame": 1}
+            weights.offer(_weights(version, value))
+        assert client.update() and client.version == 3 and client.spec == SPEC
+        assert float(client.model.flat_params()[0]) == 3.0
+        assert client.weights_rejected == {"non_finite": 1, "bad_frame": 1}
         bus_session.put(keys.learner_weights, _weights(5, 5.0))  # the subscription path
-        wait_until(lambda: source.version == 5, 10, what="published weights")
+        wait_until(lambda: client.update() and client.version == 5, 10, what="published weights")
         queryable = bus_session.declare_queryable(
             keys.learner_weights, lambda q: q.reply(keys.learner_weights, _weights(7, 7.0))
         )
         try:
-            assert source.fetch(timeout=2.0) and source.version == 7
+            assert weights.fetch() and client.update() and client.version == 7
         finally:
             queryable.undeclare()
     finally:
-        source.close()
+        client.close()
 
 
 def test_weights_that_do_not_fit_their_own_model_are_rejected_not_allocated(
@@ -69,59 +80,151 @@ def test_weights_that_do_not_fit_their_own_model_are_rejected_not_allocated(
 ) -> None:
     """A frame whose spec asks for a network of 2**41 parameters (hidden layers of 2**20) but
     carries a few: counted and dropped, so it neither replaces the held weights nor makes the
-    worker allocate the network (which used to end the actor with a RuntimeError)."""
-    keys = Keys(namespace)
-    ctx = ActorContext(bus_session, keys, "a1", "env", threading.Event())
-    worker = A3CWorker(ctx, same_shape_check(SPEC))
+    actor allocate the network (which used to end the actor with a RuntimeError)."""
+    client = _client(bus_session, namespace)
     try:
-        assert worker.source.offer(_weights(3, 3.0))
+        assert client._weights.offer(_weights(3, 3.0))
         huge = SPEC.model_copy(update={"actor_hidden": (2**20, 2**20)})
         garbage = encode(
             WeightsMessage(version=99, model=huge), {"params": np.ones(50, dtype=np.float32)}
         )
-        assert not worker.source.offer(garbage)
+        assert not client._weights.offer(garbage)
         negative = SPEC.model_copy(update={"critic_hidden": -3})
         params = np.ones(50, dtype=np.float32)
-        assert not worker.source.offer(
+        assert not client._weights.offer(
             encode(WeightsMessage(version=98, model=negative), {"params": params})
         )
-        assert worker.source.rejected == {"bad_shape": 1, "bad_model": 1}
-        assert worker.sync() and worker.version == 3
-        assert worker.source.offer(_weights(4, 4.0))  # the learner's next version still counts
-        assert worker.sync() and worker.version == 4 and worker.errors == {}
+        assert client.weights_rejected == {"bad_shape": 1, "bad_model": 1}
+        assert client.update() and client.version == 3
+        assert client._weights.offer(_weights(4, 4.0))  # the learner's next version still counts
+        assert client.update() and client.version == 4 and client.errors == {}
     finally:
-        worker.close()
+        client.close()
 
 
-def test_gradient_pusher_buffers_a_few_while_no_learner_listens(
+def test_a_learner_of_another_network_is_counted_once_and_not_loaded(
+    bus_session, namespace: str
+) -> None:
+    client = _client(bus_session, namespace)
+    other = ModelSpec(obs_dim=5, action_kind="discrete", n_actions=2)
+    try:
+        for version in (1, 1, 2):
+            params = np.zeros(ActorCritic(other).num_params(), np.float32)
+            message = WeightsMessage(version=version, model=other, learner_id="x")
+            client._weights.offer(encode(message, {"params": params}))
+            assert not client.update()
+        assert client.model is None and client.errors == {"incompatible_model": 2}
+    finally:
+        client.close()
+
+
+def test_gradients_wait_in_a_small_buffer_while_no_learner_listens(
     bus_session, namespace: str
 ) -> None:
     keys = Keys(namespace)
-    pusher = GradientPusher(
-        bus_session, keys, "a1", "env", BusClientSettings(max_pending_gradients=3)
-    )
+    client = _client(bus_session, namespace, max_pending_gradients=3, max_ahead=None)
     received: list[GradientPacket] = []
-    first = pusher.seq
+    first = client.seq
     try:
-        assert not pusher.learner_present()
-        for seq in range(5):
-            pusher.push(np.full(10, seq, dtype=np.float32), weights_version=seq, env_steps=7)
-        assert (pusher.pending, pusher.dropped, pusher.sent) == (3, 2, 0)
+        assert not client.learner_present()
+        with pytest.raises(RuntimeError, match="wait_ready"):
+            client.push(np.zeros(10, np.float32), env_steps=1)
+        assert client._weights.offer(_weights(2, 2.0)) and client.update()
+        for _ in range(5):
+            client.push(np.full(10, 1.0, dtype=np.float32), env_steps=7)
+        assert (client.pending, client.dropped, client.sent) == (3, 2, 0)
         sub = bus_session.declare_subscriber(
             keys.learner_gradients, lambda s: received.append(decode(s.payload.to_bytes(),
                                                                      GradientPacket)[0])
         )  # fmt: skip
         try:
-            wait_until(pusher.learner_present, 10, what="matching subscriber")
-            assert pusher.flush() == 3
+            wait_until(client.learner_present, 10, what="matching subscriber")
+            assert client.wait_for_learner()  # present: sends what was buffered
             wait_until(lambda: len(received) == 3, 10, what="the buffered packets")
         finally:
             sub.undeclare()
     finally:
-        pusher.close()
+        client.close()
     assert [p.seq - first for p in received] == [2, 3, 4]  # the oldest were dropped
-    assert [p.weights_version for p in received] == [2, 3, 4]
     assert all(p.actor_id == "a1" and p.env_steps == 7 for p in received)
+    assert all(p.weights_version == 2 for p in received)  # stamped with the copy's version
+
+
+class FakeLearner:
+    """Answers weights gets with ``version`` and counts the gets and the gradients."""
+
+    def __init__(self, session, keys: Keys, version: int) -> None:
+        self.version = version
+        self.gets = 0
+        self.gradients: list[GradientPacket] = []
+        self._keys = keys
+        self._queryable = session.declare_queryable(keys.learner_weights, self._answer)
+        self._subscriber = session.declare_subscriber(
+            keys.learner_gradients,
+            lambda s: self.gradients.append(decode(s.payload.to_bytes(), GradientPacket)[0]),
+        )
+
+    def _answer(self, query) -> None:
+        self.gets += 1
+        query.reply(self._keys.learner_weights, _weights(self.version, float(self.version)))
+
+    def close(self) -> None:
+        self._subscriber.undeclare()
+        self._queryable.undeclare()
+
+
+def test_before_gradient_refreshes_a_slow_rollout_and_asks_when_the_learner_moved_on(
+    bus_session, namespace: str
+) -> None:
+    keys = Keys(namespace)
+    learner = FakeLearner(bus_session, keys, version=1)
+    client = _client(
+        bus_session, namespace, refresh_after_s=0.05, refresh_versions=8, max_ahead=None
+    )
+    try:
+        assert client.wait_ready() and client.version == 1 and learner.gets == 1
+        assert client.before_gradient() is client.model and learner.gets == 1  # a fast rollout
+        client.stop.wait(0.1)  # a slow rollout, during which the learner published v5
+        client._weights.offer(_weights(5, 5.0))
+        client.before_gradient()
+        assert client.version == 5 and learner.gets == 1  # 4 versions on: no get needed
+        wait_until(client.learner_present, 10, what="the fake learner's subscriber")
+        client.push(np.zeros(10, np.float32), env_steps=1)  # stamped v5; a new rollout begins
+        client._weights.offer(_weights(20, 20.0))  # the learner moves 15 versions on ...
+        learner.version = 30  # ... and is further still than its last published frame
+        client.stop.wait(0.1)
+        client.before_gradient()
+        assert learner.gets == 2 and client.version == 30
+        wait_until(lambda: learner.gradients, 10, what="the pushed gradient")
+        assert learner.gradients[0].weights_version == 5
+    finally:
+        client.close()
+        learner.close()
+
+
+def test_flow_control_waits_for_newer_weights_after_max_ahead_gradients(
+    bus_session, namespace: str
+) -> None:
+    """Two gradients on one version, and no newer weights published: the client waits
+    ``sync_timeout_s`` and then asks the learner, so its third gradient is on the new version."""
+    keys = Keys(namespace)
+    learner = FakeLearner(bus_session, keys, version=3)
+    client = _client(bus_session, namespace, max_ahead=2, sync_timeout_s=0.2)
+    try:
+        assert client.wait_ready() and client.version == 3
+        wait_until(client.learner_present, 10, what="the fake learner's subscriber")
+        gets = learner.gets
+        client.push(np.zeros(10, np.float32), env_steps=1)
+        assert learner.gets == gets and client.version == 3  # one ahead: no wait
+        learner.version = 4
+        client.push(np.zeros(10, np.float32), env_steps=1)
+        assert learner.gets == gets + 1 and client.version == 4
+        client.push(np.zeros(10, np.float32), env_steps=1)
+        wait_until(lambda: len(learner.gradients) == 3, 10, what="three gradients")
+        assert [g.weights_version for g in learner.gradients] == [3, 3, 4]
+    finally:
+        client.close()
+        learner.close()
 
 
 def test_replay_adder_batches_and_bounds_what_waits_for_replay(bus_session, namespace: str) -> None:
@@ -235,10 +338,10 @@ def test_env_actor_trains_continuous_and_row_policies(
         stop(learner)
 
 
-def test_variable_source_takes_a_restarted_learners_lower_version(bus_session, namespace) -> None:
+def test_learner_client_takes_a_restarted_learners_lower_version(bus_session, namespace) -> None:
     """After kill -9 a learner resumes from an older checkpoint under a new learner_id: its
     lower version must be taken, or every actor would push gradients on a version it lacks."""
-    source = BusVariableSource(bus_session, Keys(namespace))
+    client = _client(bus_session, namespace)
 
     def frame(version: int, learner_id: str) -> bytes:
         params = np.full(ActorCritic(SPEC).num_params(), version, dtype=np.float32)
@@ -246,15 +349,14 @@ def test_variable_source_takes_a_restarted_learners_lower_version(bus_session, n
         return encode(message, {"params": params})
 
     try:
-        assert source.offer(frame(30, "run-1"))
-        assert not source.offer(frame(29, "run-1"))  # same run, older: ignored
-        generation = source.generation
-        assert source.offer(frame(20, "run-2"))  # restarted run, lower version: taken
-        assert source.generation == generation + 1
-        version, params = source.get_variables()
-        assert version == 20 and params[0] == 20.0
+        assert client._weights.offer(frame(30, "run-1")) and client.update()
+        assert not client._weights.offer(frame(29, "run-1"))  # same run, older: ignored
+        assert not client.update() and client.version == 30
+        assert client._weights.offer(frame(20, "run-2"))  # restarted run, lower version: taken
+        assert client.update() and client.version == 20
+        assert float(client.model.flat_params()[0]) == 20.0
     finally:
-        source.close()
+        client.close()
 
 
 def test_env_actor_follows_a_learner_killed_and_resumed_from_an_older_checkpoint(
@@ -342,19 +444,19 @@ def test_an_actor_started_before_its_router_waits_for_it(tmp_path: Path, namespa
     assert "Traceback" not in log.read_text()
 
 
-def test_first_sync_after_published_weights_takes_them(bus_session, namespace: str) -> None:
-    """Published weights are decoded lazily, when the worker asks: the first sync() after they
-    arrive must take them (it used to read the source's generation before the decode, so it
-    reported no change and the rollout's gradient went out on the old version)."""
+def test_first_update_after_published_weights_takes_them(bus_session, namespace: str) -> None:
+    """Published weights are decoded lazily, when the actor asks: the first update() after they
+    arrive must take them (it used to read the generation before the decode, so it reported no
+    change and the rollout's gradient went out on the old version)."""
     keys = Keys(namespace)
-    ctx = ActorContext(bus_session, keys, "a1", "env", threading.Event())
-    worker = A3CWorker(ctx, same_shape_check(SPEC))
+    client = _client(bus_session, namespace)
     try:
-        assert worker.source.offer(_weights(3, 3.0)) and worker.sync() and worker.version == 3
-        worker.source.newer.clear()
+        assert client._weights.offer(_weights(3, 3.0)) and client.update()
+        assert client.version == 3
+        client._weights.newer.clear()
         bus_session.put(keys.learner_weights, _weights(5, 5.0))
-        wait_until(worker.source.newer.is_set, 10, what="the published frame to arrive")
-        assert worker.sync() and worker.version == 5
-        assert not worker.sync()  # nothing newer since
+        wait_until(client._weights.newer.is_set, 10, what="the published frame to arrive")
+        assert client.update() and client.version == 5
+        assert not client.update()  # nothing newer since
     finally:
-        worker.close()
+        client.close()

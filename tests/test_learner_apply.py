@@ -50,7 +50,7 @@ def _state(applier: GradientApplier) -> bytes:
 
 
 def test_every_rejection_leaves_weights_and_adam_state_bit_identical() -> None:
-    applier = GradientApplier(window_policy_spec(), max_staleness=2)
+    applier = GradientApplier(window_policy_spec(), max_staleness=2, max_own_lag=2)
     n = applier.num_params
     good = np.full(n, 0.1, np.float32)
     for seq in range(4):
@@ -64,7 +64,7 @@ def test_every_rejection_leaves_weights_and_adam_state_bit_identical() -> None:
         ("bad_array", _packet(13, 4), {}),
         ("bad_array", _packet(13, 4), {"grad": good, "extra": good}),
         ("grad_too_large", _packet(14, 4), {"grad": np.full(n, 3e38, np.float32)}),
-        ("stale", _packet(15, 1), {"grad": good}),
+        ("stale", _packet(15, 1), {"grad": good}),  # 3 versions and 3 own gradients ago
         ("future_version", _packet(16, 5), {"grad": good}),
         ("duplicate", _packet(2, 4), {"grad": good}),
     ]
@@ -75,6 +75,34 @@ def test_every_rejection_leaves_weights_and_adam_state_bit_identical() -> None:
         assert info.value.reason == reason
         assert _state(applier) == before
     assert applier.apply(_packet(10, 2), {"grad": good}).lag == 2  # a fresh seq, lag at limit
+
+
+def test_staleness_counts_in_the_actors_own_updates_not_in_versions() -> None:
+    """The policy of services/learner/freshness.py: a slow actor whose every gradient lags 100
+    versions (fast actors applied them meanwhile) is never stale, because it took new weights
+    between its gradients; an actor stuck on old weights is refused once more than
+    ``max_own_lag`` of its own gradients were applied since them."""
+    applier = GradientApplier(window_policy_spec(), max_staleness=4, max_own_lag=2)
+    good = np.full(applier.num_params, 0.01, np.float32)
+    seqs = {"fast": 0, "slow": 0, "stuck": 0}
+
+    def send(actor: str, version: int):
+        seqs[actor] += 1
+        return applier.apply(_packet(seqs[actor], version, actor), {"grad": good})
+
+    slow_weights = 0
+    for _ in range(5):
+        for _ in range(100):
+            send("fast", applier.version)
+        applied = send("slow", slow_weights)
+        assert applied.lag >= 100 and applied.own_lag == 0
+        slow_weights = applier.version  # it takes the newest weights before its next rollout
+    for own_lag in range(3):  # stuck on version 0: accepted while its own lag is <= 2 ...
+        assert send("stuck", 0).own_lag == own_lag
+    with pytest.raises(Rejected) as info:
+        send("stuck", 0)  # ... then stale
+    assert info.value.reason == "stale" and "3 > 2 of the actor's own" in info.value.detail
+    assert send("stuck", applier.version - 4).lag == 4  # within max_staleness: always fine
 
 
 def test_restore_refuses_another_network() -> None:
@@ -182,7 +210,7 @@ def test_a_flood_is_counted_as_queue_full_not_buffered() -> None:
     from seasnake.services.learner.settings import LearnerSettings
 
     service = LearnerService(LearnerSettings(queue_size=4))
-    grad = np.zeros(service.applier.num_params, np.float32)
+    grad = np.zeros(service.algorithm.num_params, np.float32)
     frames = [encode(_packet(seq, version=seq), {"grad": grad}) for seq in range(10)]
     accepted = [service.submit(frame) for frame in frames]
     assert accepted == [True] * 4 + [False] * 6

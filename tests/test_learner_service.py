@@ -1,15 +1,18 @@
 """The learner as a real process behind a real router: it applies exactly the valid packets.
 
-One learner process serves this module (starting one costs seconds); each test measures the
-change of the counters it causes, so the tests do not depend on each other's order.
+One learner process serves most of this module (starting one costs seconds); each test measures
+the change of the counters it causes, so the tests do not depend on each other's order. The
+bit-identical Adam check gets a fresh learner of its own, so it always runs from version 0.
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import time
 import uuid
+from collections.abc import Iterator
 
 import numpy as np
 import pytest
@@ -28,21 +31,23 @@ from seasnake.common.model import ActorCritic
 from seasnake.services.learner.apply import GradientApplier
 
 MAX_STALENESS = 10
+MAX_OWN_LAG = 2
 
 # Back-to-back 23 KB puts with the default congestion control (DROP) can be lost in
 # transit; a sender that must not lose gradients blocks instead.
 BLOCK = {"congestion_control": zenoh.CongestionControl.BLOCK}
 
 
-@pytest.fixture(scope="module")
-def learner(zenoh_router: str):
-    """A learner process in its own namespace; yields (keys, session)."""
+@contextlib.contextmanager
+def learner_process(zenoh_router: str) -> Iterator[tuple[Keys, zenoh.Session]]:
+    """A fresh learner process in its own namespace; yields (keys, session)."""
     namespace = f"t{uuid.uuid4().hex[:10]}"
     env = dict(os.environ, SEASNAKE_ZENOH_CONNECT=zenoh_router, SEASNAKE_NAMESPACE=namespace)
     proc = start(
-        ["-m", "seasnake.services.learner", "--max-staleness", str(MAX_STALENESS), "--seed", "0"],
+        ["-m", "seasnake.services.learner", "--max-staleness", str(MAX_STALENESS),
+         "--max-own-lag", str(MAX_OWN_LAG), "--seed", "0"],
         env=env,
-    )
+    )  # fmt: skip
     session = open_session(BusSettings(zenoh_connect=[zenoh_router], namespace=namespace))
     keys = Keys(namespace)
     try:
@@ -57,6 +62,13 @@ def learner(zenoh_router: str):
         output = stop(proc)
         assert proc.returncode == 0, output
         assert "Traceback" not in output, output
+
+
+@pytest.fixture(scope="module")
+def learner(zenoh_router: str):
+    """The module's shared learner process; yields (keys, session)."""
+    with learner_process(zenoh_router) as served:
+        yield served
 
 
 def status(session: zenoh.Session, keys: Keys) -> dict:
@@ -104,12 +116,17 @@ def real_gradient(model: ActorCritic, rng: np.random.Generator) -> tuple[np.ndar
     return model.flat_grads(), losses
 
 
-def test_real_gradients_advance_the_version_exactly(learner) -> None:
-    keys, session = learner
+def test_real_gradients_advance_the_version_exactly(zenoh_router: str) -> None:
+    with learner_process(zenoh_router) as (keys, session):
+        _real_gradients_advance_the_version_exactly(keys, session)
+
+
+def _real_gradients_advance_the_version_exactly(keys: Keys, session: zenoh.Session) -> None:
     header, params = weights(session, keys)
     model = ActorCritic(header.model)
     model.load_flat_params(params)
     before = status(session, keys)
+    assert before["version"] == 0 and header.version == 0  # a fresh learner
     rng = np.random.default_rng(1)
     actor = f"real-{uuid.uuid4().hex[:6]}"
     grads = []
@@ -137,23 +154,21 @@ def test_real_gradients_advance_the_version_exactly(learner) -> None:
     assert after["losses"]["policy"] is not None and after["latency_ms"]["n"] > 0
 
     # The same Adam steps in-process, from the same state, give bit-identical weights.
-    if before["version"] == 0:
-        reference = GradientApplier(header.model, max_staleness=MAX_STALENESS, seed=0)
-        assert np.array_equal(reference.params(), params)
-        for seq, grad in enumerate(grads):
-            reference.apply(
-                GradientPacket(actor_id=actor, seq=seq, weights_version=0), {"grad": grad}
-            )
-        assert np.array_equal(weights(session, keys)[1], reference.params())
+    reference = GradientApplier(header.model, max_staleness=MAX_STALENESS, seed=0)
+    assert np.array_equal(reference.params(), params)
+    for seq, grad in enumerate(grads):
+        reference.apply(GradientPacket(actor_id=actor, seq=seq, weights_version=0), {"grad": grad})
+    assert np.array_equal(weights(session, keys)[1], reference.params())
 
 
 def test_bad_packets_are_counted_and_leave_weights_bit_identical(learner) -> None:
     keys, session = learner
     n = weights(session, keys)[1].size
-    # Apply a few first: a pair to repeat, and a version beyond the limit so "stale" exists.
+    # Apply a few first: a pair to repeat, and enough versions and own gradients that a packet
+    # on old weights is "stale" (lagging > MAX_STALENESS versions and > MAX_OWN_LAG of its own)
     base = status(session, keys)
     actor = f"bad-{uuid.uuid4().hex[:6]}"
-    warmup = max(1, MAX_STALENESS + 2 - base["version"])
+    warmup = max(MAX_OWN_LAG + 1, MAX_STALENESS + 2 - base["version"])
     for seq in range(warmup):
         packet = GradientPacket(actor_id=actor, seq=seq, weights_version=base["version"] + seq)
         session.put(

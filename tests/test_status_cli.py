@@ -51,7 +51,7 @@ def services(bus_settings, bus_session):
     )
     try:
         wait_until(lambda: query_json(bus_session, keys.learner_status, 1.0), what="learner")
-        n = learner.applier.num_params
+        n = learner.algorithm.num_params
         for seq in range(2):
             packet = GradientPacket(actor_id="cli", seq=seq, weights_version=0)
             bus_session.put(

@@ -21,10 +21,19 @@ import zenoh
 from seasnake.common.codec import FrameError, decode, encode, require
 from seasnake.common.messages.replay import EpisodeBatch, EpisodeRequest
 from seasnake.common.model import ActorCritic, window_policy_spec
-from seasnake.services.actors.a3c import discounted_returns, lambda_returns, state_values
+from seasnake.services.actors.a3c import (
+    compute_gradient,
+    discounted_returns,
+    lambda_returns,
+    state_values,
+)
 from seasnake.services.actors.runtime import ActorContext
 from seasnake.services.actors.settings import A3CSettings, BusClientSettings
-from seasnake.services.actors.worker import A3CWorker, same_shape_check
+from seasnake.services.learner.client import (
+    LearnerClient,
+    LearnerClientSettings,
+    same_shape_check,
+)
 
 log = logging.getLogger("seasnake.actors.offline")
 
@@ -74,26 +83,27 @@ def run_offline(
     seed: int | None = None,
     settings: A3CSettings | None = None,
     clients: BusClientSettings | None = None,
+    learner_settings: LearnerClientSettings | None = None,
     max_gradients: int | None = None,
-    max_ahead: int | None = 2,
     log_every_s: float = 10.0,
 ) -> dict[str, Any]:
     """Learn from replayed trial episodes until stopped; return the counters.
 
-    Sampling is fast, so by default the worker waits for the learner's next version after two
-    gradients on the same weights (``max_ahead``) instead of flooding it with stale ones."""
+    Sampling is fast, so the learner client's flow control (``max_ahead``) is what keeps the
+    worker from flooding the learner with gradients on old weights."""
     settings = (settings or A3CSettings()).for_logged_data()
     clients = clients or BusClientSettings()
-    worker = A3CWorker(
-        ctx, same_shape_check(window_policy_spec()), settings, clients, max_ahead=max_ahead
-    )
+    learner = LearnerClient(
+        ctx.session, ctx.keys, ctx.actor_id, ctx.kind, same_shape_check(window_policy_spec()),
+        learner_settings, stop=ctx.stop,
+    )  # fmt: skip
     rng = np.random.default_rng(seed)
     errors: Counter[str] = Counter()
     counters: dict[str, Any] = {"gradients": 0, "episodes": 0}
     delay = clients.backoff_initial_s
     last_log = time.monotonic()
     try:
-        if not worker.wait_ready():
+        if not learner.wait_ready():
             return counters
         while not ctx.stop.is_set():
             if max_gradients is not None and counters["gradients"] >= max_gradients:
@@ -140,27 +150,27 @@ def run_offline(
                 delay = min(delay * 2, clients.backoff_max_s)
                 continue
             delay = clients.backoff_initial_s
-            assert worker.model is not None
-            obs, logged, returns = logged_batch(worker.model, states, actions, rewards, settings)
-            worker.learn(
-                obs,
-                logged,
-                returns,
+            model = learner.before_gradient()
+            obs, logged, returns = logged_batch(model, states, actions, rewards, settings)
+            grad, stats = compute_gradient(model, obs, logged, returns, settings)
+            learner.push(
+                grad,
                 env_steps=int(states.shape[0] * length),
                 episode_returns=np.asarray(rewards).sum(axis=1).tolist(),
+                stats=stats,
             )
             counters["gradients"] += 1
             counters["episodes"] += len(states)
-            if not worker.wait_for_learner():
+            if not learner.wait_for_learner():
                 break
             if time.monotonic() - last_log > log_every_s:
                 last_log = time.monotonic()
                 log.info(
                     "%s: gradients %d episodes %d weights v%d errors %s",
-                    ctx.actor_id, counters["gradients"], counters["episodes"], worker.version,
+                    ctx.actor_id, counters["gradients"], counters["episodes"], learner.version,
                     dict(errors),
                 )  # fmt: skip
     finally:
-        worker.close()
-    counters.update(errors=dict(errors), pushed=worker.pusher.sent)
+        learner.close()
+    counters.update(errors=dict(errors), pushed=learner.sent)
     return counters

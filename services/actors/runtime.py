@@ -15,27 +15,20 @@ import os
 import signal
 import socket
 import threading
-import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
 
 import zenoh
 
-from seasnake.common.bus import open_session
+from seasnake.common.bus import connect_with_backoff
 from seasnake.common.bus_settings import BusSettings
 from seasnake.common.keys import Keys
+from seasnake.common.messages import sequence_start
+
+__all__ = ["ActorContext", "actor_runtime", "default_actor_id", "sequence_start", "setup_logging"]
 
 log = logging.getLogger("seasnake.actors")
-
-
-def sequence_start() -> int:
-    """First sequence number of a process's packets: microseconds since the epoch.
-
-    Receivers deduplicate by ``(actor_id, seq)`` (also across their own restarts), so an actor
-    restarted under the same id must continue above its previous numbers, not from 0.
-    """
-    return time.time_ns() // 1000
 
 
 def default_actor_id(kind: str) -> str:
@@ -54,23 +47,6 @@ class ActorContext:
 
 def setup_logging() -> None:
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
-
-
-def connect_with_backoff(
-    bus: BusSettings, stop: threading.Event, actor_id: str, max_delay_s: float = 5.0
-) -> zenoh.Session | None:
-    """Open the bus session, retrying with backoff while no router answers (it starts later,
-    restarts, or the endpoint is wrong: the log says which endpoint); ``None`` if stopped."""
-    delay = 0.2
-    while True:
-        try:
-            return open_session(bus)
-        except zenoh.ZError as exc:
-            reason = str(exc).split("  at ")[0]
-            log.warning("%s: no router at %s (%s); retrying", actor_id, bus.zenoh_connect, reason)
-        if stop.wait(delay):
-            return None
-        delay = min(delay * 2, max_delay_s)
 
 
 @contextmanager

@@ -40,20 +40,6 @@ class A3CSettings(BaseModel):
         gt=0,
         description="clip the gradient's norm before pushing it (None: off; the learner clips)",
     )
-    refresh_after_s: float | None = Field(
-        default=0.25,
-        gt=0,
-        description="an env actor whose rollout took longer than this takes the newest weights "
-        "before computing the gradient (else the gradient lags the learner by the rollout's "
-        "whole duration); None: never",
-    )
-    refresh_versions: int = Field(
-        default=8,
-        ge=0,
-        description="after a slow rollout, also ask the learner for its weights (a get) when "
-        "they show it moved on by more than this many versions during the rollout (its "
-        "published frames can trail a busy learner)",
-    )
     policy_loss: PolicyLoss = Field(
         default="a3c", description="policy term on the actor's own rollouts (paper: a3c)"
     )
@@ -79,16 +65,13 @@ class A3CSettings(BaseModel):
 
 
 class BusClientSettings(BaseModel):
-    """Bounds of the bus clients' buffers and backoff while a peer is away."""
+    """Bounds of the replay clients' buffers and backoff while a peer is away (the learner
+    client's are ``services.learner.client.LearnerClientSettings``)."""
 
-    max_pending_gradients: int = Field(default=4, ge=1, description="kept while no learner")
     transition_batch: int = Field(default=256, ge=1, description="transitions per replay frame")
     max_pending_batches: int = Field(default=64, ge=1, description="kept while no replay")
     backoff_initial_s: float = Field(default=0.1, gt=0)
     backoff_max_s: float = Field(default=5.0, gt=0)
-    sync_timeout_s: float = Field(
-        default=0.5, gt=0, description="longest wait for newer weights when a worker is ahead"
-    )
     weights_timeout_s: float = Field(
-        default=2.0, gt=0, description="a get for the learner's weights gives up after this"
+        default=2.0, gt=0, description="a get to replay (episodes) gives up after this"
     )

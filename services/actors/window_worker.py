@@ -3,7 +3,8 @@
 It follows the body's :class:`BodyStep` frames, answers each with its window's increment chosen by
 its copy of the global policy (``window_policy_spec()``: 7-number state in, 9 actions out), and
 learns from its own row: every ``n_steps`` steps (89, the paper's episode) or at an episode's end
-it pushes the gradient of its rollout and takes the newest weights.
+it pushes the gradient of its rollout through its learner client, which then takes the newest
+weights.
 """
 
 from __future__ import annotations
@@ -19,10 +20,14 @@ import numpy as np
 from seasnake.common.codec import FrameError, decode, encode, require
 from seasnake.common.messages.body import BodyStep, WindowAction
 from seasnake.common.model import window_policy_spec
-from seasnake.services.actors.a3c import RolloutBuilder
+from seasnake.services.actors.a3c import RolloutBuilder, compute_gradient
 from seasnake.services.actors.runtime import ActorContext
-from seasnake.services.actors.settings import A3CSettings, BusClientSettings
-from seasnake.services.actors.worker import A3CWorker, same_shape_check
+from seasnake.services.actors.settings import A3CSettings
+from seasnake.services.learner.client import (
+    LearnerClient,
+    LearnerClientSettings,
+    same_shape_check,
+)
 
 log = logging.getLogger("seasnake.actors.window")
 
@@ -33,13 +38,16 @@ def run_window(
     window: int,
     *,
     settings: A3CSettings | None = None,
-    clients: BusClientSettings | None = None,
+    learner_settings: LearnerClientSettings | None = None,
     max_steps: int | None = None,
     log_every_s: float = 10.0,
 ) -> dict[str, Any]:
     """Serve window ``window`` of body ``body_id`` until stopped; return its counters."""
     settings = settings or A3CSettings()
-    worker = A3CWorker(ctx, same_shape_check(window_policy_spec()), settings, clients)
+    learner = LearnerClient(
+        ctx.session, ctx.keys, ctx.actor_id, ctx.kind, same_shape_check(window_policy_spec()),
+        learner_settings, stop=ctx.stop,
+    )  # fmt: skip
     inbox: queue.Queue[bytes] = queue.Queue(maxsize=64)
     rejected: Counter[str] = Counter()
 
@@ -57,9 +65,9 @@ def run_window(
     episode_return, finished = 0.0, []
     last_log = time.monotonic()
     try:
-        if not worker.wait_ready():
+        if not learner.wait_ready():
             return counters
-        log.info("%s: window %d of %s, weights v%d", ctx.actor_id, window, body_id, worker.version)
+        log.info("%s: window %d of %s, weights v%d", ctx.actor_id, window, body_id, learner.version)
         while not ctx.stop.is_set() and (max_steps is None or counters["steps"] < max_steps):
             try:
                 frame = inbox.get(timeout=0.2)
@@ -95,23 +103,19 @@ def run_window(
                 counters["episodes"] += 1
                 episode_return = 0.0
             if len(rollout) and (message.done or len(rollout) >= settings.n_steps):
-                assert worker.model is not None
                 steps = len(rollout)
+                model = learner.before_gradient()
                 batch = rollout.drain(state, message.done and not message.truncated)
-                worker.learn(
-                    batch.obs,
-                    batch.actions,
-                    batch.returns(worker.model, settings.gamma),
-                    env_steps=steps,
-                    episode_returns=finished,
-                )
+                returns = batch.returns(model, settings.gamma)
+                grad, stats = compute_gradient(model, batch.obs, batch.actions, returns, settings)
+                learner.push(grad, env_steps=steps, episode_returns=finished, stats=stats)
                 finished = []
                 counters["gradients"] += 1
             if message.done:
                 previous = None
                 continue
-            assert worker.model is not None
-            action = int(worker.model.act(state[None])[0])
+            assert learner.model is not None
+            action = int(learner.model.act(state[None])[0])
             reply = WindowAction(
                 body_id=body_id,
                 window=window,
@@ -126,12 +130,12 @@ def run_window(
                 last_log = time.monotonic()
                 log.info(
                     "%s: steps %d gradients %d weights v%d pushed %d rejected %s",
-                    ctx.actor_id, counters["steps"], counters["gradients"], worker.version,
-                    worker.pusher.sent, dict(rejected),
+                    ctx.actor_id, counters["steps"], counters["gradients"], learner.version,
+                    learner.sent, dict(rejected),
                 )  # fmt: skip
     finally:
         action_pub.undeclare()
         step_sub.undeclare()
-        worker.close()
-    counters.update(rejected=dict(rejected), pushed=worker.pusher.sent)
+        learner.close()
+    counters.update(rejected=dict(rejected), pushed=learner.sent)
     return counters

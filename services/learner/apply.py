@@ -7,15 +7,15 @@ operations, so this is the same update as Adam over the module's separate tensor
 per-tensor overhead.
 
 A packet is checked completely before anything is touched: shape, dtype, finiteness, a sane
-norm, the version it was computed on (not from the future, not staler than the limit) and its
-``(actor_id, seq)`` (not seen before). A rejected packet raises :class:`Rejected` with a counter
-label and leaves weights and optimizer state bit-identical.
+norm, the version it was computed on (not from the future; not stale under the policy of
+:mod:`~seasnake.services.learner.freshness`, which counts staleness in the sender's own updates)
+and its ``(actor_id, seq)`` (not seen before). A rejected packet raises :class:`Rejected` with a
+counter label and leaves weights and optimizer state bit-identical.
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -24,7 +24,11 @@ import torch
 from seasnake.common.codec import FRAME_REASONS, FrameError, require
 from seasnake.common.messages.learner import GradientPacket
 from seasnake.common.model import ActorCritic, ModelSpec
+from seasnake.services.learner.freshness import OwnUpdateLag
+from seasnake.services.learner.kind import Applied, ModelMismatchError, Rejected
 from seasnake.services.learner.sequences import SeenSequences
+
+__all__ = ["REJECTION_REASONS", "Applied", "GradientApplier", "ModelMismatchError", "Rejected"]
 
 REJECTION_REASONS = (
     *FRAME_REASONS,
@@ -34,29 +38,6 @@ REJECTION_REASONS = (
     "duplicate",
     "queue_full",
 )
-
-
-class ModelMismatchError(ValueError):
-    """A checkpoint of a different network than the one this learner was configured with."""
-
-
-class Rejected(ValueError):
-    """A packet the learner refuses; ``reason`` is its counter label."""
-
-    def __init__(self, reason: str, detail: str) -> None:
-        super().__init__(f"{reason}: {detail}")
-        self.reason = reason
-        self.detail = detail
-
-
-@dataclass(frozen=True)
-class Applied:
-    """What one accepted packet did."""
-
-    version: int
-    lag: int
-    grad_norm: float
-    clipped: bool
 
 
 class GradientApplier:
@@ -70,6 +51,7 @@ class GradientApplier:
         eps: float = 1e-8,
         max_grad_norm: float = 0.0,
         max_staleness: int = 32,
+        max_own_lag: int = 8,
         reject_grad_norm: float = 1e6,
         seed: int = 0,
     ) -> None:
@@ -85,16 +67,21 @@ class GradientApplier:
         self.optimizer = torch.optim.Adam([self.theta], lr=lr, eps=eps, fused=True)
         self.max_grad_norm = max_grad_norm
         self.max_staleness = max_staleness
+        self.own_lags = OwnUpdateLag(max_own_lag)
         self.reject_grad_norm = reject_grad_norm
         self.version = 0
         self.seen = SeenSequences()
 
     # checks --------------------------------------------------------------------------------
+    @property
+    def max_own_lag(self) -> int:
+        return self.own_lags.max_own_lag
+
     def check(
         self, packet: GradientPacket, arrays: Mapping[str, np.ndarray]
-    ) -> tuple[np.ndarray, float]:
-        """The packet's gradient and its norm if it may be applied now; else raise
-        :class:`Rejected`."""
+    ) -> tuple[np.ndarray, float, int]:
+        """The packet's gradient, its norm and its own lag if it may be applied now; else
+        raise :class:`Rejected`."""
         try:
             grad = require(arrays, "grad", dtype="<f4", shape=(self.num_params,), finite=True)
         except FrameError as exc:
@@ -112,16 +99,21 @@ class GradientApplier:
                 f"computed on version {packet.weights_version}, learner is at {self.version}",
             )
         lag = self.version - packet.weights_version
-        if lag > self.max_staleness:
-            raise Rejected("stale", f"lag {lag} exceeds the limit of {self.max_staleness}")
+        own_lag = self.own_lags.own_lag(packet.actor_id, packet.weights_version)
+        if lag > self.max_staleness and own_lag > self.max_own_lag:
+            raise Rejected(
+                "stale",
+                f"lag {lag} > {self.max_staleness} versions and {own_lag} > {self.max_own_lag} "
+                "of the actor's own gradients applied since its weights",
+            )
         if self.seen.seen(packet.actor_id, packet.seq):
             raise Rejected("duplicate", f"({packet.actor_id!r}, {packet.seq}) already applied")
-        return grad, norm
+        return grad, norm, own_lag
 
     # update --------------------------------------------------------------------------------
     def apply(self, packet: GradientPacket, arrays: Mapping[str, np.ndarray]) -> Applied:
         """Check the packet, then take one Adam step with its gradient."""
-        grad, norm = self.check(packet, arrays)
+        grad, norm, own_lag = self.check(packet, arrays)
         lag = self.version - packet.weights_version
         np.copyto(self._grad_np, grad)
         clipped = bool(self.max_grad_norm and norm > self.max_grad_norm)
@@ -130,7 +122,10 @@ class GradientApplier:
         self.optimizer.step()
         self.version += 1
         self.seen.add(packet.actor_id, packet.seq)
-        return Applied(version=self.version, lag=lag, grad_norm=norm, clipped=clipped)
+        self.own_lags.applied(packet.actor_id, self.version)
+        return Applied(
+            version=self.version, lag=lag, own_lag=own_lag, grad_norm=norm, clipped=clipped
+        )
 
     def params(self) -> np.ndarray:
         """A copy of the current flat weights (float32)."""
@@ -162,3 +157,4 @@ class GradientApplier:
         self.theta.grad = self._grad
         self.version = int(payload["version"])
         self.seen.load_state_dict(payload.get("counters", {}).get("seen_sequences", {}))
+        self.own_lags.clear()

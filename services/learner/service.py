@@ -1,16 +1,17 @@
-"""The learner service: the A3C global network behind the bus.
+"""The learner service: the wiring between the bus and one learner kind.
 
 Data flow (one process)::
 
-    Zenoh threads                          learner thread (``run``)
-    gradients sub --frame--> bounded queue --> decode, check, Adam step --> publish weights
-    status / weights queryables <-- snapshot under a lock                --> checkpoints, TB
-    liveliness sub (actors) --> registry
+    Zenoh threads                         learner thread (``run``)
+    gradients sub --frame--> Inbox -----> decode --> kind.apply_gradient --> WeightsPublisher
+                             (takes_gradients kinds; self-driven kinds: kind.update())
+    status / weights queryables <-- snapshot under a lock       --> CheckpointPolicy, TensorBoard
+    liveliness sub (actors) --> ActorRegistry
 
-Zenoh's callbacks only copy a frame into the queue (a full queue drops and counts it as
-``queue_full``), so packets are applied one at a time, in arrival order, by a single thread, and
-a flood costs a counter, not memory. Everything a status query reads is guarded by one lock that
-the learner thread holds only for the length of one Adam step.
+Everything a status query reads is guarded by one lock that the learner thread holds only for
+the length of one update. What the kind does is in :mod:`seasnake.services.learner` (the
+learner-kind contract); inbox, weights publication, checkpoint policy and TensorBoard each have
+their own module.
 """
 
 from __future__ import annotations
@@ -18,7 +19,6 @@ from __future__ import annotations
 import json
 import logging
 import os
-import queue
 import signal
 import sys
 import threading
@@ -30,29 +30,24 @@ from typing import Any
 import torch
 import zenoh
 
-from seasnake.common.bus import open_session
+from seasnake.common.bus import ConnectTimeout, connect_with_backoff
 from seasnake.common.bus_settings import BusSettings
-from seasnake.common.checkpoints import (
-    CheckpointError,
-    checkpoint_name,
-    list_checkpoints,
-    load_checkpoint,
-    prune_checkpoints,
-    save_checkpoint,
-)
-from seasnake.common.codec import FrameError, decode, encode
+from seasnake.common.codec import FrameError, decode
 from seasnake.common.keys import Keys
-from seasnake.common.messages.learner import GradientPacket, WeightsMessage
+from seasnake.common.messages.learner import GradientPacket
 from seasnake.common.roles import Learner, Saveable
 from seasnake.services.learner.actor_registry import ActorRegistry
-from seasnake.services.learner.apply import GradientApplier, ModelMismatchError, Rejected
+from seasnake.services.learner.checkpointing import CheckpointPolicy
+from seasnake.services.learner.inbox import Inbox
+from seasnake.services.learner.kind import LearnerKind, Rejected, make_kind
 from seasnake.services.learner.settings import LearnerSettings
 from seasnake.services.learner.status import LearnerStats
+from seasnake.services.learner.tensorboard import TensorBoardLog
+from seasnake.services.learner.weights_publisher import WeightsPublisher
 
 log = logging.getLogger("seasnake.learner")
 
 TICK_S = 0.5
-COALESCE_MAX = 32  # with a backlog, publish at least every this many updates
 
 
 class RouterUnreachableError(ConnectionError):
@@ -60,7 +55,7 @@ class RouterUnreachableError(ConnectionError):
 
 
 class LearnerService(Learner, Saveable):
-    """One learner: owns the weights, applies gradients from the bus, answers status.
+    """One learner: a kind (``settings.kind``) behind the bus, with status and checkpoints.
 
     Usage::
 
@@ -73,35 +68,32 @@ class LearnerService(Learner, Saveable):
         self.settings = settings
         self.bus = bus or BusSettings()
         self.keys = Keys(self.bus.namespace)
-        self.spec = settings.model_spec()
-        self.applier = self._new_applier()
+        self.algorithm: LearnerKind = make_kind(settings)
         self.stats = LearnerStats()
         self.actors = ActorRegistry()
         self.resumed_from: Path | None = None
         self.learner_id = uuid.uuid4().hex[:16]  # this run; actors see restarts through it
         self._lock = threading.Lock()
-        self._queue: queue.Queue[bytes] = queue.Queue(maxsize=settings.queue_size)
         self._stop = threading.Event()
-        self._weights_cache: tuple[int, bytes] | None = None
-        self._published_version = -1
-        self._last_checkpoint_version: int | None = None
-        self._last_checkpoint_mono = time.monotonic()
-        self._tensorboard: Any = None
-        self._tensorboard_next = 0.0
-        self._next_tick = 0.0
-        self._publisher: zenoh.Publisher | None = None  # set while running
-        self._queued_bytes = 0
-
-    def _new_applier(self) -> GradientApplier:
-        s = self.settings
-        return GradientApplier(
-            self.spec,
-            lr=s.lr,
-            eps=s.adam_eps,
-            max_grad_norm=s.max_grad_norm,
-            max_staleness=s.max_staleness,
-            seed=s.seed,
+        self.inbox = Inbox(settings.queue_size, settings.queue_max_bytes, settings.max_frame_bytes)
+        self.weights = WeightsPublisher(
+            self.keys.learner_weights,
+            self.algorithm.spec,
+            self.learner_id,
+            settings.publish_every,
+            settings.coalesce_publish,
         )
+        self.checkpoints = CheckpointPolicy(
+            every_updates=settings.checkpoint_every_updates,
+            every_s=settings.checkpoint_every_s,
+            keep=settings.keep_checkpoints,
+        )
+        self._tensorboard = (
+            TensorBoardLog(settings.tensorboard_dir, settings.tensorboard_every_s)
+            if settings.tensorboard_dir is not None
+            else None
+        )
+        self._next_tick = 0.0
 
     # lifecycle -----------------------------------------------------------------------------
     def resume(self) -> Path | None:
@@ -116,42 +108,18 @@ class LearnerService(Learner, Saveable):
         Unloadable files are set aside as ``*.corrupt`` with a warning and the next older one is
         tried; a checkpoint of another network raises :class:`ModelMismatchError`.
         """
-        for path in reversed(list_checkpoints(directory)):
-            try:
-                payload = load_checkpoint(path)
-                applier = self._new_applier()
-                applier.restore(payload)
-            except ModelMismatchError as exc:
-                raise ModelMismatchError(f"{path}: {exc}") from None
-            except (CheckpointError, ValueError, RuntimeError, KeyError, TypeError) as exc:
-                self._quarantine(path, str(exc).splitlines()[0])
-                continue
-            with self._lock:
-                self.applier = applier
-                self.stats.restore(payload["counters"])
-                self.stats.checkpoint.update(
-                    path=str(path),
-                    time=float(payload.get("saved_at", 0.0)),
-                    version=applier.version,
-                )
-            self._last_checkpoint_version = applier.version
-            self.resumed_from = path
-            log.info("resumed from %s at version %d", path, applier.version)
-            return True
-        return False
-
-    def _quarantine(self, path: Path, reason: str) -> None:
-        """Set an unloadable checkpoint aside (``*.corrupt``) so it is neither used nor kept in
-        place of a good one."""
-        target = path.with_name(path.name + ".corrupt")
-        try:
-            path.replace(target)
-        except OSError as exc:
-            log.warning(
-                "unloadable checkpoint %s (%s); cannot move it aside: %s", path, reason, exc
+        found = self.checkpoints.resume(directory, lambda: make_kind(self.settings))
+        if found is None:
+            return False
+        algorithm, payload, path = found
+        with self._lock:
+            self.algorithm = algorithm
+            self.stats.restore(payload["counters"])
+            self.stats.checkpoint.update(
+                path=str(path), time=float(payload.get("saved_at", 0.0)), version=algorithm.version
             )
-            return
-        log.warning("unloadable checkpoint set aside as %s: %s", target, reason)
+        self.resumed_from = path
+        return True
 
     def stop(self) -> None:
         """Ask :meth:`run` to finish (safe from signal handlers and other threads)."""
@@ -163,11 +131,11 @@ class LearnerService(Learner, Saveable):
         session = self._connect()
         declared: list[Any] = []
         try:
-            self._publisher = session.declare_publisher(self.keys.learner_weights)
-            declared.append(self._publisher)
-            declared.append(
-                session.declare_subscriber(self.keys.learner_gradients, self._on_gradient)
-            )
+            declared.append(self.weights.attach(session))
+            if self.algorithm.takes_gradients:
+                declared.append(
+                    session.declare_subscriber(self.keys.learner_gradients, self._on_gradient)
+                )
             declared.append(
                 session.liveliness().declare_subscriber(
                     self.keys.actors_alive_all, self._on_liveliness, history=True
@@ -176,13 +144,15 @@ class LearnerService(Learner, Saveable):
             declared.append(
                 session.declare_queryable(self.keys.learner_weights, self._on_weights_query)
             )
+            self.algorithm.connect(session, self.keys)
             # Last: a status answer means the learner is ready (its subscriptions are routed).
             declared.append(session.declare_queryable(self.keys.learner_status, self._on_status))
             log.info(
-                "learner up: namespace %s, %d parameters, version %d, connect %s",
+                "learner up (%s): namespace %s, %d parameters, version %d, connect %s",
+                self.algorithm.name,
                 self.bus.namespace,
-                self.applier.num_params,
-                self.applier.version,
+                self.algorithm.num_params,
+                self.algorithm.version,
                 ",".join(self.bus.zenoh_connect),
             )
             self._publish()
@@ -193,37 +163,46 @@ class LearnerService(Learner, Saveable):
         finally:
             for entity in reversed(declared):
                 entity.undeclare()
-            self._publisher = None
+            self.algorithm.disconnect()
+            self.weights.detach()
             self._checkpoint(force=True)
             if self._tensorboard is not None:
                 self._tensorboard.close()
             session.close()
-            log.info("learner stopped at version %d", self.applier.version)
+            log.info("learner stopped at version %d", self.algorithm.version)
 
     def _connect(self) -> zenoh.Session:
         """Open the session, retrying while the router is not up yet (deployments start in any
         order); raise :class:`RouterUnreachableError` after ``connect_timeout_s``."""
-        deadline = time.monotonic() + self.settings.connect_timeout_s
-        while True:
-            try:
-                return open_session(self.bus)
-            except zenoh.ZError as exc:
-                if time.monotonic() >= deadline or self._stop.is_set():
-                    raise RouterUnreachableError(
-                        f"cannot reach the Zenoh router at {','.join(self.bus.zenoh_connect)} "
-                        f"({str(exc).split(' at ')[0]}); start one (e.g. `seasnake up`) or set "
-                        "SEASNAKE_ZENOH_CONNECT / --connect"
-                    ) from None
-                log.warning("router not reachable yet, retrying: %s", str(exc).split(" at ")[0])
-                self._stop.wait(0.5)
+        try:
+            session = connect_with_backoff(
+                self.bus,
+                self._stop,
+                who="learner",
+                timeout_s=self.settings.connect_timeout_s,
+                max_delay_s=0.5,
+            )
+        except ConnectTimeout as exc:
+            raise RouterUnreachableError(
+                f"cannot reach the Zenoh router at {','.join(self.bus.zenoh_connect)} "
+                f"({exc.reason}); start one (e.g. `seasnake up`) or set "
+                "SEASNAKE_ZENOH_CONNECT / --connect"
+            ) from None
+        if session is None:
+            raise RouterUnreachableError("stopped before the router was reached")
+        return session
 
     def step(self) -> None:
-        """Apply the next queued gradient (waiting up to a tick for one), then do what is due:
-        publish when idle, sample the update rate, checkpoint, log scalars."""
-        frame = self._take(timeout=TICK_S / 2)
-        if frame is not None:
-            self._handle_safely(frame)
-        if self._queue.empty() and self.applier.version != self._published_version:
+        """One round: apply the next queued gradient (waiting up to a tick for one), or let a
+        self-driven kind update; then do what is due: publish, sample the rate, checkpoint,
+        log scalars."""
+        if self.algorithm.takes_gradients:
+            frame = self.inbox.take(timeout=TICK_S / 2)
+            if frame is not None:
+                self._handle_safely(frame)
+        else:
+            self._update_safely()
+        if self.inbox.empty() and self.algorithm.version != self.weights.published_version:
             self._publish()  # idle: the newest weights always go out
         now = time.monotonic()
         if now >= self._next_tick:
@@ -234,141 +213,128 @@ class LearnerService(Learner, Saveable):
         with self._lock:
             self.stats.mark_rate(self.stats.applied)
         self._checkpoint()
-        self._log_tensorboard(now)
+        if self._tensorboard is not None:
+            self._tensorboard.maybe_log(now, self.status)
 
-    # gradients -----------------------------------------------------------------------------
+    # updates -------------------------------------------------------------------------------
     def _handle(self, frame: bytes) -> None:
-        """Decode, check and apply one frame; count every outcome."""
+        """Decode, check and apply one gradient frame; count every outcome."""
         try:
             packet, arrays = decode(frame, GradientPacket, max_bytes=self.settings.max_frame_bytes)
         except FrameError as exc:
-            with self._lock:
-                self.stats.reject(exc.reason, exc.detail)
+            self._reject(exc.reason, exc.detail)
             return
         with self._lock:
             try:
-                applied = self.applier.apply(packet, arrays)
+                applied = self.algorithm.apply_gradient(packet, arrays)
             except Rejected as exc:
                 self.stats.reject(exc.reason, exc.detail)
                 self.actors.packet(packet, applied=False)
                 return
             now = time.time()
-            self.stats.record_applied(packet, applied.lag, applied.grad_norm, applied.clipped, now)
+            self.stats.record_applied(
+                packet, applied.lag, applied.grad_norm, applied.clipped, now, applied.own_lag
+            )
             self.actors.packet(packet, applied=True, now=now)
-        self._maybe_publish()
-        every = self.settings.checkpoint_every_updates
-        if every and applied.version - (self._last_checkpoint_version or 0) >= every:
-            self._checkpoint()
+        self._after_update()
 
     def _handle_safely(self, frame: bytes) -> None:
         try:
             self._handle(frame)
         except Exception:  # a bug on one packet must not stop training: logged and counted
             log.exception("internal error while handling a gradient frame")
+            self._reject("internal_error", "see the learner's log")
+
+    def _update_safely(self) -> None:
+        try:
+            updates = self.algorithm.update(self._stop)
+        except Exception:  # a bug in one update must not stop the service: logged and counted
+            log.exception("internal error in the %s learner's update", self.algorithm.name)
             with self._lock:
-                self.stats.reject("internal_error", "see the learner's log")
+                self.stats.last_error = "internal_error in update: see the learner's log"
+            self._stop.wait(TICK_S)
+            return
+        if updates:
+            with self._lock:
+                self.stats.record_updates(updates, time.time())
+            self._after_update()
+
+    def _after_update(self) -> None:
+        version = self.algorithm.version
+        if self.weights.due(version, backlog=not self.inbox.empty()):
+            self._publish()
+        if self.checkpoints.due_by_count(version):
+            self._checkpoint()
 
     def process_pending(self) -> int:
         """Apply every queued frame now (for in-process use and benchmarks); return the count."""
         count = 0
-        while (frame := self._take(timeout=0)) is not None:
+        while (frame := self.inbox.take(timeout=0)) is not None:
             self._handle_safely(frame)
             count += 1
         return count
 
     def submit(self, frame: bytes) -> bool:
-        """Queue one frame as the bus callback does; ``False`` (and counted) when the queue is
-        full, by count (``queue_size``) or by bytes (``queue_max_bytes``)."""
-        size = len(frame)
+        """Queue one frame as the bus callback does; ``False`` (and counted) when refused."""
         with self._lock:
             self.stats.received += 1
-            if self._queued_bytes + size > self.settings.queue_max_bytes:
-                self.stats.reject("queue_full", "the learner's queue is over its byte budget")
-                return False
-            self._queued_bytes += size
-        try:
-            self._queue.put_nowait(frame)
-        except queue.Full:
-            with self._lock:
-                self._queued_bytes -= size
-                self.stats.reject("queue_full", "the learner's queue is full")
-            return False
-        return True
+        return self.inbox.submit(frame, self._reject)
 
-    def _take(self, timeout: float | None) -> bytes | None:
-        """The next queued frame (``None`` when none came within ``timeout``; 0 = no wait)."""
-        try:
-            frame = self._queue.get(timeout=timeout) if timeout else self._queue.get_nowait()
-        except queue.Empty:
-            return None
+    def _reject(self, reason: str, detail: str) -> None:
         with self._lock:
-            self._queued_bytes -= len(frame)
-        return frame
+            self.stats.reject(reason, detail)
 
     def _on_gradient(self, sample: zenoh.Sample) -> None:
-        if len(sample.payload) > self.settings.max_frame_bytes:  # refuse before copying it
+        payload = sample.payload
+        if len(payload) > self.settings.max_frame_bytes:  # refuse before copying it
             with self._lock:
                 self.stats.received += 1
-                self.stats.reject("too_large", f"{len(sample.payload)} bytes")
+            self._reject("too_large", f"{len(payload)} bytes")
             return
-        self.submit(sample.payload.to_bytes())
+        self.submit(payload.to_bytes())
 
     # weights -------------------------------------------------------------------------------
-    def _weights_frame(self, version: int, params: Any) -> bytes:
-        message = WeightsMessage(version=version, model=self.spec, learner_id=self.learner_id)
-        return encode(message, {"params": params})
-
-    def _maybe_publish(self) -> None:
-        """Publish after every ``publish_every`` updates, deferring while a backlog drains."""
-        s = self.settings
-        behind = self.applier.version - self._published_version
-        if behind < s.publish_every:
-            return
-        if s.coalesce_publish and behind < COALESCE_MAX and not self._queue.empty():
-            return  # more updates are about to follow; actors only want the newest
-        self._publish()
-
     def _publish(self) -> None:
-        """Publish the current weights (learner thread only: it is the only writer)."""
-        if self._publisher is None:
-            return
-        version = self.applier.version
-        frame = self._weights_frame(version, self.applier.theta.detach().numpy())
-        self._publisher.put(frame)
-        self._published_version = version
+        """Publish the current weights (learner thread only)."""
+        version = self.algorithm.version
+        self.weights.publish(version, self.algorithm.weights())
         with self._lock:
-            self._weights_cache = (version, frame)
-            self.stats.weights_published += 1
+            self.stats.weights_published = self.weights.published
 
     def _on_weights_query(self, query: zenoh.Query) -> None:
         with self._lock:
-            cached = self._weights_cache
-            version = self.applier.version
-            params = None if cached and cached[0] == version else self.applier.params()
-        frame = cached[1] if params is None and cached else self._weights_frame(version, params)
+            version = self.algorithm.version
+            frame = self.weights.cached_frame(version)
+            params = self.algorithm.weights().copy() if frame is None else None
+        if frame is None:
+            frame = self.weights.frame(version, params)
         query.reply(self.keys.learner_weights, frame)
 
     # status --------------------------------------------------------------------------------
     def status(self) -> dict[str, Any]:
         """The status document (see :mod:`seasnake.services.learner.status`)."""
         with self._lock:
+            kind_status = self.algorithm.status()
             doc = self.stats.document(
-                version=self.applier.version,
-                max_staleness=self.applier.max_staleness,
-                queued=self._queue.qsize(),
+                version=self.algorithm.version,
+                max_staleness=kind_status.get("max_staleness"),
+                max_own_lag=kind_status.get("max_own_lag"),
+                queued=len(self.inbox),
                 queue_size=self.settings.queue_size,
                 actors=self.actors.snapshot(),
                 config=self.settings.model_dump(mode="json"),
                 extra={
                     "namespace": self.bus.namespace,
                     "learner_id": self.learner_id,
-                    "num_params": self.applier.num_params,
-                    "model": self.spec.model_dump(mode="json"),
+                    "kind": self.algorithm.name,
+                    "learner": kind_status,
+                    "num_params": self.algorithm.num_params,
+                    "model": self.algorithm.spec.model_dump(mode="json"),
                     "resumed_from": str(self.resumed_from) if self.resumed_from else None,
                     "pid": os.getpid(),
                 },
             )
-            doc["gradients"]["queued_bytes"] = self._queued_bytes
+            doc["gradients"]["queued_bytes"] = self.inbox.queued_bytes
         return doc
 
     def _on_status(self, query: zenoh.Query) -> None:
@@ -384,87 +350,31 @@ class LearnerService(Learner, Saveable):
             else:
                 self.actors.left(actor_id)
 
-    # checkpoints and logs ------------------------------------------------------------------
+    # checkpoints ---------------------------------------------------------------------------
     def _checkpoint(self, force: bool = False) -> Path | None:
         """Write a checkpoint when due (or, with ``force``, whenever something is new)."""
-        s = self.settings
-        if s.checkpoint_dir is None:
-            return None
-        version = self.applier.version
-        if version == self._last_checkpoint_version:
-            return None
-        since = version - (self._last_checkpoint_version or 0)
-        elapsed = time.monotonic() - self._last_checkpoint_mono
-        due = (
-            force
-            or (s.checkpoint_every_updates and since >= s.checkpoint_every_updates)
-            or (s.checkpoint_every_s and elapsed >= s.checkpoint_every_s)
-        )
-        if not due:
+        directory = self.settings.checkpoint_dir
+        if directory is None or not self.checkpoints.due(self.algorithm.version, force):
             return None
         try:
-            return self.save(Path(s.checkpoint_dir))
+            return self.save(Path(directory))
         except OSError as exc:
-            log.error("checkpoint to %s failed: %s", s.checkpoint_dir, exc)
+            log.error("checkpoint to %s failed: %s", directory, exc)
             with self._lock:
-                self.stats.checkpoint_failed(f"{s.checkpoint_dir}: {exc}")
-            self._last_checkpoint_mono = time.monotonic()
+                self.stats.checkpoint_failed(f"{directory}: {exc}")
             return None
 
     def save(self, directory: Path) -> Path:
         """Checkpoint now into ``directory`` (learner thread, or while not running); keep the
         newest ``keep_checkpoints``. Raises ``OSError`` when the directory is unusable."""
-        version = self.applier.version
         with self._lock:
             counters = self.stats.counters()
-        counters["seen_sequences"] = self.applier.seen.state_dict()
-        path = Path(directory) / checkpoint_name(version)
-        save_checkpoint(
-            path,
-            model=self.applier.synced_model(),
-            optimizer=self.applier.optimizer,
-            version=version,
-            counters=counters,
-        )
-        prune_checkpoints(directory, self.settings.keep_checkpoints)
-        self._last_checkpoint_version = version
-        self._last_checkpoint_mono = time.monotonic()
+        path = self.checkpoints.save(Path(directory), self.algorithm, counters)
         with self._lock:
-            self.stats.checkpoint.update(path=str(path), time=time.time(), version=version)
-        log.info("checkpoint %s", path)
+            self.stats.checkpoint.update(
+                path=str(path), time=time.time(), version=self.algorithm.version
+            )
         return path
-
-    def _log_tensorboard(self, now: float) -> None:
-        if self.settings.tensorboard_dir is None:
-            return
-        if self._tensorboard is None:
-            from torch.utils.tensorboard import SummaryWriter
-
-            self._tensorboard = SummaryWriter(log_dir=str(self.settings.tensorboard_dir))
-        if now < self._tensorboard_next:
-            return
-        self._tensorboard_next = now + self.settings.tensorboard_every_s
-        doc = self.status()
-        step = doc["version"]
-        scalars = {
-            "learner/updates_per_s": doc["updates_per_s"],
-            "learner/received": doc["gradients"]["received"],
-            "learner/rejected": doc["gradients"]["rejected_total"],
-            "learner/staleness_mean": doc["staleness"]["mean"],
-            "learner/latency_ms_p50": doc["latency_ms"]["p50"],
-            "learner/latency_ms_p99": doc["latency_ms"]["p99"],
-            "learner/grad_norm": doc["grad_norm"]["mean"],
-            "learner/actors_alive": doc["actors_alive"],
-            "train/mean_episode_return": doc["mean_episode_return"],
-            "train/env_steps": doc["env_steps"],
-            "loss/policy": doc["losses"]["policy"],
-            "loss/value": doc["losses"]["value"],
-            "loss/entropy": doc["losses"]["entropy"],
-        }
-        for tag, value in scalars.items():
-            if value is not None:
-                self._tensorboard.add_scalar(tag, value, step)
-        self._tensorboard.flush()
 
 
 def run_learner(settings: LearnerSettings, bus: BusSettings | None = None) -> LearnerService:

@@ -6,14 +6,15 @@ catches outliers (the window policy's offline gradients have a median norm of ~8
 of ~20 over 8,000 updates, ``docs/results.md``), while Adam, being invariant to a gradient's
 scale, would not change its steps if every gradient were clipped. ``max_grad_norm`` 0 is off.
 The rest trades freshness against load (how often weights are published) and safety against
-throughput (staleness limit, queue bound, checkpoint cadence).
+throughput (staleness policy, queue bound, checkpoint cadence). ``kind`` selects the learning
+algorithm (``services/learner/kind.py``); a kind's own knobs are fields here too.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
 
-from pydantic import Field
+from pydantic import Field, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 from seasnake.common.model import ModelSpec, window_policy_spec
@@ -23,6 +24,13 @@ class LearnerSettings(BaseSettings):
     """Configuration of one learner process."""
 
     model_config = SettingsConfigDict(env_prefix="SEASNAKE_LEARNER_", extra="ignore")
+
+    # algorithm -----------------------------------------------------------------------------
+    kind: str = Field(
+        default="a3c",
+        description="learning algorithm (services/learner/kind.py KINDS): a3c = apply actors' "
+        "A3C gradients with Adam",
+    )
 
     # model ---------------------------------------------------------------------------------
     env: str | None = Field(
@@ -41,7 +49,16 @@ class LearnerSettings(BaseSettings):
         description="clip each gradient to this L2 norm; 0 = no clipping",
     )
     max_staleness: int = Field(
-        default=32, ge=0, description="reject gradients computed on weights older than this lag"
+        default=32,
+        ge=0,
+        description="a gradient lagging more versions than this is stale if the actor's own "
+        "lag also exceeds max_own_lag",
+    )
+    max_own_lag: int = Field(
+        default=8,
+        ge=0,
+        description="a gradient is stale (if also over max_staleness) when more of the same "
+        "actor's own gradients than this were applied since its weights",
     )
 
     # traffic -------------------------------------------------------------------------------
@@ -68,6 +85,15 @@ class LearnerSettings(BaseSettings):
     keep_checkpoints: int = Field(default=3, ge=1)
     tensorboard_dir: Path | None = None
     tensorboard_every_s: float = Field(default=2.0, gt=0)
+
+    @field_validator("kind")
+    @classmethod
+    def _known_kind(cls, value: str) -> str:
+        from seasnake.services.learner.kind import kind_names
+
+        if value not in kind_names():
+            raise ValueError(f"unknown learner kind {value!r}; known: {', '.join(kind_names())}")
+        return value
 
     def model_spec(self) -> ModelSpec:
         """The network this learner trains: from ``env``'s spaces, else the window policy."""

@@ -55,6 +55,7 @@ class LearnerStats:
         self.env_steps = 0
         self.episodes = 0
         self.lags: deque[float] = deque(maxlen=RECENT)
+        self.own_lags: deque[float] = deque(maxlen=RECENT)
         self.latencies_s: deque[float] = deque(maxlen=RECENT)
         self.grad_norms: deque[float] = deque(maxlen=RECENT)
         self.clipped = 0
@@ -83,14 +84,27 @@ class LearnerStats:
         self.checkpoint["failures"] += 1
         self.checkpoint["last_error"] = error[:300]
 
+    def record_updates(self, count: int, now: float) -> None:
+        """``count`` updates a self-driven learner kind made from its own data."""
+        if count:
+            self.applied += count
+            self.last_update_at = now
+
     def record_applied(
-        self, packet: GradientPacket, lag: int, grad_norm: float, clipped: bool, now: float
+        self,
+        packet: GradientPacket,
+        lag: int,
+        grad_norm: float,
+        clipped: bool,
+        now: float,
+        own_lag: int = 0,
     ) -> None:
         self.applied += 1
         self.last_update_at = now
         self.env_steps += packet.env_steps
         self.episodes += packet.episodes
         self.lags.append(lag)
+        self.own_lags.append(own_lag)
         self.grad_norms.append(grad_norm)
         self.clipped += clipped
         if packet.sent_at > 0:
@@ -143,15 +157,17 @@ class LearnerStats:
         self,
         *,
         version: int,
-        max_staleness: int,
+        max_staleness: int | None,
         queued: int,
         queue_size: int,
         actors: list[dict[str, Any]],
         config: dict[str, Any],
         extra: dict[str, Any] | None = None,
+        max_own_lag: int | None = None,
     ) -> dict[str, Any]:
-        staleness = _summary(self.lags)
+        staleness: dict[str, Any] = _summary(self.lags)
         staleness["limit"] = max_staleness
+        staleness["own_lag"] = {**_summary(self.own_lags), "limit": max_own_lag}
         doc: dict[str, Any] = {
             "service": "learner",
             "version": version,
