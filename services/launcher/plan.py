@@ -157,6 +157,7 @@ def build_plan(
         env = {key: _map_mounts(value, mounts) for key, value in env.items()}
         env["SEASNAKE_ZENOH_CONNECT"] = router_endpoint
         env["PYTHONUNBUFFERED"] = "1"
+        env["SEASNAKE_RUN_DIR"] = str(run_dir)  # where each process records its settings
         if namespace:
             env["SEASNAKE_NAMESPACE"] = namespace
         for replica in range(replicas):
