@@ -1,8 +1,8 @@
-"""`seasnake learner`: run the A3C learner (the same as ``python -m seasnake.services.learner``).
+"""`seasnake learner`: run the learner (the same as ``python -m seasnake.services.learner``).
 
-Flags override ``SEASNAKE_LEARNER_*`` environment variables, which override the defaults of
-:class:`seasnake.services.learner.settings.LearnerSettings`; the bus comes from
-``SEASNAKE_ZENOH_*`` /
+Every flag is a field of :class:`seasnake.services.learner.settings.LearnerSettings` (its default
+and help come from there, written once); flags override ``SEASNAKE_LEARNER_*`` environment
+variables, which override the defaults. The bus comes from ``SEASNAKE_ZENOH_*`` /
 ``SEASNAKE_NAMESPACE`` or ``--connect`` / ``--namespace``.
 """
 
@@ -10,13 +10,17 @@ from __future__ import annotations
 
 import logging
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated
 
 import typer
 
+from seasnake.common.settings import option
+from seasnake.services.learner.settings import LearnerSettings
+
 HELP = (
-    "Run the learner: apply actors' gradients with Adam, publish weights, answer status, "
-    "checkpoint (resuming from the newest checkpoint in --checkpoint-dir)."
+    "Run the learner: update the weights (default kind a3c: apply actors' gradients with "
+    "Adam), publish them, answer status, checkpoint (resuming from the newest checkpoint in "
+    "--checkpoint-dir)."
 )
 
 
@@ -29,56 +33,41 @@ def _widths(text: str | None) -> tuple[int, int] | None:
     return int(parts[0]), int(parts[1])
 
 
+S = LearnerSettings  # every option's default and help come from this class's fields
+
+
 def learner(
-    checkpoint_dir: Annotated[
-        Path | None, typer.Option(help="Write checkpoints here and resume from the newest.")
-    ] = None,
-    env: Annotated[
-        str | None, typer.Option(help="Gymnasium id whose spaces define the model.")
-    ] = None,
-    lr: Annotated[float | None, typer.Option(help="Adam learning rate (paper: 1e-4).")] = None,
-    max_grad_norm: Annotated[
-        float | None, typer.Option(help="Clip gradients to this L2 norm (0 = off).")
-    ] = None,
-    max_staleness: Annotated[
-        int | None, typer.Option(help="Reject gradients lagging more versions than this.")
-    ] = None,
-    publish_every: Annotated[
-        int | None, typer.Option(help="Publish weights every k updates.")
-    ] = None,
+    kind: Annotated[str | None, option(S, "kind")] = None,
+    checkpoint_dir: Annotated[Path | None, option(S, "checkpoint_dir")] = None,
+    env: Annotated[str | None, option(S, "env")] = None,
+    lr: Annotated[float | None, option(S, "lr")] = None,
+    adam_eps: Annotated[float | None, option(S, "adam_eps")] = None,
+    max_grad_norm: Annotated[float | None, option(S, "max_grad_norm")] = None,
+    max_staleness: Annotated[int | None, option(S, "max_staleness")] = None,
+    max_own_lag: Annotated[int | None, option(S, "max_own_lag")] = None,
+    publish_every: Annotated[int | None, option(S, "publish_every")] = None,
     coalesce_publish: Annotated[
         bool | None,
-        typer.Option(
-            "--coalesce-publish/--no-coalesce-publish",
-            help="While gradients are queued, publish only once the queue drains (or 32 "
-            "updates pass).",
-        ),
+        option(S, "coalesce_publish", "--coalesce-publish/--no-coalesce-publish"),
     ] = None,
-    checkpoint_every_updates: Annotated[
-        int | None, typer.Option(help="Checkpoint every N updates (0 = off).")
+    checkpoint_every_updates: Annotated[int | None, option(S, "checkpoint_every_updates")] = None,
+    checkpoint_every_s: Annotated[float | None, option(S, "checkpoint_every_s")] = None,
+    keep_checkpoints: Annotated[int | None, option(S, "keep_checkpoints")] = None,
+    tensorboard_dir: Annotated[Path | None, option(S, "tensorboard_dir")] = None,
+    tensorboard_every_s: Annotated[float | None, option(S, "tensorboard_every_s")] = None,
+    queue_size: Annotated[int | None, option(S, "queue_size")] = None,
+    queue_max_bytes: Annotated[int | None, option(S, "queue_max_bytes")] = None,
+    max_frame_bytes: Annotated[int | None, option(S, "max_frame_bytes")] = None,
+    actor_hidden: Annotated[str | None, option(S, "actor_hidden")] = None,
+    critic_hidden: Annotated[int | None, option(S, "critic_hidden")] = None,
+    seed: Annotated[int | None, option(S, "seed")] = None,
+    connect_timeout: Annotated[
+        float | None, option(S, "connect_timeout_s", "--connect-timeout")
     ] = None,
-    checkpoint_every_s: Annotated[
-        float | None, typer.Option(help="Checkpoint every T seconds (0 = off).")
-    ] = None,
-    keep_checkpoints: Annotated[
-        int | None, typer.Option(help="How many checkpoints to keep.")
-    ] = None,
-    tensorboard_dir: Annotated[
-        Path | None, typer.Option(help="Write TensorBoard scalars here.")
-    ] = None,
-    queue_size: Annotated[int | None, typer.Option(help="Bound of the incoming queue.")] = None,
-    actor_hidden: Annotated[
-        str | None, typer.Option(help="Actor hidden widths, e.g. 64,64.")
-    ] = None,
-    critic_hidden: Annotated[int | None, typer.Option(help="Critic hidden width.")] = None,
-    seed: Annotated[int | None, typer.Option(help="Seed of the initial weights.")] = None,
     connect: Annotated[
         str | None, typer.Option(help="Zenoh endpoints to connect to (comma-separated).")
     ] = None,
     namespace: Annotated[str | None, typer.Option(help="Training namespace.")] = None,
-    connect_timeout: Annotated[
-        float | None, typer.Option(help="Seconds to keep retrying the router at start.")
-    ] = None,
     log_level: Annotated[str, typer.Option(help="Logging level.")] = "INFO",
 ) -> None:
     """Run the learner until SIGTERM / Ctrl-C (a final checkpoint is written)."""
@@ -86,32 +75,16 @@ def learner(
 
     from seasnake.common.bus_settings import BusSettings
     from seasnake.services.learner.service import RouterUnreachableError, run_learner
-    from seasnake.services.learner.settings import LearnerSettings
 
     logging.basicConfig(
         level=log_level.upper(), format="%(asctime)s %(name)s %(levelname)s %(message)s"
     )
-    given: dict[str, Any] = {
-        "checkpoint_dir": checkpoint_dir,
-        "env": env,
-        "lr": lr,
-        "max_grad_norm": max_grad_norm,
-        "max_staleness": max_staleness,
-        "publish_every": publish_every,
-        "coalesce_publish": coalesce_publish,
-        "checkpoint_every_updates": checkpoint_every_updates,
-        "checkpoint_every_s": checkpoint_every_s,
-        "keep_checkpoints": keep_checkpoints,
-        "tensorboard_dir": tensorboard_dir,
-        "queue_size": queue_size,
-        "actor_hidden": _widths(actor_hidden),
-        "critic_hidden": critic_hidden,
-        "seed": seed,
-        "connect_timeout_s": connect_timeout,
-    }
+    given = {name: value for name, value in locals().items() if name in FLAG_FIELDS}
+    given = {FLAG_FIELDS[name]: value for name, value in given.items()}
+    given["actor_hidden"] = _widths(actor_hidden)
     bus_given = {"zenoh_connect": connect, "namespace": namespace}
     try:
-        settings = LearnerSettings(**{k: v for k, v in given.items() if v is not None})
+        settings = LearnerSettings.from_flags(**given)
         bus = BusSettings(**{k: v for k, v in bus_given.items() if v is not None})
     except ValidationError as exc:
         typer.echo(f"error: invalid learner settings:\n{exc}", err=True)
@@ -124,6 +97,12 @@ def learner(
     except ValueError as exc:  # a model mismatch with the checkpoints, an unknown --env
         typer.echo(f"error: {exc}", err=True)
         raise typer.Exit(2) from None
+
+
+#: parameter of :func:`learner` -> the ``LearnerSettings`` field it sets
+FLAG_FIELDS: dict[str, str] = {
+    name: name for name in LearnerSettings.model_fields if name != "connect_timeout_s"
+} | {"connect_timeout": "connect_timeout_s"}
 
 
 def register(app: typer.Typer) -> None:

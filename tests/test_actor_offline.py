@@ -46,8 +46,9 @@ def test_offline_workers_learn_from_trials_and_the_recorder_adds_trials(
              "--actor-id", "rec"],
             env=bus_env,
         )  # fmt: skip
-        # a slow online snake beside the fast offline worker: its ~2-s rollouts must not all be
-        # stale (it takes the newest weights before computing each gradient)
+        # a slow online snake beside the fast offline worker: staleness counts in each actor's
+        # own updates (services/learner/freshness.py), so none of its ~2-s rollouts' gradients
+        # is stale however many versions the offline worker adds meanwhile
         procs["env"] = start(
             ["-m", "seasnake.services.actors", "env", "--actor-id", "env-1", "--seed", "0",
              "--n-steps", "40", "--env-kwargs", '{"episode_seconds": 5}'],
@@ -61,7 +62,14 @@ def test_offline_workers_learn_from_trials_and_the_recorder_adds_trials(
         offline = _record(status, "off-2")
         assert offline["alive"] and offline["kind"] == "offline"
         online = _record(status, "env-1")
-        assert online["rejected"] <= 3, online  # before the fix: 28 of ~31 stale
+        print(  # the evidence of docs/protocol.md's staleness policy, with pytest -s
+            "staleness evidence:",
+            json.dumps({"online": online, "staleness": status["staleness"],
+                        "rejected": status["gradients"]["rejected"], "version": status["version"]}),
+        )  # fmt: skip
+        # every one of the slow actor's gradients applied (was <= 3 rejected allowed; 11 were
+        # rejected on a busy machine under the old version-count limit)
+        assert online["rejected"] == 0, online
         assert status["gradients"]["rejected_total"] <= status["updates"] // 10
         assert status["episodes"] >= 50  # one 89-step trial episode per gradient
         # the logged-data loss is a weighted log-likelihood minus the entropy bonus: >= -0.01 ln 9

@@ -3,8 +3,9 @@
 The loop: act with the learner client's copy for up to ``n_steps`` steps or until the episode
 ends, stream each transition to replay, then ``learner.before_gradient()`` (after a slow rollout
 it takes the newest weights: ``services/learner/client.py``), compute the rollout's gradient on
-them and push it. Row environments (``seasnake/SnakeWindows-v0``: obs ``(6, 7)``, ``MultiDiscrete([9] * 6)``) apply the
-one policy to every row, as the paper's windows share one network.
+them and push it. Row environments (``seasnake/SnakeWindows-v0``: obs ``(6, 7)``,
+``MultiDiscrete([9] * 6)``) apply the one policy to every row, as the paper's windows share one
+network.
 """
 
 from __future__ import annotations

@@ -36,6 +36,7 @@ from seasnake.common.codec import FrameError, decode
 from seasnake.common.keys import Keys
 from seasnake.common.messages.learner import GradientPacket
 from seasnake.common.roles import Learner, Saveable
+from seasnake.common.settings import run_directory, write_effective_settings
 from seasnake.services.learner.actor_registry import ActorRegistry
 from seasnake.services.learner.checkpointing import CheckpointPolicy
 from seasnake.services.learner.inbox import Inbox
@@ -384,6 +385,13 @@ def run_learner(settings: LearnerSettings, bus: BusSettings | None = None) -> Le
     # keeps that hand-off from adding up to the default 5 ms to a packet's latency.
     sys.setswitchinterval(0.0005)
     service = LearnerService(settings, bus)
+    write_effective_settings(
+        run_directory(fallback=settings.checkpoint_dir),
+        "learner",
+        settings,
+        service.bus,
+        extra={"learner_id": service.learner_id},
+    )
     service.resume()
 
     def _on_signal(signum: int, _frame: object) -> None:

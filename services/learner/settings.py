@@ -15,15 +15,18 @@ from __future__ import annotations
 from pathlib import Path
 
 from pydantic import Field, field_validator
-from pydantic_settings import BaseSettings, SettingsConfigDict
+from pydantic_settings import SettingsConfigDict
 
 from seasnake.common.model import ModelSpec, window_policy_spec
+from seasnake.common.settings import ProcessSettings
 
 
-class LearnerSettings(BaseSettings):
-    """Configuration of one learner process."""
+class LearnerSettings(ProcessSettings):
+    """Configuration of one learner process (``seasnake learner`` derives its flags from it)."""
 
-    model_config = SettingsConfigDict(env_prefix="SEASNAKE_LEARNER_", extra="ignore")
+    model_config = SettingsConfigDict(
+        env_prefix="SEASNAKE_LEARNER_", extra="ignore", validate_default=True
+    )
 
     # algorithm -----------------------------------------------------------------------------
     kind: str = Field(
@@ -42,7 +45,7 @@ class LearnerSettings(BaseSettings):
 
     # optimisation --------------------------------------------------------------------------
     lr: float = Field(default=1e-4, gt=0, description="Adam learning rate (paper: 1e-4)")
-    adam_eps: float = Field(default=1e-8, gt=0)
+    adam_eps: float = Field(default=1e-8, gt=0, description="Adam epsilon")
     max_grad_norm: float = Field(
         default=40.0,
         ge=0,
@@ -72,19 +75,27 @@ class LearnerSettings(BaseSettings):
     queue_max_bytes: int = Field(
         default=256 * 1024 * 1024, gt=0, description="byte budget of the incoming queue"
     )
-    max_frame_bytes: int = Field(default=16 * 1024 * 1024, gt=0)
+    max_frame_bytes: int = Field(
+        default=16 * 1024 * 1024, gt=0, description="larger gradient frames are refused unread"
+    )
 
     connect_timeout_s: float = Field(
         default=30.0, ge=0, description="keep retrying the router this long at start"
     )
 
     # persistence and logs ------------------------------------------------------------------
-    checkpoint_dir: Path | None = None
-    checkpoint_every_updates: int = Field(default=1000, ge=0, description="0 = never by count")
-    checkpoint_every_s: float = Field(default=60.0, ge=0, description="0 = never by time")
-    keep_checkpoints: int = Field(default=3, ge=1)
-    tensorboard_dir: Path | None = None
-    tensorboard_every_s: float = Field(default=2.0, gt=0)
+    checkpoint_dir: Path | None = Field(
+        default=None, description="write checkpoints here and resume from the newest"
+    )
+    checkpoint_every_updates: int = Field(
+        default=1000, ge=0, description="checkpoint every N updates (0 = never by count)"
+    )
+    checkpoint_every_s: float = Field(
+        default=60.0, ge=0, description="checkpoint every T seconds (0 = never by time)"
+    )
+    keep_checkpoints: int = Field(default=3, ge=1, description="how many checkpoints to keep")
+    tensorboard_dir: Path | None = Field(default=None, description="write TensorBoard scalars here")
+    tensorboard_every_s: float = Field(default=2.0, gt=0, description="TensorBoard period")
 
     @field_validator("kind")
     @classmethod
