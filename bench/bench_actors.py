@@ -45,7 +45,7 @@ from seasnake.services.actors.a3c import RolloutBuilder, compute_gradient  # noq
 from seasnake.services.actors.env_actor import make_env, run_env_actor  # noqa: E402
 from seasnake.services.actors.runtime import ActorContext  # noqa: E402
 from seasnake.services.actors.settings import A3CSettings  # noqa: E402
-from seasnake.services.actors.worker import A3CWorker  # noqa: E402
+from seasnake.services.learner.client import LearnerClient  # noqa: E402
 
 FROZEN_LR = "1e-12"
 
@@ -134,10 +134,10 @@ def bench_env_actor(
     settings = A3CSettings()
     local, networked, local_cpu, networked_cpu = [], [], [], []
     try:
-        worker = A3CWorker(ctx, lambda _spec: None, settings)
-        assert worker.wait_ready()
-        model = worker.model
-        worker.close()
+        learner = LearnerClient(session, keys, "bench-env", "env", lambda _spec: None, stop=stop)
+        assert learner.wait_ready()
+        model = learner.model
+        learner.close()
         for _ in range(rounds):
             wall, cpu = local_loop(model, env_id, steps, settings)
             local.append(wall)
