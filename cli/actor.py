@@ -1,18 +1,35 @@
-"""``seasnake actor KIND``: start one A3C actor (also ``python -m seasnake.services.actors KIND``).
+"""``seasnake actor KIND``: start one actor (also ``python -m seasnake.services.actors KIND``).
 
-Every option can also come from a ``SEASNAKE_*`` environment variable (as ``deploy/compose.yaml``
-configures them); ``--connect tcp/HOST:PORT`` joins a running session from another shell.
+Each kind's settings are one class of :mod:`seasnake.services.actors.settings` (environment
+``SEASNAKE_*``, as ``deploy/compose.yaml`` configures them); every option here is derived from a
+field of it (default and help written once, there). Flags beat environment variables, which beat
+the defaults. ``--connect tcp/HOST:PORT`` joins a running session from another shell. At start
+each actor writes its effective settings into the run directory (``SEASNAKE_RUN_DIR``, set by
+``seasnake up``).
 """
 
 from __future__ import annotations
 
 import json
-from typing import Annotated, Any
+from pathlib import Path
+from typing import Annotated, Any, TypeVar
 
 import typer
+from pydantic import ValidationError
+
+from seasnake.common.settings import ProcessSettings, option
+from seasnake.services.actors.settings import (
+    BodySettings,
+    EnvActorSettings,
+    OfflineActorSettings,
+    RecorderSettings,
+    WindowActorSettings,
+)
+
+S = TypeVar("S", bound=ProcessSettings)
 
 actor_app = typer.Typer(
-    help="Start an A3C actor: env copy, body + window workers, offline worker, recorder.",
+    help="Start an actor: env copy, body + window workers, offline worker, recorder.",
     no_args_is_help=True,
     pretty_exceptions_enable=False,
 )
@@ -25,20 +42,6 @@ Connect = Annotated[
 ]
 Namespace = Annotated[
     str | None, typer.Option("--namespace", help="training namespace (env SEASNAKE_NAMESPACE)")
-]
-ActorId = Annotated[
-    str | None,
-    typer.Option("--actor-id", envvar="SEASNAKE_ACTOR_ID", help="default: KIND-HOST-PID"),
-]
-NSteps = Annotated[
-    int, typer.Option("--n-steps", envvar="SEASNAKE_N_STEPS", help="rollout length", min=1)
-]
-Gamma = Annotated[float, typer.Option("--gamma", envvar="SEASNAKE_GAMMA", help="discount")]
-Entropy = Annotated[float, typer.Option("--entropy-coef", envvar="SEASNAKE_ENTROPY_COEF")]
-BodyId = Annotated[str, typer.Option("--body-id", envvar="SEASNAKE_BODY_ID")]
-Seed = Annotated[int | None, typer.Option("--seed", envvar="SEASNAKE_SEED")]
-EnvKwargs = Annotated[
-    str, typer.Option("--env-kwargs", envvar="SEASNAKE_ENV_KWARGS", help="JSON make kwargs")
 ]
 
 
@@ -56,13 +59,21 @@ def _bus(connect: str | None, namespace: str | None) -> Any:
         raise typer.BadParameter(str(exc).splitlines()[0]) from None
 
 
-def _settings(n_steps: int, gamma: float, entropy_coef: float) -> Any:
-    from seasnake.services.actors.settings import A3CSettings
-
+def _settings(cls: type[S], **flags: Any) -> S:
+    """``cls`` from the environment with the given flags (by field name) on top; a bad value is
+    a usage error naming its flag."""
+    if isinstance(flags.get("env_kwargs"), str):
+        flags["env_kwargs"] = _json_kwargs(flags["env_kwargs"])
     try:
-        return A3CSettings(n_steps=n_steps, gamma=gamma, entropy_coef=entropy_coef)
-    except ValueError as exc:
-        raise typer.BadParameter(str(exc)) from None
+        return cls.from_flags(**flags)
+    except ValidationError as exc:
+        flag_of = {field: param for param, field in FLAG_RENAMES.items()}
+        problems = []
+        for error in exc.errors():
+            field = str(error["loc"][0]) if error["loc"] else "?"
+            flag = "--" + flag_of.get(field, field).replace("_", "-")
+            problems.append(f"{flag} (env {cls.env_var(field)}): {error['msg']}")
+        raise typer.BadParameter("; ".join(problems)) from None
 
 
 def _json_kwargs(text: str) -> dict[str, Any]:
@@ -75,152 +86,191 @@ def _json_kwargs(text: str) -> dict[str, Any]:
     return value
 
 
+def _record(ctx: Any, *models: Any) -> Path | None:
+    """Write the actor's effective settings into the run directory (if there is one)."""
+    from seasnake.common.settings import run_directory, write_effective_settings
+
+    return write_effective_settings(
+        run_directory(), ctx.actor_id, *models, extra={"kind": ctx.kind}
+    )
+
+
 def _report(counters: dict[str, Any]) -> None:
     typer.echo(json.dumps(counters, default=str))
 
 
+#: parameters named differently from their fields (``--deadline`` sets ``deadline_s``)
+FLAG_RENAMES = {"deadline": "deadline_s", "source": "trial_source", "env": "env_id"}
+
+Env, Win, Off, Body, Rec = (
+    EnvActorSettings,
+    WindowActorSettings,
+    OfflineActorSettings,
+    BodySettings,
+    RecorderSettings,
+)
+
+
 @actor_app.command("env")
 def env_command(
-    env_id: Annotated[
-        str, typer.Option("--env", envvar="SEASNAKE_ENV_ID", help="gymnasium id")
-    ] = "seasnake/SnakeWindows-v0",
-    env_kwargs: EnvKwargs = "",
-    seed: Seed = None,
-    n_steps: NSteps = 89,
-    gamma: Gamma = 0.995,
-    entropy_coef: Entropy = 0.01,
-    max_steps: Annotated[int | None, typer.Option(help="stop after this many env steps")] = None,
+    env_id: Annotated[str | None, option(Env, "env_id", "--env")] = None,
+    env_kwargs: Annotated[str | None, option(Env, "env_kwargs", "--env-kwargs")] = None,
+    seed: Annotated[int | None, option(Env, "seed")] = None,
+    n_steps: Annotated[int | None, option(Env, "n_steps")] = None,
+    gamma: Annotated[float | None, option(Env, "gamma")] = None,
+    entropy_coef: Annotated[float | None, option(Env, "entropy_coef")] = None,
+    max_steps: Annotated[int | None, option(Env, "max_steps")] = None,
     connect: Connect = None,
     namespace: Namespace = None,
-    actor_id: ActorId = None,
+    actor_id: Annotated[str | None, option(Env, "actor_id")] = None,
 ) -> None:
     """One environment copy (any registered gymnasium id) as an A3C worker."""
     from seasnake.services.actors.env_actor import run_env_actor
     from seasnake.services.actors.runtime import actor_runtime, setup_logging
 
     setup_logging()
-    kwargs = _json_kwargs(env_kwargs)
-    settings = _settings(n_steps, gamma, entropy_coef)
-    with actor_runtime("env", _bus(connect, namespace), actor_id) as ctx:
+    s = _settings(
+        Env, env_id=env_id, env_kwargs=env_kwargs, seed=seed, n_steps=n_steps, gamma=gamma,
+        entropy_coef=entropy_coef, max_steps=max_steps, actor_id=actor_id,
+    )  # fmt: skip
+    bus = _bus(connect, namespace)
+    with actor_runtime("env", bus, s.actor_id) as ctx:
+        _record(ctx, s, bus)
         _report(
             run_env_actor(
-                ctx, env_id, env_kwargs=kwargs, seed=seed, settings=settings, max_steps=max_steps
+                ctx, s.env_id, env_kwargs=s.env_kwargs, seed=s.seed, settings=s.a3c(),
+                learner_settings=s.learner_client, clients=s.replay_client,
+                max_steps=s.max_steps,
             )
-        )
+        )  # fmt: skip
 
 
 @actor_app.command("body")
 def body_command(
-    body_id: BodyId = "body-0",
-    env_kwargs: EnvKwargs = "",
-    seed: Seed = None,
-    deadline: Annotated[
-        float,
-        typer.Option(
-            "--deadline", envvar="SEASNAKE_DEADLINE_S", help="seconds per step", min=0.001
-        ),
-    ] = 0.05,
-    max_steps: Annotated[int | None, typer.Option(help="stop after this many steps")] = None,
+    body_id: Annotated[str | None, option(Body, "body_id")] = None,
+    env_kwargs: Annotated[str | None, option(Body, "env_kwargs", "--env-kwargs")] = None,
+    seed: Annotated[int | None, option(Body, "seed")] = None,
+    deadline: Annotated[float | None, option(Body, "deadline_s", "--deadline")] = None,
+    max_steps: Annotated[int | None, option(Body, "max_steps")] = None,
     connect: Connect = None,
     namespace: Namespace = None,
-    actor_id: ActorId = None,
+    actor_id: Annotated[str | None, option(Body, "actor_id")] = None,
 ) -> None:
     """One simulated snake whose 6 windows are `window` actors."""
     from seasnake.services.actors.body import run_body
     from seasnake.services.actors.runtime import actor_runtime, setup_logging
 
     setup_logging()
-    kwargs = _json_kwargs(env_kwargs)
-    with actor_runtime("body", _bus(connect, namespace), actor_id) as ctx:
+    s = _settings(
+        Body, body_id=body_id, env_kwargs=env_kwargs, seed=seed, deadline_s=deadline,
+        max_steps=max_steps, actor_id=actor_id,
+    )  # fmt: skip
+    bus = _bus(connect, namespace)
+    with actor_runtime("body", bus, s.actor_id) as ctx:
+        _record(ctx, s, bus)
         _report(
             run_body(
-                ctx, body_id, env_kwargs=kwargs, seed=seed, deadline_s=deadline, max_steps=max_steps
+                ctx, s.body_id, env_kwargs=s.env_kwargs, seed=s.seed, deadline_s=s.deadline_s,
+                clients=s.replay_client, max_steps=s.max_steps,
             )
-        )
+        )  # fmt: skip
 
 
 @actor_app.command("window")
 def window_command(
-    window: Annotated[
-        int | None,
-        typer.Option(
-            "--window",
-            envvar="SEASNAKE_WINDOW",
-            help="window index 0..5 (default: from the replica number, SEASNAKE_REPLICA)",
-        ),
-    ] = None,
-    replica: Annotated[int, typer.Option(envvar="SEASNAKE_REPLICA", hidden=True)] = 0,
-    body_id: BodyId = "body-0",
-    n_steps: NSteps = 89,
-    gamma: Gamma = 0.995,
-    entropy_coef: Entropy = 0.01,
+    window: Annotated[int | None, option(Win, "window")] = None,
+    replica: Annotated[int | None, option(Win, "replica", hidden=True)] = None,
+    body_id: Annotated[str | None, option(Win, "body_id")] = None,
+    n_steps: Annotated[int | None, option(Win, "n_steps")] = None,
+    gamma: Annotated[float | None, option(Win, "gamma")] = None,
+    entropy_coef: Annotated[float | None, option(Win, "entropy_coef")] = None,
     connect: Connect = None,
     namespace: Namespace = None,
-    actor_id: ActorId = None,
+    actor_id: Annotated[str | None, option(Win, "actor_id")] = None,
 ) -> None:
     """The A3C worker of one window of a `body`."""
     from seasnake.services.actors.runtime import actor_runtime, setup_logging
     from seasnake.services.actors.window_worker import run_window
 
     setup_logging()
-    window = replica if window is None else window
-    if not 0 <= window < 64:
-        raise typer.BadParameter(f"window {window} is outside 0..63")
-    settings = _settings(n_steps, gamma, entropy_coef)
-    with actor_runtime("window", _bus(connect, namespace), actor_id) as ctx:
-        _report(run_window(ctx, body_id, window, settings=settings))
+    s = _settings(
+        Win, window=window, replica=replica, body_id=body_id, n_steps=n_steps, gamma=gamma,
+        entropy_coef=entropy_coef, actor_id=actor_id,
+    )  # fmt: skip
+    bus = _bus(connect, namespace)
+    with actor_runtime("window", bus, s.actor_id) as ctx:
+        _record(ctx, s, bus)
+        _report(
+            run_window(
+                ctx, s.body_id, s.window_index(), settings=s.a3c(),
+                learner_settings=s.learner_client,
+            )
+        )  # fmt: skip
 
 
 @actor_app.command("offline")
 def offline_command(
-    window: Annotated[
-        int | None, typer.Option("--window", envvar="SEASNAKE_WINDOW", help="default: all")
-    ] = None,
-    episodes: Annotated[int, typer.Option(help="episodes per gradient", min=1)] = 1,
-    length: Annotated[int, typer.Option(help="episode length", min=1)] = 89,
-    source: Annotated[
-        str | None, typer.Option(envvar="SEASNAKE_TRIAL_SOURCE", help="hardware | sim")
-    ] = None,
-    seed: Seed = None,
-    gamma: Gamma = 0.995,
-    entropy_coef: Entropy = 0.01,
+    window: Annotated[int | None, option(Off, "window")] = None,
+    episodes: Annotated[int | None, option(Off, "episodes")] = None,
+    length: Annotated[int | None, option(Off, "length")] = None,
+    source: Annotated[str | None, option(Off, "trial_source", "--source")] = None,
+    seed: Annotated[int | None, option(Off, "seed")] = None,
+    gamma: Annotated[float | None, option(Off, "gamma")] = None,
+    entropy_coef: Annotated[float | None, option(Off, "entropy_coef")] = None,
     connect: Connect = None,
     namespace: Namespace = None,
-    actor_id: ActorId = None,
+    actor_id: Annotated[str | None, option(Off, "actor_id")] = None,
 ) -> None:
     """The paper's training: A3C gradients on trial episodes sampled from replay."""
     from seasnake.services.actors.offline import run_offline
     from seasnake.services.actors.runtime import actor_runtime, setup_logging
 
     setup_logging()
-    if source not in (None, "hardware", "sim"):
-        raise typer.BadParameter(f"--source must be hardware or sim, got {source!r}")
-    settings = _settings(length, gamma, entropy_coef)
-    with actor_runtime("offline", _bus(connect, namespace), actor_id) as ctx:
+    s = _settings(
+        Off, window=window, episodes=episodes, length=length, trial_source=source, seed=seed,
+        gamma=gamma, entropy_coef=entropy_coef, actor_id=actor_id,
+    )  # fmt: skip
+    bus = _bus(connect, namespace)
+    with actor_runtime("offline", bus, s.actor_id) as ctx:
+        _record(ctx, s, bus)
         _report(
             run_offline(
-                ctx, window, episodes_per_gradient=episodes, length=length,
-                source=source, seed=seed, settings=settings,  # type: ignore[arg-type]
+                ctx, s.window, episodes_per_gradient=s.episodes, length=s.length,
+                source=s.trial_source, seed=s.seed, settings=s.a3c(), clients=s.replay_client,
+                learner_settings=s.learner_client,
             )
         )  # fmt: skip
 
 
 @actor_app.command("recorder")
 def recorder_command(
-    seconds: Annotated[float, typer.Option(help="length of each trial", min=0.1)] = 15.0,
-    seed: Annotated[int, typer.Option(envvar="SEASNAKE_SEED")] = 0,
-    max_trials: Annotated[int | None, typer.Option(help="stop after this many")] = None,
+    seconds: Annotated[float | None, option(Rec, "seconds")] = None,
+    seed: Annotated[int | None, option(Rec, "seed")] = None,
+    max_trials: Annotated[int | None, option(Rec, "max_trials")] = None,
     connect: Connect = None,
     namespace: Namespace = None,
-    actor_id: ActorId = None,
+    actor_id: Annotated[str | None, option(Rec, "actor_id")] = None,
 ) -> None:
     """Compliant-controller trials in the simulator, uploaded to replay as they finish."""
     from seasnake.services.actors.recorder import run_recorder
     from seasnake.services.actors.runtime import actor_runtime, setup_logging
 
     setup_logging()
-    with actor_runtime("recorder", _bus(connect, namespace), actor_id) as ctx:
-        _report(run_recorder(ctx, seconds=seconds, seed=seed, max_trials=max_trials))
+    s = _settings(Rec, seconds=seconds, seed=seed, max_trials=max_trials, actor_id=actor_id)
+    bus = _bus(connect, namespace)
+    with actor_runtime("recorder", bus, s.actor_id) as ctx:
+        _record(ctx, s, bus)
+        _report(run_recorder(ctx, seconds=s.seconds, seed=s.seed, max_trials=s.max_trials))
+
+
+#: command -> (its function, its settings class, {parameter: field} where the names differ)
+COMMANDS: dict[str, tuple[Any, type[ProcessSettings], dict[str, str]]] = {
+    "env": (env_command, Env, {}),
+    "body": (body_command, Body, {"deadline": "deadline_s"}),
+    "window": (window_command, Win, {}),
+    "offline": (offline_command, Off, {"source": "trial_source"}),
+    "recorder": (recorder_command, Rec, {}),
+}
 
 
 def register(app: typer.Typer) -> None:

@@ -163,4 +163,8 @@ def window_policy_spec(n_windows: int = 6, **widths: object) -> ModelSpec:
     This is the spec of ``seasnake/SnakeWindows-v0`` (one policy shared by the window rows),
     available without building the simulator.
     """
-    return ModelSpec(obs_dim=7, action_kind="discrete", n_actions=9, rows=n_windows, **widths)
+    from seasnake.common.window_mdp import N_ACTIONS, STATE_SIZE
+
+    return ModelSpec(
+        obs_dim=STATE_SIZE, action_kind="discrete", n_actions=N_ACTIONS, rows=n_windows, **widths
+    )

@@ -25,8 +25,10 @@ __all__ = [
     "A_STEP",
     "EPISODE_LENGTH",
     "NO_CHANGE",
+    "N_ACTIONS",
     "O_STEP",
     "SCORE_OFFSET",
+    "STATE_SIZE",
     "Episode",
     "EpisodeError",
     "action_index",
@@ -39,6 +41,10 @@ __all__ = [
 
 #: Half a gait cycle of control steps: the paper's offline episode length.
 EPISODE_LENGTH = 89
+#: A window's state: (tau_mod, A_j, O_j, F_j, F_{W+j}, A0, ws0).
+STATE_SIZE = 7
+#: A window's actions: the 9 shape increments (dA, dO).
+N_ACTIONS = len(ACTION_INCREMENTS)
 #: Control steps per gait cycle used by the released scoring (Ts/dt = 177.8).
 SCORE_OFFSET = 177
 #: Position coordinates spanning the ground plane (index 1 is height).

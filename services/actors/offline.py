@@ -21,6 +21,7 @@ import zenoh
 from seasnake.common.codec import FrameError, decode, encode, require
 from seasnake.common.messages.replay import EpisodeBatch, EpisodeRequest
 from seasnake.common.model import ActorCritic, window_policy_spec
+from seasnake.common.window_mdp import EPISODE_LENGTH, N_ACTIONS, STATE_SIZE
 from seasnake.services.actors.a3c import (
     compute_gradient,
     discounted_returns,
@@ -78,7 +79,7 @@ def run_offline(
     window: int | None,
     *,
     episodes_per_gradient: int = 1,
-    length: int = 89,
+    length: int = EPISODE_LENGTH,
     source: Literal["hardware", "sim"] | None = None,
     seed: int | None = None,
     settings: A3CSettings | None = None,
@@ -128,15 +129,19 @@ def run_offline(
                         problem = "replay_error"
                         log.warning("%s: replay: %s", ctx.actor_id, batch.error)
                     else:
-                        states = require(arrays, "states", shape=(None, length, 7), finite=True)
+                        states = require(
+                            arrays, "states", shape=(None, length, STATE_SIZE), finite=True
+                        )
                         actions = require(
                             arrays, "actions", dtype="<i8", shape=(len(states), length)
                         )
                         rewards = require(
                             arrays, "rewards", shape=(len(states), length), finite=True
                         )
-                        if len(states) == 0 or actions.min() < 0 or actions.max() > 8:
-                            raise FrameError("bad_array", "empty batch or action outside 0..8")
+                        if len(states) == 0 or actions.min() < 0 or actions.max() >= N_ACTIONS:
+                            raise FrameError(
+                                "bad_array", f"empty batch or action outside 0..{N_ACTIONS - 1}"
+                            )
             except FrameError as exc:
                 problem = f"bad_reply_{exc.reason}"
                 log.warning("%s: bad episode reply: %s", ctx.actor_id, exc)

@@ -9,13 +9,21 @@ logged data that loss has no minimum (a logged action with a negative advantage 
 log pi = -inf) and our offline training diverged with it (``docs/results.md``), so actors that
 learn from logged trials use ``offline_policy_loss``, a weighted imitation of the logged actions
 whose weights are never negative; ``policy_loss`` stays the paper's for an actor's own rollouts.
+
+Each actor process has one settings class below (``EnvActorSettings``, ...; environment
+``SEASNAKE_*``), from which ``cli/actor.py`` derives its flags, so every default is written once.
 """
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Any, Literal
 
 from pydantic import BaseModel, Field
+from pydantic_settings import SettingsConfigDict
+
+from seasnake.common.settings import ProcessSettings
+from seasnake.common.window_mdp import EPISODE_LENGTH
+from seasnake.services.learner.settings import LearnerClientSettings
 
 #: ``a3c``: the paper's ``log pi(a|s) A`` (Eq. 10), for on-policy rollouts.
 #: ``awr``: advantage-weighted regression, ``min(exp(z / beta), max_weight) log pi``, z the
@@ -31,7 +39,10 @@ class A3CSettings(BaseModel):
 
     gamma: float = Field(default=0.995, gt=0, le=1, description="discount factor")
     n_steps: int = Field(
-        default=89, ge=1, le=100_000, description="rollout length (or an episode's end)"
+        default=EPISODE_LENGTH,
+        ge=1,
+        le=100_000,
+        description="rollout length (or an episode's end)",
     )
     entropy_coef: float = Field(default=0.01, ge=0, description="entropy bonus weight (beta)")
     value_coef: float = Field(default=0.5, ge=0, description="weight of the value loss")
@@ -75,3 +86,88 @@ class BusClientSettings(BaseModel):
     weights_timeout_s: float = Field(
         default=2.0, gt=0, description="a get to replay (episodes) gives up after this"
     )
+
+
+# --- one settings class per actor process (``seasnake actor KIND`` derives its flags) --------
+
+
+class ActorSettings(ProcessSettings):
+    """What every actor process has: ``SEASNAKE_*`` variables (``SEASNAKE_ACTOR_ID``, ...);
+    nested models by ``__`` (``SEASNAKE_LEARNER_CLIENT__MAX_AHEAD=4``)."""
+
+    model_config = SettingsConfigDict(
+        env_prefix="SEASNAKE_", extra="ignore", validate_default=True, env_nested_delimiter="__"
+    )
+
+    actor_id: str | None = Field(default=None, description="default: KIND-HOST-PID")
+
+
+class A3CActorSettings(ActorSettings, A3CSettings):
+    """An actor that computes A3C gradients: the A3C knobs and its learner client's."""
+
+    learner_client: LearnerClientSettings = Field(default_factory=LearnerClientSettings)
+    replay_client: BusClientSettings = Field(default_factory=BusClientSettings)
+
+    def a3c(self) -> A3CSettings:
+        """The A3C hyperparameters alone (what ``a3c.compute_gradient`` takes)."""
+        return A3CSettings.model_validate(self.model_dump(include=set(A3CSettings.model_fields)))
+
+
+class EnvActorSettings(A3CActorSettings):
+    """``seasnake actor env``: one gymnasium environment copy as an A3C worker."""
+
+    env_id: str = Field(default="seasnake/SnakeWindows-v0", description="gymnasium id")
+    env_kwargs: dict[str, Any] = Field(
+        default_factory=dict, description="gymnasium.make keyword arguments (JSON)"
+    )
+    seed: int | None = Field(default=None, description="seed of the first reset")
+    max_steps: int | None = Field(default=None, ge=1, description="stop after this many steps")
+
+
+class WindowActorSettings(A3CActorSettings):
+    """``seasnake actor window``: the A3C worker of one window of a body."""
+
+    window: int | None = Field(
+        default=None, ge=0, lt=64, description="window index (default: the replica number)"
+    )
+    replica: int = Field(default=0, ge=0, description="replica number (set by seasnake up)")
+    body_id: str = Field(default="body-0", description="the body whose window this is")
+
+    def window_index(self) -> int:
+        return self.replica if self.window is None else self.window
+
+
+class OfflineActorSettings(A3CActorSettings):
+    """``seasnake actor offline``: A3C gradients on trial episodes sampled from replay."""
+
+    window: int | None = Field(default=None, ge=0, lt=64, description="window (default: all)")
+    episodes: int = Field(default=1, ge=1, description="episodes per gradient")
+    length: int = Field(default=EPISODE_LENGTH, ge=1, description="episode length")
+    trial_source: Literal["hardware", "sim"] | None = Field(
+        default=None, description="sample trials of this source only (default: any)"
+    )
+    seed: int | None = Field(default=None, description="seed of the episode sampling")
+
+    def a3c(self) -> A3CSettings:
+        return super().a3c().model_copy(update={"n_steps": self.length})
+
+
+class BodySettings(ActorSettings):
+    """``seasnake actor body``: one simulated snake whose windows are ``window`` actors."""
+
+    body_id: str = Field(default="body-0", description="the body's id (its windows use it)")
+    env_kwargs: dict[str, Any] = Field(
+        default_factory=dict, description="gymnasium.make keyword arguments (JSON)"
+    )
+    seed: int | None = Field(default=None, description="seed of the simulator")
+    deadline_s: float = Field(default=0.05, ge=0.001, description="seconds per control step")
+    max_steps: int | None = Field(default=None, ge=1, description="stop after this many steps")
+    replay_client: BusClientSettings = Field(default_factory=BusClientSettings)
+
+
+class RecorderSettings(ActorSettings):
+    """``seasnake actor recorder``: compliant-controller trials uploaded to replay."""
+
+    seconds: float = Field(default=15.0, ge=0.1, description="length of each trial")
+    seed: int = Field(default=0, description="seed of the first trial")
+    max_trials: int | None = Field(default=None, ge=1, description="stop after this many")

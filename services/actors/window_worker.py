@@ -20,6 +20,7 @@ import numpy as np
 from seasnake.common.codec import FrameError, decode, encode, require
 from seasnake.common.messages.body import BodyStep, WindowAction
 from seasnake.common.model import window_policy_spec
+from seasnake.common.window_mdp import STATE_SIZE
 from seasnake.services.actors.a3c import RolloutBuilder, compute_gradient
 from seasnake.services.actors.runtime import ActorContext
 from seasnake.services.actors.settings import A3CSettings
@@ -75,7 +76,7 @@ def run_window(
                 continue
             try:
                 message, arrays = decode(frame, BodyStep)
-                states = require(arrays, "states", shape=(None, 7), finite=True)
+                states = require(arrays, "states", shape=(None, STATE_SIZE), finite=True)
                 if window >= len(states):
                     raise FrameError("bad_shape", f"no row {window} in states {states.shape}")
             except FrameError as exc:

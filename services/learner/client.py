@@ -48,7 +48,6 @@ from typing import Protocol
 import numpy as np
 import torch
 import zenoh
-from pydantic import BaseModel, Field
 
 from seasnake.common.buffered_publisher import BufferedPublisher
 from seasnake.common.codec import FrameError, decode, encode, require
@@ -56,6 +55,15 @@ from seasnake.common.keys import Keys
 from seasnake.common.messages import sequence_start
 from seasnake.common.messages.learner import GradientPacket, WeightsMessage
 from seasnake.common.model import ActorCritic, ModelSpec
+from seasnake.services.learner.settings import LearnerClientSettings
+
+__all__ = [
+    "LearnerClient",
+    "LearnerClientSettings",
+    "SpecCheck",
+    "model_size",
+    "same_shape_check",
+]
 
 log = logging.getLogger("seasnake.learner.client")
 
@@ -69,40 +77,6 @@ class LossLike(Protocol):
     policy_loss: float
     value_loss: float
     entropy: float
-
-
-class LearnerClientSettings(BaseModel):
-    """Buffers, freshness policy and backoff of an actor's learner client."""
-
-    max_pending_gradients: int = Field(
-        default=4, ge=1, description="gradients kept while no learner listens (oldest dropped)"
-    )
-    max_ahead: int | None = Field(
-        default=2,
-        ge=1,
-        description="gradients on one weights version before waiting for the learner's next "
-        "(None: never wait)",
-    )
-    refresh_after_s: float | None = Field(
-        default=0.25,
-        gt=0,
-        description="a rollout longer than this takes the newest weights before its gradient "
-        "(None: never)",
-    )
-    refresh_versions: int = Field(
-        default=8,
-        ge=0,
-        description="after a slow rollout, also ask the learner (a get) when its weights moved "
-        "on by more than this many versions during the rollout",
-    )
-    sync_timeout_s: float = Field(
-        default=0.5, gt=0, description="longest wait for newer weights when ahead"
-    )
-    weights_timeout_s: float = Field(
-        default=2.0, gt=0, description="a get for the learner's weights gives up after this"
-    )
-    backoff_initial_s: float = Field(default=0.1, gt=0, description="first wait while away")
-    backoff_max_s: float = Field(default=5.0, gt=0, description="longest wait while away")
 
 
 def same_shape_check(expected: ModelSpec) -> SpecCheck:

@@ -13,12 +13,15 @@ algorithm (``services/learner/kind.py``); a kind's own knobs are fields here too
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from pydantic import Field, field_validator
+from pydantic import BaseModel, Field, field_validator
 from pydantic_settings import SettingsConfigDict
 
-from seasnake.common.model import ModelSpec, window_policy_spec
 from seasnake.common.settings import ProcessSettings
+
+if TYPE_CHECKING:  # torch is imported only when a model is built (the CLI's --help stays fast)
+    from seasnake.common.model import ModelSpec
 
 
 class LearnerSettings(ProcessSettings):
@@ -108,6 +111,8 @@ class LearnerSettings(ProcessSettings):
 
     def model_spec(self) -> ModelSpec:
         """The network this learner trains: from ``env``'s spaces, else the window policy."""
+        from seasnake.common.model import window_policy_spec
+
         widths = {"actor_hidden": self.actor_hidden, "critic_hidden": self.critic_hidden}
         if self.env is None:
             return window_policy_spec(**widths)
@@ -120,6 +125,8 @@ def spec_from_env(env_id: str, **widths: object) -> ModelSpec:
 
     import gymnasium
 
+    from seasnake.common.model import ModelSpec
+
     if importlib.util.find_spec("seasnake.common.envs") is not None:
         import seasnake.common.envs  # noqa: F401 - registers seasnake/* ids
 
@@ -131,3 +138,37 @@ def spec_from_env(env_id: str, **widths: object) -> ModelSpec:
         return ModelSpec.from_spaces(env.observation_space, env.action_space, **widths)
     finally:
         env.close()
+
+
+class LearnerClientSettings(BaseModel):
+    """Buffers, freshness policy and backoff of an actor's learner client."""
+
+    max_pending_gradients: int = Field(
+        default=4, ge=1, description="gradients kept while no learner listens (oldest dropped)"
+    )
+    max_ahead: int | None = Field(
+        default=2,
+        ge=1,
+        description="gradients on one weights version before waiting for the learner's next "
+        "(None: never wait)",
+    )
+    refresh_after_s: float | None = Field(
+        default=0.25,
+        gt=0,
+        description="a rollout longer than this takes the newest weights before its gradient "
+        "(None: never)",
+    )
+    refresh_versions: int = Field(
+        default=8,
+        ge=0,
+        description="after a slow rollout, also ask the learner (a get) when its weights moved "
+        "on by more than this many versions during the rollout",
+    )
+    sync_timeout_s: float = Field(
+        default=0.5, gt=0, description="longest wait for newer weights when ahead"
+    )
+    weights_timeout_s: float = Field(
+        default=2.0, gt=0, description="a get for the learner's weights gives up after this"
+    )
+    backoff_initial_s: float = Field(default=0.1, gt=0, description="first wait while away")
+    backoff_max_s: float = Field(default=5.0, gt=0, description="longest wait while away")
