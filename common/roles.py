@@ -1,9 +1,10 @@
 """The roles of a distributed actor/learner system, after DeepMind Acme's ``core.py``.
 
 One short file so a newcomer finds every role at a glance; the wire between them is in
-``docs/protocol.md``. In seasnake the variable source and the adder are bus clients
-(``services/actors/variable_source.py``, ``services/actors/replay_adder.py``), so an actor talks
-to the learner and to replay only through them.
+``docs/protocol.md``. In seasnake the variable source is the learner's client
+(``services/learner/client.py``: weights in, gradients out) and the adder is replay's
+(``services/actors/replay_adder.py``), so an actor talks to the learner and to replay only
+through them.
 """
 
 from __future__ import annotations

@@ -78,8 +78,8 @@ def test_offline_workers_learn_from_trials_and_the_recorder_adds_trials(
         procs["recorder"].wait(timeout=120)
         assert procs["recorder"].returncode == 0, stop(procs["recorder"])
         wait_until(
-            lambda: query_json(bus_session, keys.replay_status, 1.0)["trials"]
-            == ingested["trials"] + 1,
+            lambda: (r := query_json(bus_session, keys.replay_status, 1.0))
+            and r["trials"] == ingested["trials"] + 1,
             30, interval_s=0.3, what="the recorded trial in replay",
         )  # fmt: skip
     finally:
