@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import os
-import socket
 import uuid
 from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+from processes import free_port, router
 
 REPO = Path(__file__).resolve().parents[1]
 SHARED = Path(os.environ.get("SEASNAKE_SHARED", REPO.parent / "shared"))
@@ -27,23 +27,14 @@ def hardware_trials() -> Path:
     return HARDWARE_TRIALS
 
 
-def free_port() -> int:
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        return sock.getsockname()[1]
+__all__ = ["free_port"]  # tests import it from here too
 
 
 @pytest.fixture(scope="session")
 def zenoh_router() -> Iterator[str]:
     """A real Zenoh router (in this process) on a free loopback port; yields its endpoint."""
-    from seasnake.common.bus import start_router
-
-    endpoint = f"tcp/127.0.0.1:{free_port()}"
-    router = start_router([endpoint])
-    try:
+    with router() as endpoint:
         yield endpoint
-    finally:
-        router.close()
 
 
 @pytest.fixture

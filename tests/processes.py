@@ -1,19 +1,59 @@
-"""Helpers for tests that run real service processes: start, wait on conditions, stop."""
+"""The one harness for real service processes, shared by ``tests/`` and ``bench/``: a free port,
+an in-process Zenoh router, a service process in its own process group, waiting on its status.
+
+It lives with the tests, not in the installed package: it is test equipment, and a user's
+``pip install seasnake`` should not ship it. The benchmarks import it from here (``bench/``
+puts ``tests/`` on ``sys.path``), so neither folder keeps a copy.
+
+- :func:`free_port` / :func:`router`: a loopback endpoint nobody uses, and a router on it;
+- :func:`start` / :func:`stop`: a ``python ...`` process with captured output, stopped by
+  signal (killed if it does not stop);
+- :func:`service`: both around a block, failing the test when the process crashed, i.e. did
+  not exit with ``expect_exit`` (0: a clean stop on SIGTERM);
+- :func:`wait_until` / :func:`wait_status`: poll a condition with a deadline; a status query
+  that got no answer (``None``) is retried, not an error.
+"""
 
 from __future__ import annotations
 
 import contextlib
 import os
 import signal
+import socket
 import subprocess
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
-from typing import TypeVar
+from typing import Any, TypeVar
 
 T = TypeVar("T")
 REPO = Path(__file__).resolve().parents[1]
+
+
+def free_port() -> int:
+    """A TCP port on 127.0.0.1 that nothing listens on right now."""
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]
+
+
+def free_endpoint() -> str:
+    """A Zenoh endpoint on a free loopback port."""
+    return f"tcp/127.0.0.1:{free_port()}"
+
+
+@contextlib.contextmanager
+def router(endpoint: str | None = None) -> Iterator[str]:
+    """A real Zenoh router in this process (on a free port by default); yields its endpoint."""
+    from seasnake.common.bus import start_router
+
+    endpoint = endpoint or free_endpoint()
+    session = start_router([endpoint])
+    try:
+        yield endpoint
+    finally:
+        session.close()
 
 
 def start(args: Sequence[str], env: dict[str, str] | None = None, **kw) -> subprocess.Popen:
@@ -46,6 +86,23 @@ def wait_until(
         time.sleep(interval_s)
 
 
+def wait_status(
+    query: Callable[[], dict[str, Any] | None],
+    condition: Callable[[dict[str, Any]], bool],
+    what: str,
+    deadline_s: float = 30.0,
+    interval_s: float = 0.1,
+) -> dict[str, Any]:
+    """Poll a service's status (``query()``; ``None`` = no answer yet, retried) until
+    ``condition(status)`` holds; return that status."""
+
+    def check() -> dict[str, Any] | None:
+        status = query()
+        return status if status is not None and condition(status) else None
+
+    return wait_until(check, deadline_s, interval_s, what=what)
+
+
 def stop(proc: subprocess.Popen, sig: int = signal.SIGTERM, timeout: float = 20.0) -> str:
     """Signal the process group, wait, kill if needed; return its captured output."""
     if proc.poll() is None:
@@ -56,4 +113,41 @@ def stop(proc: subprocess.Popen, sig: int = signal.SIGTERM, timeout: float = 20.
     except subprocess.TimeoutExpired:
         os.killpg(proc.pid, signal.SIGKILL)
         out, _ = proc.communicate(timeout=10)
+    except ValueError:  # already communicated: the output was read before
+        out = b""
     return (out or b"").decode(errors="replace") if isinstance(out, bytes) else (out or "")
+
+
+class ServiceCrashed(AssertionError):
+    """A service process ended with another exit status than the one expected."""
+
+
+@contextlib.contextmanager
+def service(
+    args: Sequence[str],
+    env: dict[str, str] | None = None,
+    *,
+    expect_exit: int = 0,
+    stop_timeout: float = 30.0,
+    **kw: Any,
+) -> Iterator[subprocess.Popen]:
+    """Run a service process around a block, then stop it (SIGTERM). The process's output is
+    left in ``proc.output``. When the block succeeded but the process did not end with
+    ``expect_exit`` (a crash, at any time, shutdown included), :class:`ServiceCrashed` fails
+    the test with the output; when the block failed, the output is printed beside its error."""
+    proc = start(args, env=env, **kw)
+    failed = False
+    try:
+        yield proc
+    except BaseException:
+        failed = True
+        raise
+    finally:
+        proc.output = stop(proc, timeout=stop_timeout)  # type: ignore[attr-defined]
+        if failed:
+            print(proc.output)  # type: ignore[attr-defined]
+        elif proc.returncode != expect_exit:
+            raise ServiceCrashed(
+                f"{' '.join(args)} exited with {proc.returncode}, expected {expect_exit}:\n"
+                f"{proc.output[-4000:]}"  # type: ignore[attr-defined]
+            )

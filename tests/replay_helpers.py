@@ -26,22 +26,21 @@ def transition_arrays(count: int = 256, obs_dim: int = 7, tag: float = 0.0) -> d
     }
 
 
+def server_args(data_dir: Path, *extra: str) -> list[str]:
+    return ["-m", "seasnake.services.replay", "--data-dir", str(data_dir), *extra]
+
+
 def start_server(bus_env: dict, data_dir: Path, *extra: str):
     """Start ``python -m seasnake.services.replay`` on ``data_dir`` (the caller stops it)."""
-    return processes.start(
-        ["-m", "seasnake.services.replay", "--data-dir", str(data_dir), *extra], env=bus_env
-    )
+    return processes.start(server_args(data_dir, *extra), env=bus_env)
 
 
 @contextlib.contextmanager
-def running_server(bus_env: dict, data_dir: Path, *extra: str) -> Iterator:
-    proc = start_server(bus_env, data_dir, *extra)
-    try:
+def running_server(bus_env: dict, data_dir: Path, *extra: str, expect_exit: int = 0) -> Iterator:
+    """A replay server process around a block; the test fails if it crashed (an exit other
+    than ``expect_exit``, 0 being a clean stop on SIGTERM), at shutdown too."""
+    with processes.service(server_args(data_dir, *extra), bus_env, expect_exit=expect_exit) as proc:
         yield proc
-    finally:
-        output = processes.stop(proc)
-        if proc.returncode not in (0, -15):
-            print(output)
 
 
 def client(bus_session, namespace: str) -> ReplayClient:
@@ -51,9 +50,4 @@ def client(bus_session, namespace: str) -> ReplayClient:
 
 def wait_status(replay: ReplayClient, condition, what: str, deadline_s: float = 30.0) -> dict:
     """Poll the replay status until ``condition(status)`` holds; return that status."""
-
-    def check():
-        status = replay.status()
-        return status if status is not None and condition(status) else None
-
-    return processes.wait_until(check, deadline_s, what=what)
+    return processes.wait_status(replay.status, condition, what, deadline_s)

@@ -17,6 +17,7 @@ BATCHES, ROWS = 12, 32
 
 def _stream_all(replay: ReplayClient, actor_id: str) -> dict:
     """Stream the batches and wait until the server has written every one of them."""
+    assert replay.stream_ready(30)
     for seq in range(BATCHES):
         replay.stream(transition_arrays(ROWS, tag=seq), actor_id=actor_id, seq=seq, env_id="e7")
     return wait_status(

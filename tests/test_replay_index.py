@@ -3,16 +3,16 @@
 from __future__ import annotations
 
 import threading
-import time
 
 import numpy as np
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
+from processes import wait_until
 from replay_helpers import transition_arrays
 
 from seasnake.services.replay.index import SampleError, TransitionIndex
-from seasnake.services.replay.rate_limiter import RateLimiter
+from seasnake.services.replay.rate_limiter import MinSize, SampleToInsertRatio
 from seasnake.services.replay.records import TransitionBlock
 from seasnake.services.replay.seen_keys import SeenKeys
 
@@ -58,7 +58,7 @@ def test_filters_and_shapes():
 
 
 def test_rate_limiter_min_size_and_samples_per_insert():
-    limiter = RateLimiter(min_size=10, samples_per_insert=2.0, error_buffer=5)
+    limiter = SampleToInsertRatio(samples_per_insert=2.0, min_size_to_sample=10, error_buffer=5)
     assert not limiter.try_acquire(1) and not limiter.acquire(1, timeout=0.01)
     assert limiter.limited == 1
     limiter.inserted_items(20, size=20)
@@ -67,15 +67,31 @@ def test_rate_limiter_min_size_and_samples_per_insert():
     assert "samples per insert" in limiter.reason(1)
 
 
+def test_rate_limiters_refuse_arguments_that_could_never_sample():
+    for bad in (
+        lambda: MinSize(0),
+        lambda: SampleToInsertRatio(0.0),
+        lambda: SampleToInsertRatio(-1.0),
+        lambda: SampleToInsertRatio(4.0, error_buffer=3.0),  # below max(1, spi)
+        lambda: SampleToInsertRatio(0.5, error_buffer=0.5),  # below 1
+        lambda: SampleToInsertRatio(1.0, min_size_to_sample=0),
+    ):
+        with pytest.raises(ValueError):
+            bad()
+    assert SampleToInsertRatio(4.0, error_buffer=4.0).samples_per_insert == 4.0
+
+
 def test_a_waiting_sample_is_released_by_an_insert():
-    limiter = RateLimiter(min_size=100)
+    limiter = MinSize(100)
     results = []
-    waiter = threading.Thread(target=lambda: results.append(limiter.acquire(10, timeout=20)))
+    waiter = threading.Thread(target=lambda: results.append(limiter.acquire(10, timeout=60)))
     waiter.start()
-    time.sleep(0.05)
+    wait_until(lambda: limiter.waiting == 1, 30, 0.01, what="the sampler to wait")
+    assert results == [] and limiter.sampled == 0  # blocked: the table is below its min size
     limiter.inserted_items(100, size=100)
-    waiter.join(timeout=20)
-    assert results == [True] and limiter.sampled == 10
+    waiter.join(timeout=60)
+    assert results == [True] and limiter.sampled == 10 and limiter.waiting == 0
+    assert limiter.limited == 0
 
 
 def test_oversize_samples_are_refused():

@@ -10,6 +10,7 @@ from collections import Counter
 
 import numpy as np
 import processes
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from mcap.reader import make_reader
@@ -59,6 +60,7 @@ def test_inserts_retries_bad_input_and_sampling(bus_env, bus_session, namespace,
         patched = patched.replace(b'"version":1', b'"version":9', 1)
         assert replay.insert_frame(patched).reason == "unknown_version"
 
+        assert replay.stream_ready(30)
         for seq in range(3):  # fire and forget, one of them a repeat
             replay.stream(
                 transition_arrays(100, tag=50 + seq), actor_id="s", seq=min(seq, 1), env_id="e7"
@@ -81,7 +83,7 @@ def test_inserts_retries_bad_input_and_sampling(bus_env, bus_session, namespace,
         assert header.error == "" and arrays["obs"].shape == (64, 7)
         assert set(np.unique(arrays["reward"])) <= {0.0, 1.0, 2.0, 3.0, 50.0, 51.0}
         header, arrays = replay.sample_transitions(
-            TransitionRequest(count=5, actor_kind="recorder")
+            TransitionRequest(count=5, env_id="e3", actor_kind="recorder")
         )
         assert arrays["obs"].shape == (5, 3)
         header, _ = replay.sample_transitions(TransitionRequest(count=5))
@@ -96,12 +98,23 @@ def test_inserts_retries_bad_input_and_sampling(bus_env, bus_session, namespace,
     )
 
 
+def test_a_replay_process_that_crashes_fails_the_test(bus_env, tmp_path):
+    """The harness reports a server that died (here: its data directory is a file, exit 2)
+    instead of passing quietly."""
+    occupied = tmp_path / "occupied"
+    occupied.write_text("a file, not a directory")
+    crashed = pytest.raises(processes.ServiceCrashed, match="exited with 2")
+    with crashed as caught, running_server(bus_env, occupied) as proc:
+        proc.wait(timeout=120)
+    assert "cannot use the data directory" in str(caught.value)
+
+
 def test_rate_limits_and_capacity(bus_env, bus_session, namespace, tmp_path):
     env = dict(
         bus_env,
         SEASNAKE_REPLAY_MIN_TRANSITIONS="256",
         SEASNAKE_REPLAY_SAMPLES_PER_INSERT="1",
-        SEASNAKE_REPLAY_SPI_ERROR_BUFFER="0",
+        SEASNAKE_REPLAY_SPI_ERROR_BUFFER="1",
         SEASNAKE_REPLAY_SAMPLE_TIMEOUT_S="0.2",
         SEASNAKE_REPLAY_CAPACITY="600",
     )
@@ -115,7 +128,7 @@ def test_rate_limits_and_capacity(bus_env, bus_session, namespace, tmp_path):
         header, arrays = replay.sample_transitions(TransitionRequest(count=200))
         assert header.error == "" and len(arrays["reward"]) == 200
         header, _ = replay.sample_transitions(TransitionRequest(count=100))
-        assert "samples per insert" in header.error  # budget: 1 * (512 - 256) = 256
+        assert "samples per insert" in header.error  # budget: 1 * (512 - 256) + 1 = 257
         assert replay.insert(transition_arrays(256), actor_id="a", seq=2).status == "stored"
         header, _ = replay.sample_transitions(TransitionRequest(count=100))
         assert header.error == ""

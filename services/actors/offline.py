@@ -18,13 +18,14 @@ from typing import Any, Literal
 import numpy as np
 import zenoh
 
-from seasnake.common.codec import FrameError, decode, encode, require
-from seasnake.common.messages.replay import EpisodeBatch, EpisodeRequest
+from seasnake.common.codec import FrameError, require
+from seasnake.common.messages.replay import EpisodeRequest
 from seasnake.common.model import ActorCritic, window_policy_spec
 from seasnake.services.actors.a3c import discounted_returns, lambda_returns, state_values
 from seasnake.services.actors.runtime import ActorContext
 from seasnake.services.actors.settings import A3CSettings, BusClientSettings
 from seasnake.services.actors.worker import A3CWorker, same_shape_check
+from seasnake.services.replay.client import ReplayClient, ReplayUnavailable
 
 log = logging.getLogger("seasnake.actors.offline")
 
@@ -53,17 +54,6 @@ def logged_batch(
     return states[:, :-1], actions[:, :-1], returns
 
 
-def sample_episodes(
-    session: zenoh.Session, key: str, request: EpisodeRequest, timeout: float
-) -> tuple[EpisodeBatch, dict[str, np.ndarray]] | None:
-    """One EpisodeRequest to the replay server; ``None`` if nothing answered in time."""
-    for reply in session.get(key, payload=encode(request), timeout=timeout):
-        if reply.ok is None:
-            continue
-        return decode(reply.ok.payload.to_bytes(), EpisodeBatch)
-    return None
-
-
 def run_offline(
     ctx: ActorContext,
     window: int | None,
@@ -87,6 +77,7 @@ def run_offline(
     worker = A3CWorker(
         ctx, same_shape_check(window_policy_spec()), settings, clients, max_ahead=max_ahead
     )
+    replay = ReplayClient(ctx.session, ctx.keys, timeout=clients.weights_timeout_s)
     rng = np.random.default_rng(seed)
     errors: Counter[str] = Counter()
     counters: dict[str, Any] = {"gradients": 0, "episodes": 0}
@@ -107,26 +98,18 @@ def run_offline(
             )
             problem = ""
             try:
-                answer = sample_episodes(
-                    ctx.session, ctx.keys.replay_sample_episodes, request, clients.weights_timeout_s
-                )
-                if answer is None:
-                    problem = "replay_away"
+                batch, arrays = replay.sample_episodes(request)
+                if batch.error:
+                    problem = "replay_error"
+                    log.warning("%s: replay: %s", ctx.actor_id, batch.error)
                 else:
-                    batch, arrays = answer
-                    if batch.error:
-                        problem = "replay_error"
-                        log.warning("%s: replay: %s", ctx.actor_id, batch.error)
-                    else:
-                        states = require(arrays, "states", shape=(None, length, 7), finite=True)
-                        actions = require(
-                            arrays, "actions", dtype="<i8", shape=(len(states), length)
-                        )
-                        rewards = require(
-                            arrays, "rewards", shape=(len(states), length), finite=True
-                        )
-                        if len(states) == 0 or actions.min() < 0 or actions.max() > 8:
-                            raise FrameError("bad_array", "empty batch or action outside 0..8")
+                    states = require(arrays, "states", shape=(None, length, 7), finite=True)
+                    actions = require(arrays, "actions", dtype="<i8", shape=(len(states), length))
+                    rewards = require(arrays, "rewards", shape=(len(states), length), finite=True)
+                    if len(states) == 0 or actions.min() < 0 or actions.max() > 8:
+                        raise FrameError("bad_array", "empty batch or action outside 0..8")
+            except ReplayUnavailable:
+                problem = "replay_away"
             except FrameError as exc:
                 problem = f"bad_reply_{exc.reason}"
                 log.warning("%s: bad episode reply: %s", ctx.actor_id, exc)

@@ -8,40 +8,18 @@ same ``(actor_id, seq)``, so a retry is stored once.
 
 from __future__ import annotations
 
-import io
 import logging
 from collections import Counter
 from typing import Any
 
-import numpy as np
 import zenoh
 
-from seasnake.common.codec import FrameError, decode, encode
-from seasnake.common.messages.replay import InsertAck, TrialUpload
+from seasnake.common.codec import FrameError
 from seasnake.services.actors.runtime import ActorContext, sequence_start
 from seasnake.services.actors.settings import BusClientSettings
+from seasnake.services.replay.client import ReplayClient, ReplayUnavailable
 
 log = logging.getLogger("seasnake.actors.recorder")
-
-
-def trial_frame(actor_id: str, seq: int, trial: Any) -> bytes:
-    """A TrialUpload frame holding ``trial`` as MCAP bytes."""
-    from seasnake.common.trial_db import write_trials
-
-    buffer = io.BytesIO()
-    write_trials(buffer, [trial])
-    mcap = np.frombuffer(buffer.getvalue(), dtype=np.uint8)
-    return encode(TrialUpload(actor_id=actor_id, seq=seq), {"mcap": mcap})
-
-
-def upload(session: zenoh.Session, key: str, frame: bytes, timeout: float) -> InsertAck | None:
-    """Send one upload and return the server's acknowledgement (``None``: no answer)."""
-    for reply in session.get(key, payload=frame, timeout=timeout):
-        if reply.ok is None:
-            continue
-        ack, _ = decode(reply.ok.payload.to_bytes(), InsertAck)
-        return ack
-    return None
 
 
 def run_recorder(
@@ -56,7 +34,9 @@ def run_recorder(
 ) -> dict[str, Any]:
     """Record and upload compliant trials until stopped (or ``max_trials``); return counters."""
     from seasnake.common.sim_trials import run_compliant_trial
+    from seasnake.common.trial_db import trials_to_bytes
 
+    replay = ReplayClient(ctx.session, ctx.keys)
     clients = clients or BusClientSettings()
     counters: Counter[str] = Counter()
     first = seq = sequence_start()
@@ -66,11 +46,13 @@ def run_recorder(
         trial = run_compliant_trial(
             seed=seed + seq - first, seconds=seconds, randomize_gains=randomize_gains
         )
-        frame = trial_frame(ctx.actor_id, seq, trial)
+        database = trials_to_bytes([trial])  # the same bytes for every retry
         delay = clients.backoff_initial_s
         while not ctx.stop.is_set():
             try:
-                ack = upload(ctx.session, ctx.keys.replay_trials, frame, upload_timeout_s)
+                ack = replay.upload_trials(database, ctx.actor_id, seq, timeout=upload_timeout_s)
+            except ReplayUnavailable:
+                ack = None
             except (FrameError, zenoh.ZError) as exc:
                 counters["bad_ack"] += 1
                 log.warning("%s: upload %d: %s", ctx.actor_id, seq, exc)

@@ -1,30 +1,30 @@
-"""Streams an actor's transitions to the replay server (``replay/stream``), fire and forget.
+"""The actor's adder: collects transitions into batches and streams them to replay.
 
-Transitions are batched into :class:`TransitionBatch` frames (``(actor_id, seq)`` makes each
-idempotent on the server). While no replay server subscribes, whole batches wait in a bounded
-buffer and the oldest are dropped (and counted) first: learning never waits for replay.
+Acme's adder role: the actor calls :meth:`ReplayAdder.add` once per step and never learns how
+replay is reached. A full batch goes out through the replay client's
+:class:`~seasnake.services.replay.client.TransitionStream` (fire and forget; while no replay
+server subscribes, whole batches wait in a bounded buffer and the oldest are dropped, and
+counted, first: learning never waits for replay).
 """
 
 from __future__ import annotations
 
 import logging
-from collections import deque
 
 import numpy as np
 import zenoh
 
-from seasnake.common.codec import encode
 from seasnake.common.keys import Keys
-from seasnake.common.messages.replay import TransitionBatch
 from seasnake.common.roles import Adder
 from seasnake.services.actors.runtime import sequence_start
 from seasnake.services.actors.settings import BusClientSettings
+from seasnake.services.replay.client import ReplayClient
 
 log = logging.getLogger("seasnake.actors.replay")
 
 
 class ReplayAdder(Adder):
-    """Batches transitions and publishes them to the replay server."""
+    """Batches transitions (preallocated arrays) and streams them to the replay server."""
 
     def __init__(
         self,
@@ -39,20 +39,30 @@ class ReplayAdder(Adder):
         self.actor_id = actor_id
         self.actor_kind = actor_kind
         self.env_id = env_id
-        # BLOCK: with Zenoh's default DROP, back-to-back puts are lost without a trace.
-        self._publisher = session.declare_publisher(
-            keys.replay_stream, congestion_control=zenoh.CongestionControl.BLOCK
-        )
+        self.stream = ReplayClient(session, keys).transition_stream(
+            actor_id, actor_kind, env_id,
+            first_seq=sequence_start(), max_pending=settings.max_pending_batches,
+        )  # fmt: skip
         self._batch_size = settings.transition_batch
-        self._max_pending = settings.max_pending_batches
         self._buffers: dict[str, np.ndarray] = {}  # one batch, preallocated at its first add
         self._count = 0
-        self._pending: deque[bytes] = deque()
-        self._pending_counts: deque[int] = deque()
-        self.seq = sequence_start()
-        self.sent_batches = 0
-        self.sent_transitions = 0
-        self.dropped_batches = 0
+
+    @property
+    def seq(self) -> int:
+        """The sequence number the next batch will carry."""
+        return self.stream.seq
+
+    @property
+    def sent_batches(self) -> int:
+        return self.stream.sent_batches
+
+    @property
+    def sent_transitions(self) -> int:
+        return self.stream.sent_transitions
+
+    @property
+    def dropped_batches(self) -> int:
+        return self.stream.dropped_batches
 
     def add(
         self,
@@ -93,43 +103,24 @@ class ReplayAdder(Adder):
         if self._count >= self._batch_size:
             self.flush()
 
-    def _seal(self) -> None:
-        """Turn the collected transitions into one frame in the pending queue."""
+    def flush(self) -> None:
+        """Send the collected transitions as one batch (buffered while replay is away)."""
         count = self._count
         if not count:
+            self.stream.flush()
             return
         arrays = {name: buffer[:count] for name, buffer in self._buffers.items()}
-        header = TransitionBatch(
-            actor_id=self.actor_id, actor_kind=self.actor_kind, env_id=self.env_id, seq=self.seq
-        )
-        self.seq += 1
-        self._pending.append(encode(header, arrays))  # encode copies: the buffers are reused
-        self._pending_counts.append(count)
         self._count = 0
-        while len(self._pending) > self._max_pending:
-            self._pending.popleft()
-            self._pending_counts.popleft()
-            self.dropped_batches += 1
+        self.stream.send(arrays)  # encoding copies: the buffers are reused
 
-    def flush(self) -> None:
-        """Seal the current batch and send every pending one if a replay server listens."""
-        present = self.replay_present()
-        if present:
-            self._send_pending()  # make room before sealing, so nothing is dropped needlessly
-        self._seal()
-        if present:
-            self._send_pending()
-
-    def _send_pending(self) -> None:
-        while self._pending:
-            self._publisher.put(self._pending.popleft())
-            self.sent_transitions += self._pending_counts.popleft()
-            self.sent_batches += 1
+    def _seal(self) -> None:
+        self.flush()
 
     def replay_present(self) -> bool:
-        return bool(self._publisher.matching_status.matching)
+        """Whether a replay server subscribes to the stream right now."""
+        return self.stream.subscribed()
 
     def close(self) -> None:
         """Send what is left (if replay listens) and undeclare."""
         self.flush()
-        self._publisher.undeclare()
+        self.stream.close()

@@ -1,7 +1,10 @@
 """``python -m seasnake.services.replay``: run the replay server until SIGTERM / SIGINT.
 
 Bus settings come from ``SEASNAKE_*`` (see ``common/bus_settings.py``), the server's own from
-``SEASNAKE_REPLAY_*`` (``services/replay/settings.py``); flags override both.
+``SEASNAKE_REPLAY_*`` (``services/replay/settings.py``); flags override both. The flags are
+derived from the settings fields (:func:`seasnake.common.settings.option`), so their defaults
+and help live in one place. At start the effective settings are written to
+``<run dir>/settings/replay.json`` (``SEASNAKE_RUN_DIR``, else the data directory).
 """
 
 from __future__ import annotations
@@ -16,6 +19,7 @@ from typing import Annotated
 import typer
 
 from seasnake.common.bus_settings import BusSettings
+from seasnake.common.settings import option, run_directory, write_effective_settings
 from seasnake.services.replay.settings import ReplaySettings
 
 
@@ -43,8 +47,15 @@ def serve(
     stop = threading.Event()
     for signum in (signal.SIGTERM, signal.SIGINT):
         signal.signal(signum, lambda *_: stop.set())
-    server = ReplayServer(settings, bus)
     try:
+        server = ReplayServer(settings, bus)
+    except ValueError as exc:  # an impossible table or rate limiter configuration
+        log.error("bad replay configuration: %s", exc)
+        raise SystemExit(2) from None
+    try:
+        write_effective_settings(
+            run_directory(fallback=server.data_dir), "replay", settings, server.bus
+        )
         server.start(ingest_paths=ingest, allow_unverified=allow_unverified)
     except OSError as exc:
         server.stop()
@@ -66,23 +77,14 @@ def settings_from_flags(
     data_dir: Path | None, capacity: int | None, segment_bytes: int | None
 ) -> ReplaySettings:
     """The environment's settings with the given flags on top."""
-    overrides = {
-        name: value
-        for name, value in (
-            ("data_dir", data_dir),
-            ("capacity", capacity),
-            ("segment_bytes", segment_bytes),
-        )
-        if value is not None
-    }
-    return ReplaySettings(**overrides)
+    return ReplaySettings.from_flags(
+        data_dir=data_dir, capacity=capacity, segment_bytes=segment_bytes
+    )
 
 
 # The server's flags, declared once for ``python -m seasnake.services.replay`` and ``seasnake
-# replay``.
-DataDirOption = Annotated[
-    Path | None, typer.Option(help="Data directory (env SEASNAKE_REPLAY_DATA_DIR).")
-]
+# replay``; help and defaults come from ReplaySettings.
+DataDirOption = Annotated[Path | None, option(ReplaySettings, "data_dir")]
 IngestOption = Annotated[
     list[Path] | None,
     typer.Option(help="Trial file (.mcap or .snake) or folder to ingest at start; repeatable."),
@@ -90,12 +92,8 @@ IngestOption = Annotated[
 AllowUnverifiedOption = Annotated[
     bool, typer.Option(help="Also ingest .snake logs that the importer could not verify.")
 ]
-CapacityOption = Annotated[
-    int | None, typer.Option(help="Online transitions kept in the sampling index.")
-]
-SegmentBytesOption = Annotated[
-    int | None, typer.Option(help="Rotate transition segments past this size.")
-]
+CapacityOption = Annotated[int | None, option(ReplaySettings, "capacity")]
+SegmentBytesOption = Annotated[int | None, option(ReplaySettings, "segment_bytes")]
 
 
 def main(

@@ -1,23 +1,36 @@
-"""A small client of the replay server's keys (Acme's "adder" and dataset side, over Zenoh).
+"""The replay client: THE way any process reaches the replay server (Acme's adder and dataset
+sides, over Zenoh). Actors, learners, the CLI and the benchmarks use it; nothing else builds
+replay frames or names replay keys.
 
 ::
 
-    with session_scope(bus) as session:
-        replay = ReplayClient(session, Keys(bus.namespace))
-        ack = replay.insert(batch_arrays, actor_id="a1", seq=0)      # durable when stored
-        batch = replay.sample_episodes(EpisodeRequest(count=32, window=2))
+    replay = ReplayClient(session, Keys(bus.namespace))
+    ack = replay.insert(arrays, actor_id="a1", seq=0, env_id="Pendulum-v1")  # durable when stored
+    stream = replay.transition_stream("a1", "env", "Pendulum-v1", first_seq=seq0)
+    stream.send(arrays)                         # fire and forget; buffered while replay is away
+    header, arrays = replay.sample_transitions(count=256, env_id="Pendulum-v1", wait_s=30)
+    header, arrays = replay.sample_episodes(EpisodeRequest(count=32, window=2))
+    ack = replay.upload_trials([trial], actor_id="rec", seq=7)
+
+Sample replies carry ``error`` in the header when they cannot be served (``rate_limited: ...``
+while a table's rate limiter holds the sample back, ``bad_sample: ...`` for a request no table
+can serve); :class:`ReplayUnavailable` means no server answered at all. Transition tables are
+named by the environment id their batches carry; see ``docs/protocol.md`` for the wire and
+:mod:`seasnake.services.replay.tables` for what a table does.
 """
 
 from __future__ import annotations
 
 import json
-from collections.abc import Mapping
+import time
+from collections.abc import Iterable, Mapping
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import zenoh
 
+from seasnake.common.buffered_publisher import BufferedPublisher
 from seasnake.common.bus import query_bytes, query_json
 from seasnake.common.codec import decode, encode
 from seasnake.common.keys import Keys
@@ -30,9 +43,93 @@ from seasnake.common.messages.replay import (
     TrialUpload,
 )
 
+if TYPE_CHECKING:
+    from seasnake.common.trial_db import Trial
+
+RATE_LIMITED = "rate_limited"
+
+
+def _wait(condition: Any, timeout: float, interval: float = 0.01) -> bool:
+    deadline = time.monotonic() + timeout
+    while not condition():
+        if time.monotonic() >= deadline:
+            return False
+        time.sleep(interval)
+    return True
+
 
 class ReplayUnavailable(RuntimeError):
     """No replay server answered in time (is one running in this namespace?)."""
+
+
+class TransitionStream:
+    """One actor's fire-and-forget transition batches (``replay/stream``), numbered by ``seq``.
+
+    Frames go out through the shared :class:`~seasnake.common.buffered_publisher.BufferedPublisher`:
+    while no replay server subscribes, up to ``max_pending`` batches wait and the oldest are
+    dropped (and counted) first, so an actor never waits for replay. ``(actor_id, seq)`` makes
+    each batch idempotent on the server."""
+
+    def __init__(
+        self,
+        session: zenoh.Session,
+        keys: Keys,
+        actor_id: str,
+        actor_kind: str = "env",
+        env_id: str = "",
+        *,
+        first_seq: int = 0,
+        max_pending: int = 64,
+    ) -> None:
+        self.actor_id = actor_id
+        self.actor_kind = actor_kind
+        self.env_id = env_id
+        self.seq = first_seq
+        self.publisher = BufferedPublisher(session, keys.replay_stream, max_pending)
+
+    def send(self, arrays: Mapping[str, np.ndarray]) -> bool:
+        """Number and send one batch (``True``: it went out now, ``False``: buffered)."""
+        header = TransitionBatch(
+            actor_id=self.actor_id, actor_kind=self.actor_kind, env_id=self.env_id, seq=self.seq
+        )
+        self.seq += 1
+        items = int(np.asarray(arrays["reward"]).shape[0])
+        return self.publisher.put(encode(header, arrays), items=items)
+
+    def flush(self) -> int:
+        """Send the buffered batches if a replay server listens; return how many went out."""
+        return self.publisher.flush()
+
+    def subscribed(self) -> bool:
+        """Whether a replay server subscribes to the stream right now."""
+        return self.publisher.subscribed()
+
+    def wait_subscribed(self, timeout: float) -> bool:
+        """Wait until a replay server subscribes (a fresh publisher learns of subscribers
+        asynchronously); ``False`` after ``timeout`` s. Batches sent before are buffered and go
+        out with the next send or flush."""
+        return _wait(self.publisher.subscribed, timeout)
+
+    @property
+    def sent_batches(self) -> int:
+        return self.publisher.sent
+
+    @property
+    def sent_transitions(self) -> int:
+        return self.publisher.sent_items
+
+    @property
+    def dropped_batches(self) -> int:
+        return self.publisher.dropped
+
+    @property
+    def dropped_transitions(self) -> int:
+        return self.publisher.dropped_items
+
+    def close(self) -> None:
+        """Send what is buffered (if replay listens) and undeclare."""
+        self.flush()
+        self.publisher.close()
 
 
 class ReplayClient:
@@ -42,7 +139,7 @@ class ReplayClient:
         self.session = session
         self.keys = keys
         self.timeout = timeout
-        self._stream: zenoh.Publisher | None = None
+        self._stream: BufferedPublisher | None = None
 
     def _ask(self, key: str, payload: bytes, timeout: float | None = None) -> bytes:
         replies = query_bytes(self.session, key, payload, timeout=timeout or self.timeout)
@@ -50,28 +147,68 @@ class ReplayClient:
             raise ReplayUnavailable(f"no replay server answered on {key}")
         return replies[0]
 
+    # ------------------------------------------------------------------ inserts
     def insert_frame(self, frame: bytes) -> InsertAck:
         """Send a ready ``TransitionBatch`` frame; the ack comes once it is durable."""
         ack, _ = decode(self._ask(self.keys.replay_insert, frame), InsertAck)
         return ack
 
     def insert(self, arrays: Mapping[str, np.ndarray], **header: Any) -> InsertAck:
-        """Acknowledged insert of one batch (``header``: actor_id, seq, env_id, actor_kind)."""
+        """Acknowledged insert of one batch (``header``: actor_id, seq, env_id, actor_kind).
+        Retrying with the same ``(actor_id, seq)`` is safe: it is stored once."""
         return self.insert_frame(encode(TransitionBatch(**header), arrays))
 
-    def stream(self, arrays: Mapping[str, np.ndarray], **header: Any) -> None:
-        """Fire-and-forget insert: no reply, may be lost (see docs/protocol.md)."""
+    def stream(self, arrays: Mapping[str, np.ndarray], **header: Any) -> bool:
+        """Fire-and-forget insert of one batch with an explicit header (``seq`` included): no
+        reply, buffered (drop oldest, 64 batches) while no server listens, may be lost (see
+        docs/protocol.md). An actor uses :meth:`transition_stream`, which numbers its batches."""
         if self._stream is None:
-            self._stream = self.session.declare_publisher(self.keys.replay_stream)
-        self._stream.put(encode(TransitionBatch(**header), arrays))
+            self._stream = BufferedPublisher(self.session, self.keys.replay_stream, 64)
+        items = int(np.asarray(arrays["reward"]).shape[0])
+        return self._stream.put(encode(TransitionBatch(**header), arrays), items=items)
 
-    def upload_trials(self, database: bytes, actor_id: str, seq: int) -> InsertAck:
-        """Acknowledged insert of the trials in ``database`` (trial MCAP bytes)."""
+    def stream_ready(self, timeout: float) -> bool:
+        """Wait until :meth:`stream`'s publisher sees a replay server (``False`` after
+        ``timeout`` s); call it before streaming batches that nothing else will flush."""
+        if self._stream is None:
+            self._stream = BufferedPublisher(self.session, self.keys.replay_stream, 64)
+        return _wait(self._stream.subscribed, timeout)
+
+    def transition_stream(
+        self,
+        actor_id: str,
+        actor_kind: str = "env",
+        env_id: str = "",
+        *,
+        first_seq: int = 0,
+        max_pending: int = 64,
+    ) -> TransitionStream:
+        """A numbered fire-and-forget stream of one actor's batches (the actor closes it)."""
+        return TransitionStream(
+            self.session, self.keys, actor_id, actor_kind, env_id,
+            first_seq=first_seq, max_pending=max_pending,
+        )  # fmt: skip
+
+    def upload_trials(
+        self,
+        trials: Iterable[Trial] | bytes,
+        actor_id: str,
+        seq: int,
+        timeout: float = 120.0,
+    ) -> InsertAck:
+        """Acknowledged insert of whole trials (``Trial`` objects, or the bytes of a trial
+        database); retrying with the same ``(actor_id, seq)`` stores them once."""
+        if isinstance(trials, bytes | bytearray):
+            database = bytes(trials)
+        else:
+            from seasnake.common.trial_db import trials_to_bytes
+
+            database = trials_to_bytes(trials)
         frame = encode(
             TrialUpload(actor_id=actor_id, seq=seq),
             {"mcap": np.frombuffer(database, dtype=np.uint8)},
         )
-        ack, _ = decode(self._ask(self.keys.replay_trials, frame, timeout=120.0), InsertAck)
+        ack, _ = decode(self._ask(self.keys.replay_trials, frame, timeout=timeout), InsertAck)
         return ack
 
     def ingest(self, paths: list[Path], allow_unverified: bool = False) -> dict[str, Any]:
@@ -81,23 +218,47 @@ class ReplayClient:
         ).encode()
         return json.loads(self._ask(self.keys.replay_ingest, payload, timeout=600.0))
 
+    # ------------------------------------------------------------------ sampling
     def sample_episodes(
-        self, request: EpisodeRequest
+        self, request: EpisodeRequest | None = None, *, timeout: float | None = None, **fields: Any
     ) -> tuple[EpisodeBatch, dict[str, np.ndarray]]:
-        """Episodes (``error`` set in the header when the request could not be served)."""
-        return decode(self._ask(self.keys.replay_sample_episodes, encode(request)), EpisodeBatch)
+        """Trial episodes from the episode table (``request``, or its fields as keywords;
+        ``error`` set in the header when the request could not be served)."""
+        request = request if request is not None else EpisodeRequest(**fields)
+        reply = self._ask(self.keys.replay_sample_episodes, encode(request), timeout)
+        return decode(reply, EpisodeBatch)
 
     def sample_transitions(
-        self, request: TransitionRequest
+        self,
+        request: TransitionRequest | None = None,
+        *,
+        wait_s: float = 0.0,
+        timeout: float | None = None,
+        **fields: Any,
     ) -> tuple[TransitionBatch, dict[str, np.ndarray]]:
-        """Uniform online transitions (``error`` set in the header when not served)."""
-        reply = self._ask(self.keys.replay_sample_transitions, encode(request))
-        return decode(reply, TransitionBatch)
+        """Uniform transitions from the table of ``env_id`` (``request``, or its fields as
+        keywords: ``count``, ``env_id``, ``actor_kind``, ``seed``), subject to the table's rate
+        limiter. With ``wait_s`` > 0, ``rate_limited`` replies are retried until that many
+        seconds have passed (the server itself holds each request up to its
+        ``sample_timeout_s``); the last reply is returned, ``error`` set if it still failed."""
+        request = request if request is not None else TransitionRequest(**fields)
+        frame = encode(request)
+        deadline = time.monotonic() + wait_s
+        while True:
+            reply = self._ask(self.keys.replay_sample_transitions, frame, timeout)
+            header, arrays = decode(reply, TransitionBatch)
+            if not header.error.startswith(RATE_LIMITED) or time.monotonic() >= deadline:
+                return header, arrays
+            time.sleep(min(0.05, max(0.0, deadline - time.monotonic())))
 
+    # ------------------------------------------------------------------ status
     def status(self) -> dict[str, Any] | None:
+        """The server's JSON status (``None`` when nothing answers in time)."""
         return query_json(self.session, self.keys.replay_status, timeout=self.timeout)
 
     def close(self) -> None:
+        """Send what :meth:`stream` buffered (if replay listens) and undeclare."""
         if self._stream is not None:
-            self._stream.undeclare()
+            self._stream.flush()
+            self._stream.close()
             self._stream = None

@@ -163,16 +163,31 @@ class TransitionIndex:
 class TrialEntry:
     trial: Trial
     digest: str
+    nbytes: int
+
+
+def trial_bytes(trial: Trial) -> int:
+    """Memory the per-step arrays of ``trial`` take (what a table's byte capacity counts)."""
+    arrays = [trial.tau_ext, trial.shape_force, trial.angles, trial.phase, trial.position,
+              trial.desired_shape, trial.window_states, trial.logged_actions]  # fmt: skip
+    return sum(int(array.nbytes) for array in arrays if array is not None)
 
 
 class TrialIndex:
-    """Trials by name, each stored once by content digest, with their valid episode starts."""
+    """Trials by name with their valid episode starts, oldest leaving first beyond ``max_steps``
+    steps or ``max_bytes`` bytes (their files stay). Every trial ever stored is remembered by
+    content digest and name, so an evicted trial's re-upload is still recognised as stored."""
 
-    def __init__(self) -> None:
-        self._by_name: dict[str, TrialEntry] = {}
+    def __init__(self, max_steps: int | None = None, max_bytes: int | None = None) -> None:
+        self.max_steps = max_steps
+        self.max_bytes = max_bytes
+        self._by_name: dict[str, TrialEntry] = {}  # insertion order: oldest first
         self._digests: set[str] = set()
+        self._names: set[str] = set()
         self._starts: dict[tuple[str, int], np.ndarray] = {}
         self.steps = 0
+        self.nbytes = 0
+        self.evicted = 0
 
     def __len__(self) -> int:
         return len(self._by_name)
@@ -181,18 +196,33 @@ class TrialIndex:
         return digest in self._digests
 
     def has_name(self, name: str) -> bool:
-        return name in self._by_name
+        return name in self._names
 
     def add(self, trial: Trial, digest: str) -> None:
-        self._by_name[trial.name] = TrialEntry(trial, digest)
+        entry = TrialEntry(trial, digest, trial_bytes(trial))
+        self._by_name[trial.name] = entry
         self._digests.add(digest)
+        self._names.add(trial.name)
         self.steps += trial.steps
+        self.nbytes += entry.nbytes
+        while len(self._by_name) > 1 and (
+            (self.max_steps is not None and self.steps > self.max_steps)
+            or (self.max_bytes is not None and self.nbytes > self.max_bytes)
+        ):
+            name = next(iter(self._by_name))
+            oldest = self._by_name.pop(name)
+            self.steps -= oldest.trial.steps
+            self.nbytes -= oldest.nbytes
+            self.evicted += 1
+            for key in [key for key in self._starts if key[0] == name]:
+                del self._starts[key]
 
     def get(self, name: str) -> Trial:
         try:
             return self._by_name[name].trial
         except KeyError:
-            raise SampleError(f"no trial named {name!r}") from None
+            evicted = " (evicted by the table's capacity)" if name in self._names else ""
+            raise SampleError(f"no trial named {name!r}{evicted}") from None
 
     def select(self, source: str | None = None, controller: str | None = None) -> list[Trial]:
         return [

@@ -1,4 +1,9 @@
-"""Samplers: which items a sample request gets (Reverb's sampler, separate from the tables).
+"""Samplers: which items a sample request gets (Reverb's sampler, one part of a table).
+
+Both have the interface a :class:`~seasnake.services.replay.tables.Table` composes: ``kind``,
+``request_type``, ``new_store(...)`` (the index the table keeps), ``items(request)`` (what the
+rate limiter counts), ``sample(store, request, rng)`` (reply header and arrays, or
+``SampleError``) and ``error_reply(error)``.
 
 - :class:`UniformEpisodeSampler`: a trial uniformly among those matching the filter (and long
   enough), then a start uniformly among that trial's valid starts (the paper: "a random start in
@@ -10,11 +15,17 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
-from seasnake.common.messages.replay import EpisodeRequest, TransitionRequest
+from seasnake.common.codec import Message
+from seasnake.common.messages.replay import (
+    EpisodeBatch,
+    EpisodeRequest,
+    TransitionBatch,
+    TransitionRequest,
+)
 from seasnake.services.replay.index import SampleError, TransitionIndex, TrialIndex
 
 if TYPE_CHECKING:
@@ -55,8 +66,40 @@ class EpisodeSample:
 class UniformEpisodeSampler:
     """Uniform over trials, then uniform over the trial's valid starts."""
 
+    kind: ClassVar[str] = "episodes"
+    request_type: ClassVar[type[Message]] = EpisodeRequest
+
     def __init__(self, max_bytes: int | None = None) -> None:
         self.max_bytes = max_bytes
+
+    @staticmethod
+    def new_store(max_size: int, max_bytes: int, item_bytes: int = 1) -> TrialIndex:
+        """Trials, at most ``max_size`` steps and ``max_bytes`` bytes (``item_bytes`` unused:
+        a trial's bytes are counted as it arrives)."""
+        return TrialIndex(max_steps=max_size, max_bytes=max_bytes)
+
+    @staticmethod
+    def items(request: EpisodeRequest) -> int:
+        """Episodes a request asks for (an all-windows request: count * 6)."""
+        return request.count * 6 if request.window is None else request.count
+
+    def sample(
+        self, trials: TrialIndex, request: EpisodeRequest, rng: np.random.Generator
+    ) -> tuple[EpisodeBatch, dict[str, np.ndarray]]:
+        """Choose and cut the episodes (the table holds its lock around this)."""
+        keys = self.choose(trials, request, rng)
+        chosen = {key.trial: trials.get(key.trial) for key in keys}
+        sample = self.cut(chosen, keys, request.length)
+        header = EpisodeBatch(
+            trials=[key.trial for key in keys],
+            windows=[key.window for key in keys],
+            starts=[key.start for key in keys],
+        )
+        return header, sample.arrays(request.length)
+
+    @staticmethod
+    def error_reply(error: str) -> EpisodeBatch:
+        return EpisodeBatch(error=error)
 
     def choose(
         self, trials: TrialIndex, request: EpisodeRequest, rng: np.random.Generator
@@ -118,14 +161,41 @@ class UniformEpisodeSampler:
 
 
 class UniformTransitionSampler:
-    """Uniform transitions with replacement from the (filtered) online index."""
+    """Uniform transitions with replacement from the table's index (optionally one actor kind)."""
+
+    kind: ClassVar[str] = "transitions"
+    request_type: ClassVar[type[Message]] = TransitionRequest
 
     def __init__(self, max_bytes: int | None = None) -> None:
         self.max_bytes = max_bytes
+        self.sampled_batches = 0
+
+    @staticmethod
+    def new_store(max_size: int, max_bytes: int, item_bytes: int = 1) -> TransitionIndex:
+        """A FIFO index of ``min(max_size, max_bytes // item_bytes)`` transitions."""
+        return TransitionIndex(max(1, min(max_size, max_bytes // max(1, item_bytes))))
+
+    @staticmethod
+    def items(request: TransitionRequest) -> int:
+        return request.count
 
     def sample(
         self, index: TransitionIndex, request: TransitionRequest, rng: np.random.Generator
-    ) -> dict[str, np.ndarray]:
-        return index.sample(
-            request.count, rng, request.env_id, request.actor_kind, max_bytes=self.max_bytes
+    ) -> tuple[TransitionBatch, dict[str, np.ndarray]]:
+        arrays = index.sample(
+            request.count, rng, None, request.actor_kind, max_bytes=self.max_bytes
         )
+        header = self._header(request)
+        self.sampled_batches += 1
+        return header, arrays
+
+    def _header(self, request: Any) -> TransitionBatch:
+        return TransitionBatch(
+            actor_id="replay",
+            actor_kind=getattr(request, "actor_kind", None) or "",
+            env_id=getattr(request, "env_id", None) or "",
+            seq=self.sampled_batches,
+        )
+
+    def error_reply(self, error: str) -> TransitionBatch:
+        return TransitionBatch(actor_id="replay", seq=0, error=error)

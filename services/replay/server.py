@@ -1,35 +1,39 @@
-"""The replay server: Zenoh queryables in front of durable storage, indexes and samplers.
+"""The replay server: routes the bus to the tables (:mod:`~seasnake.services.replay.tables`).
 
-Threads, each fed by a queue that the Zenoh callbacks fill (callbacks never block):
+It owns the lifecycle (recover the data directory, declare the keys, stop cleanly) and the
+routing; the work is done elsewhere:
 
-- *writer*: acknowledged inserts (``replay/insert``) and fire-and-forget batches
-  (``replay/stream``); validates, deduplicates by ``(actor_id, seq)``, writes a group, flushes
-  and fsyncs once, then acks the group (see :mod:`seasnake.services.replay.storage`);
-- *ingest*: trial uploads (``replay/trials``) and paths to ingest (``replay/ingest``);
-- *episodes* / *transitions*: sample requests, each gated by its rate limiter.
+- inserts (``replay/insert`` acknowledged, ``replay/stream`` fire and forget) go to the writer
+  thread (:mod:`~seasnake.services.replay.writer`), which checks each batch against its table's
+  signature and group-commits before acking;
+- trials (``replay/trials`` uploads, ``replay/ingest`` paths) go to the ingest thread
+  (:mod:`~seasnake.services.replay.trial_store`) and into the episode table;
+- sample requests (``replay/sample/episodes``, ``replay/sample/transitions``) go to the table
+  they name. A small request its rate limiter admits at once is answered in the Zenoh callback
+  (no thread hand-off on the latency path); the rest wait, in order, on the table's own thread
+  for at most ``sample_timeout_s``.
 
-The status (``replay/status``) is answered in the callback from counters.
+Zenoh callbacks never block: they only decode, route and enqueue. The status
+(``replay/status``) is answered in the callback from counters.
 """
 
 from __future__ import annotations
 
-import contextlib
 import json
 import logging
 import os
 import queue
 import threading
 import time
-from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 import zenoh
 
 from seasnake.common.bus import open_session
 from seasnake.common.bus_settings import BusSettings
-from seasnake.common.codec import FrameError, decode, encode, require
+from seasnake.common.codec import FrameError, Message, decode, encode
 from seasnake.common.keys import Keys
 from seasnake.common.messages.replay import (
     EpisodeBatch,
@@ -37,22 +41,17 @@ from seasnake.common.messages.replay import (
     InsertAck,
     TransitionBatch,
     TransitionRequest,
-    TrialUpload,
 )
-from seasnake.services.replay.index import SampleError, TransitionIndex, TrialIndex
-from seasnake.services.replay.ingest import load_paths
-from seasnake.services.replay.metrics import RateMeter, Rejections
-from seasnake.services.replay.rate_limiter import RateLimiter
-from seasnake.services.replay.records import TransitionBlock
+from seasnake.services.replay.index import SampleError
+from seasnake.services.replay.metrics import Rejections
+from seasnake.services.replay.rate_limiter import MinSize
 from seasnake.services.replay.recovery import RecoveryReport, recover
-from seasnake.services.replay.samplers import UniformEpisodeSampler, UniformTransitionSampler
 from seasnake.services.replay.seen_keys import SeenKeys
 from seasnake.services.replay.settings import ReplaySettings
 from seasnake.services.replay.storage import SEGMENT_DIR, TRIAL_DIR, SegmentWriter, TrialFiles
-from seasnake.services.replay.validation import validate_batch
-
-if TYPE_CHECKING:
-    from seasnake.common.trial_db import Trial
+from seasnake.services.replay.tables import NoTableYet, Table, TableConfig, Tables
+from seasnake.services.replay.trial_store import TrialStore
+from seasnake.services.replay.writer import InsertWriter, Work
 
 log = logging.getLogger("seasnake.replay")
 
@@ -60,63 +59,65 @@ REQUEST_MAX_BYTES = 1024 * 1024
 QUEUE_LIMIT = 4096
 INLINE_ITEMS = 256  # episodes or transitions a request may have to be answered in the callback
 
-
-@dataclass
-class _Item:
-    """One unit of queued work: a query to answer, or a stream payload (no reply)."""
-
-    payload: bytes
-    query: zenoh.Query | None = None
-    request: EpisodeRequest | TransitionRequest | None = None
+#: The reply to a sample request that cannot be served, by request type.
+ERROR_REPLIES: dict[type[Message], Any] = {
+    EpisodeRequest: lambda error: EpisodeBatch(error=error),
+    TransitionRequest: lambda error: TransitionBatch(actor_id="replay", seq=0, error=error),
+}
 
 
-@dataclass
-class StoreResult:
-    stored: list[str]
-    duplicates: list[str]
-    errors: list[str]
+def build_tables(settings: ReplaySettings) -> Tables:
+    """The tables ``settings`` describe (``ValueError`` for an impossible configuration)."""
+    episodes = Table.episodes(
+        max_size=settings.trial_steps,
+        max_bytes=settings.trial_bytes,
+        rate_limiter=MinSize(settings.min_trials),
+        max_sample_bytes=settings.max_sample_bytes,
+    )
+    defaults = TableConfig(
+        name="",
+        max_size=settings.capacity,
+        max_bytes=settings.table_bytes,
+        min_size_to_sample=settings.min_transitions,
+        samples_per_insert=settings.samples_per_insert,
+        error_buffer=settings.spi_error_buffer,
+        signature="env" if settings.signature_from_env else "first_batch",
+    )
+    defaults.rate_limiter()  # validates the default limiter's arguments now, not at first insert
+    return Tables(
+        episodes,
+        defaults,
+        list(settings.tables),
+        max_tables=settings.max_tables,
+        signature_from_env=settings.signature_from_env,
+        max_sample_bytes=settings.max_sample_bytes,
+    )
 
 
 class ReplayServer:
-    """Owns the data directory, the indexes and the bus declarations of one replay service."""
+    """Owns the data directory, the tables and the bus declarations of one replay service."""
 
     def __init__(self, settings: ReplaySettings, bus: BusSettings | None = None) -> None:
         self.settings = settings
         self.bus = bus or BusSettings()
         self.keys = Keys(self.bus.namespace)
         self.data_dir = settings.data_dir.resolve()
-        self.transitions = TransitionIndex(settings.capacity)
-        self.trials = TrialIndex()
-        self.transition_limiter = RateLimiter(
-            settings.min_transitions, settings.samples_per_insert, settings.spi_error_buffer
-        )
-        self.episode_limiter = RateLimiter(settings.min_trials)
-        self.episode_sampler = UniformEpisodeSampler(settings.max_sample_bytes)
-        self.transition_sampler = UniformTransitionSampler(settings.max_sample_bytes)
+        self.tables = build_tables(settings)
         self.rejected = Rejections()
-        self.insert_meter = RateMeter()
-        self.episode_meter = RateMeter()
-        self.transition_sample_meter = RateMeter()
-        self.duplicates = 0
-        self.stored_transitions = 0
-        self.unsynced_batches = 0  # fire-and-forget batches flushed to the OS, not yet fsynced
-        self.stream_fsyncs = 0  # fsyncs of the stream_fsync_s timer (no ack asked for them)
         self.recovery = RecoveryReport()
-        self.ingest_errors: list[str] = []
+        self.waited_for_a_table = 0  # rate-limited replies to requests naming no table yet
         self._seen = SeenKeys()
-        self._env_specs: dict[str, tuple[Any, ...]] = {}
-        self._lock = threading.Lock()
-        self._rng = np.random.default_rng()
-        self._queues = {
-            name: queue.Queue(maxsize=QUEUE_LIMIT)
-            for name in ("insert", "ingest", "episodes", "transitions")
-        }
+        self._writes: queue.Queue[Work] = queue.Queue(maxsize=QUEUE_LIMIT)
+        self._ingests: queue.Queue[Work] = queue.Queue(maxsize=QUEUE_LIMIT)
+        self._waiting: dict[str, queue.Queue[Work]] = {}  # per table: rate-limited or large
+        self._waiting_lock = threading.Lock()
+        self._rngs: dict[str, np.random.Generator] = {}
         self._stop = threading.Event()
         self._threads: list[threading.Thread] = []
         self._declarations: list[Any] = []
         self._session: zenoh.Session | None = None
-        self._segments: SegmentWriter | None = None
-        self._trial_files: TrialFiles | None = None
+        self.writer: InsertWriter | None = None
+        self.trial_store: TrialStore | None = None
         self._started = time.monotonic()
 
     # ------------------------------------------------------------------ lifecycle
@@ -124,42 +125,49 @@ class ReplayServer:
         """Recover the data directory, then serve on the bus."""
         self.data_dir.mkdir(parents=True, exist_ok=True)
         self.recovery = recover(self.data_dir)
+        segments = SegmentWriter(self.data_dir / SEGMENT_DIR, self.settings.segment_bytes)
+        self.writer = InsertWriter(
+            self.settings, self.tables, segments, self._seen, self.rejected, self._reply,
+            self.keys.replay_insert,
+        )  # fmt: skip
+        self.trial_store = TrialStore(
+            self.tables.episodes,
+            TrialFiles(self.data_dir / TRIAL_DIR),
+            self.rejected,
+            self.settings.max_frame_bytes,
+        )
         self._load_recovered(self.recovery)
         log.info("recovered %s", json.dumps(self.recovery.summary()))
-        self._segments = SegmentWriter(self.data_dir / SEGMENT_DIR, self.settings.segment_bytes)
-        self._trial_files = TrialFiles(self.data_dir / TRIAL_DIR)
-        workers = {
-            "insert": self._writer_loop,
-            "ingest": self._ingest_loop,
-            "episodes": lambda: self._sample_loop("episodes"),
-            "transitions": lambda: self._sample_loop("transitions"),
-        }
-        for name, target in workers.items():
-            thread = threading.Thread(target=target, name=f"replay-{name}", daemon=True)
-            thread.start()
-            self._threads.append(thread)
+        self._spawn("writer", lambda: self.writer.run(self._writes, self._stop))  # type: ignore[union-attr]
+        self._spawn("ingest", self._ingest_loop)
         if ingest_paths:  # the same request `seasnake replay ingest` sends, without a reply
             request = {
                 "paths": [str(p) for p in ingest_paths],
                 "allow_unverified": allow_unverified,
             }
-            self._queues["ingest"].put(_Item(json.dumps(request).encode()))
+            self._ingests.put(Work(json.dumps(request).encode()))
         self._session = open_session(self.bus)
         session, keys = self._session, self.keys
         routes = {
-            keys.replay_insert: self._enqueuer("insert"),
-            keys.replay_trials: self._enqueuer("ingest"),
-            keys.replay_ingest: self._enqueuer("ingest"),
-            keys.replay_sample_episodes: self._sampler(EpisodeRequest, "episodes"),
-            keys.replay_sample_transitions: self._sampler(TransitionRequest, "transitions"),
+            keys.replay_insert: self._enqueuer(self._writes, acked=True),
+            keys.replay_trials: self._enqueuer(self._ingests),
+            keys.replay_ingest: self._enqueuer(self._ingests),
+            keys.replay_sample_episodes: self._sampler(EpisodeRequest, keys.replay_sample_episodes),
+            keys.replay_sample_transitions: self._sampler(
+                TransitionRequest, keys.replay_sample_transitions
+            ),
+            keys.replay_status: self._answer_status,
         }
+        # the status goes last: a client that got a status finds every other key served
+        self._declarations.append(session.declare_subscriber(keys.replay_stream, self._on_stream))
         for key, callback in routes.items():
             self._declarations.append(session.declare_queryable(key, callback, complete=True))
-        self._declarations.append(
-            session.declare_queryable(keys.replay_status, self._answer_status, complete=True)
-        )
-        self._declarations.append(session.declare_subscriber(keys.replay_stream, self._on_stream))
         log.info("replay serving on %s/replay (data %s)", keys.prefix, self.data_dir)
+
+    def _spawn(self, name: str, target: Any) -> None:
+        thread = threading.Thread(target=target, name=f"replay-{name}", daemon=True)
+        thread.start()
+        self._threads.append(thread)
 
     def stop(self) -> None:
         """Stop taking requests, finish queued work, close the segment and the session."""
@@ -170,92 +178,87 @@ class ReplayServer:
         for thread in self._threads:
             thread.join(timeout=self.settings.sample_timeout_s + 30)
         self._threads.clear()
-        if self._segments is not None:
-            self._segments.close()
+        if self.writer is not None:
+            self.writer.segments.close()
         if self._session is not None:
             self._session.close()
             self._session = None
         log.info("replay stopped")
 
     def _load_recovered(self, report: RecoveryReport) -> None:
+        """Index what recovery read back; a batch its table's signature refuses stays on disk
+        but is not sampled (counted ``recovered_<reason>``)."""
+        assert self.writer is not None and self.trial_store is not None
         for block in report.blocks:
             if block.key in self._seen:
                 continue
-            if self._env_specs.setdefault(block.env_id, _spec(block)) != _spec(block):
-                log.warning("recovered batch %s does not match its env's shapes; not indexed",
-                            block.key)  # fmt: skip
-                self.rejected.add("recovered_bad_shape")
+            try:
+                table = self.tables.for_insert(block)
+                table.check(block)
+            except FrameError as exc:
+                log.warning("recovered batch %s not indexed: %s", block.key, exc)
+                self.rejected.add(f"recovered_{exc.reason}")
                 continue
             self._seen.add(block.key)
-            self.transitions.add(block)
-            self.stored_transitions += block.count
-        # recovered data counts as inserted, so a samples-per-insert budget carries over
-        self.transition_limiter.inserted_items(self.transitions.size, self.transitions.size)
-        self._index_trials(report.trials)
+            table.insert([block])
+            self.writer.stored_transitions += block.count
+        self.trial_store.index_recovered(report.trials)
         report.blocks = []
 
     # ------------------------------------------------------------------ bus callbacks
-    def _enqueuer(self, name: str):
-        work = self._queues[name]
-
+    def _enqueuer(self, work: queue.Queue[Work], acked: bool = False):
         def enqueue(query: zenoh.Query) -> None:
-            payload = query.payload.to_bytes() if query.payload is not None else b""
+            item = Work(query.payload.to_bytes() if query.payload is not None else b"", query)
             try:
-                work.put_nowait(_Item(payload, query))
+                work.put_nowait(item)
             except queue.Full:
                 self.rejected.add("overloaded")
                 detail = "the replay server's queue is full; retry later"
-                if name == "insert":
+                if acked:
                     ack = InsertAck(status="rejected", reason="overloaded", detail=detail)
-                    self._reply(_Item(payload, query), str(query.key_expr), encode(ack))
+                    self._reply(item, str(query.key_expr), encode(ack))
                 else:
                     query.reply_err(f"overloaded: {detail}".encode())
                     query.drop()
 
         return enqueue
 
-    def _sampler(self, message: type[EpisodeRequest] | type[TransitionRequest], name: str):
-        """Small sample requests that may proceed at once are answered in the callback (no
-        thread hand-off on the latency path); large or rate-limited ones go to their thread."""
-        work = self._queues[name]
-        serve = self._serve_episodes if name == "episodes" else self._serve_transitions
-        limiter = self.episode_limiter if name == "episodes" else self.transition_limiter
-        key = (
-            self.keys.replay_sample_episodes
-            if name == "episodes"
-            else (self.keys.replay_sample_transitions)
-        )
+    def _sampler(self, message: type[Message], key: str):
+        """Decode a sample request and route it to its table."""
+        error_reply = ERROR_REPLIES[message]
 
         def on_query(query: zenoh.Query) -> None:
-            item = _Item(query.payload.to_bytes() if query.payload is not None else b"", query)
+            item = Work(query.payload.to_bytes() if query.payload is not None else b"", query)
             try:
                 item.request, _ = decode(item.payload, message, max_bytes=REQUEST_MAX_BYTES)
+                table = self.tables.for_request(item.request)
             except FrameError as exc:
                 self.rejected.add(exc.reason)
-                self._reply(item, key, self._error_reply(name, f"{exc.reason}: {exc.detail}"))
+                self._reply(item, key, encode(error_reply(f"{exc.reason}: {exc.detail}")))
                 return
-            if _inline_size(item.request) <= INLINE_ITEMS and limiter.try_acquire(
-                item.request.count
-            ):
-                self._reply(item, key, serve(item.request))
+            except NoTableYet as exc:
+                self.waited_for_a_table += 1
+                self._reply(item, key, encode(error_reply(str(exc))))
+                return
+            except SampleError as exc:
+                self.rejected.add("bad_sample")
+                self._reply(item, key, encode(error_reply(f"bad_sample: {exc}")))
+                return
+            count = table.items(item.request)
+            if count <= INLINE_ITEMS and table.rate_limiter.try_acquire(count):
+                self._reply(item, key, self._serve(table, item.request))
                 return
             try:
-                work.put_nowait(item)
+                self._waiting_queue(table, key).put_nowait(item)
             except queue.Full:
                 self.rejected.add("overloaded")
-                self._reply(item, key, self._error_reply(name, "overloaded: queue full"))
+                self._reply(item, key, encode(error_reply("overloaded: queue full")))
 
         return on_query
 
-    @staticmethod
-    def _error_reply(name: str, error: str) -> bytes:
-        if name == "episodes":
-            return encode(EpisodeBatch(error=error))
-        return encode(TransitionBatch(actor_id="replay", seq=0, error=error))
-
     def _on_stream(self, sample: zenoh.Sample) -> None:
         try:
-            self._queues["insert"].put_nowait(_Item(sample.payload.to_bytes()))
+            self._writes.put_nowait(Work(sample.payload.to_bytes()))
         except queue.Full:
             self.rejected.add("overloaded")
 
@@ -266,7 +269,7 @@ class ReplayServer:
             query.drop()
 
     @staticmethod
-    def _reply(item: _Item, key: str, payload: bytes) -> None:
+    def _reply(item: Work, key: str, payload: bytes) -> None:
         if item.query is None:
             return
         try:
@@ -276,296 +279,57 @@ class ReplayServer:
         finally:
             item.query.drop()
 
-    # ------------------------------------------------------------------ inserts
-    def _writer_loop(self) -> None:
-        work = self._queues["insert"]
-        last_sync = time.monotonic()
-        dirty = False  # fire-and-forget data flushed to the OS but not yet fsynced
-        while not (self._stop.is_set() and work.empty()):
-            group: list[_Item] = []
-            with contextlib.suppress(queue.Empty):
-                group.append(work.get(timeout=0.05))
-            while group and len(group) < self.settings.group_commit_max:
-                try:
-                    group.append(work.get_nowait())
-                except queue.Empty:
-                    break
-            if group:
-                written, synced = self._write_group(group)
-                dirty = (dirty or written) and not synced
-                if synced:
-                    last_sync = time.monotonic()
-            if dirty and time.monotonic() - last_sync >= self.settings.stream_fsync_s:
-                if self._commit(fsync=True):
-                    self.unsynced_batches = 0
-                    self.stream_fsyncs += 1
-                    dirty = False
-                last_sync = time.monotonic()  # a failed fsync is retried one interval later
-
-    def _commit(self, fsync: bool) -> bool:
-        assert self._segments is not None
-        try:
-            self._segments.commit(fsync=fsync)
-        except OSError as exc:
-            log.error("fsync of the transition segment failed: %s", exc)
-            return False
-        return True
-
-    def _admit(self, payload: bytes) -> TransitionBlock:
-        block = validate_batch(
-            payload,
-            max_bytes=self.settings.max_frame_bytes,
-            max_batch=self.settings.max_batch,
-            max_obs_elements=self.settings.max_obs_elements,
-        )
-        spec = _spec(block)
-        known = self._env_specs.setdefault(block.env_id, spec)
-        if known != spec:
-            raise FrameError(
-                "bad_shape",
-                f"env {block.env_id!r} has (obs, action dtype, action) shapes {known}, got {spec}",
-            )
-        return block
-
-    def _write_group(self, group: list[_Item]) -> tuple[bool, bool]:
-        """Write one group; returns (anything written, fsynced). Replies after the commit."""
-        assert self._segments is not None
-        accepted: list[TransitionBlock] = []
-        acks: list[tuple[_Item, InsertAck, TransitionBlock | None]] = []
-        for item in group:
-            try:
-                block = self._admit(item.payload)
-            except FrameError as exc:
-                self.rejected.add(exc.reason)
-                ack = InsertAck(status="rejected", reason=exc.reason, detail=exc.detail[:500])
-                acks.append((item, ack, None))
-                continue
-            except Exception:  # a bug on one batch must not stop the writer (and every insert)
-                log.exception("internal error while validating a transition batch")
-                self.rejected.add("internal_error")
-                ack = InsertAck(
-                    status="rejected", reason="internal_error", detail="see the replay's log"
-                )
-                acks.append((item, ack, None))
-                continue
-            if block.key in self._seen:
-                self.duplicates += 1
-                ack = InsertAck(status="duplicate", actor_id=block.actor_id, seq=block.seq, count=0)
-                acks.append((item, ack, None))
-                continue
-            self._seen.add(block.key)
-            accepted.append(block)
-            ack = InsertAck(
-                status="stored", actor_id=block.actor_id, seq=block.seq, count=block.count
-            )
-            acks.append((item, ack, block))
-        synced = False
-        if accepted:
-            must_sync = any(item.query is not None for item, _, block in acks if block)
-            try:
-                self._segments.write(accepted)
-                self._segments.commit(fsync=must_sync)
-                synced = must_sync
-                self.unsynced_batches = 0 if synced else self.unsynced_batches + len(accepted)
-            except OSError as exc:
-                log.error("writing %d batches failed: %s", len(accepted), exc)
-                for block in accepted:
-                    self._seen.discard(block.key)
-                self.rejected.add("storage_error")
-                failed = InsertAck(status="rejected", reason="storage_error", detail=str(exc))
-                acks = [(item, failed if block else ack, None) for item, ack, block in acks]
-                accepted = []
-            with self._lock:
-                for block in accepted:
-                    self.transitions.add(block)
-            count = sum(block.count for block in accepted)
-            self.stored_transitions += count
-            self.insert_meter.add(count)
-            self.transition_limiter.inserted_items(count, self.transitions.size)
-        for item, ack, _ in acks:
-            self._reply(item, self.keys.replay_insert, encode(ack))
-        return bool(accepted), synced
-
     # ------------------------------------------------------------------ trials
     def _ingest_loop(self) -> None:
-        work = self._queues["ingest"]
-        while not (self._stop.is_set() and work.empty()):
+        assert self.trial_store is not None
+        while not (self._stop.is_set() and self._ingests.empty()):
             try:
-                item = work.get(timeout=0.1)
+                item = self._ingests.get(timeout=0.1)
             except queue.Empty:
                 continue
             key = str(item.query.key_expr) if item.query is not None else self.keys.replay_ingest
             if key == self.keys.replay_trials:
-                self._reply(item, key, self._handle_upload(item.payload))
+                self._reply(item, key, self.trial_store.handle_upload(item.payload))
             else:
-                self._reply(item, key, json.dumps(self._handle_ingest(item.payload)).encode())
-
-    def _handle_upload(self, payload: bytes) -> bytes:
-        from seasnake.common.trial_db import TrialDBError, read_trials
-
-        try:
-            header, arrays = decode(payload, TrialUpload, max_bytes=self.settings.max_frame_bytes)
-            data = require(arrays, "mcap", dtype="|u1", shape=(None,))
-            trials = list(read_trials(data.tobytes()))
-        except FrameError as exc:
-            self.rejected.add(exc.reason)
-            return encode(InsertAck(status="rejected", reason=exc.reason, detail=exc.detail))
-        except TrialDBError as exc:
-            self.rejected.add("bad_trials")
-            return encode(InsertAck(status="rejected", reason="bad_trials", detail=str(exc)))
-        result = self.store_trials(trials)
-        if result.errors:
-            self.rejected.add("bad_trials")
-            return encode(
-                InsertAck(
-                    status="rejected",
-                    actor_id=header.actor_id,
-                    seq=header.seq,
-                    count=len(result.stored),
-                    reason="bad_trials",
-                    detail="; ".join(result.errors)[:2000],
-                )
-            )
-        status = "stored" if result.stored or not result.duplicates else "duplicate"
-        return encode(
-            InsertAck(
-                status=status, actor_id=header.actor_id, seq=header.seq, count=len(result.stored)
-            )
-        )
-
-    def _handle_ingest(self, payload: bytes) -> dict[str, Any]:
-        try:
-            request = json.loads(payload)
-            paths = [Path(p) for p in request["paths"]]
-            allow_unverified = bool(request.get("allow_unverified", False))
-        except (ValueError, KeyError, TypeError) as exc:
-            self.rejected.add("bad_request")
-            return {"error": f"bad_request: expected {{'paths': [...]}} ({exc})"}
-        loaded = load_paths(paths, allow_unverified=allow_unverified)
-        result = self.store_trials(loaded.trials)
-        errors = loaded.errors + result.errors
-        for error in errors:
-            log.warning("ingest: %s", error)
-        self.ingest_errors = (self.ingest_errors + errors)[-20:]
-        log.info(
-            "ingested %d files: %d trials stored, %d duplicates, %d errors",
-            loaded.files,
-            len(result.stored),
-            len(result.duplicates),
-            len(errors),
-        )
-        return {
-            "files": loaded.files,
-            "stored": result.stored,
-            "duplicates": result.duplicates,
-            "errors": errors,
-        }
-
-    def store_trials(self, trials: list[Trial]) -> StoreResult:
-        """Store the trials not seen before (by content) in one new file, then index them."""
-        result = StoreResult([], [], [])
-        fresh: list[tuple[Trial, str]] = []
-        names: set[str] = set()
-        for trial in trials:
-            digest = trial.content_digest()
-            if self.trials.has_digest(digest) or any(d == digest for _, d in fresh):
-                result.duplicates.append(trial.name)
-            elif self.trials.has_name(trial.name) or trial.name in names:
-                result.errors.append(
-                    f"trial {trial.name!r}: a different trial with this name is stored"
-                )
-            else:
-                fresh.append((trial, digest))
-                names.add(trial.name)
-        if fresh:
-            assert self._trial_files is not None
-            try:
-                self._trial_files.write([trial for trial, _ in fresh])
-            except (OSError, ValueError) as exc:
-                result.errors.append(f"storing {len(fresh)} trials failed: {exc}")
-                return result
-            self._index_trials([trial for trial, _ in fresh])
-            result.stored = [trial.name for trial, _ in fresh]
-        return result
-
-    def _index_trials(self, trials: list[Trial]) -> None:
-        with self._lock:
-            for trial in trials:
-                digest = trial.content_digest()
-                if not self.trials.has_digest(digest) and not self.trials.has_name(trial.name):
-                    self.trials.add(trial, digest)
-            size = len(self.trials)
-        self.episode_limiter.inserted_items(len(trials), size)
+                report = self.trial_store.handle_ingest(item.payload)
+                self._reply(item, key, json.dumps(report).encode())
 
     # ------------------------------------------------------------------ sampling
-    def _rng_for(self, seed: int | None) -> np.random.Generator:
-        return np.random.default_rng(seed) if seed is not None else self._rng
+    def _serve(self, table: Table, request: Any) -> bytes:
+        """The reply frame of an admitted request."""
+        seed = getattr(request, "seed", None)
+        rng = np.random.default_rng(seed) if seed is not None else self._rng(table)
+        header, arrays = table.sample(request, rng)
+        if getattr(header, "error", ""):
+            self.rejected.add("bad_sample")
+        return encode(header, arrays)
 
-    def _sample_loop(self, name: str) -> None:
-        """Requests that must wait for their rate limiter (or are large): served in order."""
-        work = self._queues[name]
-        if name == "episodes":
-            key, limiter, serve = (
-                self.keys.replay_sample_episodes,
-                self.episode_limiter,
-                self._serve_episodes,
-            )
-        else:
-            key, limiter, serve = (
-                self.keys.replay_sample_transitions,
-                self.transition_limiter,
-                self._serve_transitions,
-            )
+    def _rng(self, table: Table) -> np.random.Generator:
+        # one generator per table: its use is serialised by the table's lock
+        return self._rngs.setdefault(table.name, np.random.default_rng())
+
+    def _waiting_queue(self, table: Table, key: str) -> queue.Queue[Work]:
+        """The queue of ``table``'s waiting requests (its thread starts with the first)."""
+        with self._waiting_lock:
+            work = self._waiting.get(table.name)
+            if work is None:
+                work = self._waiting[table.name] = queue.Queue(maxsize=QUEUE_LIMIT)
+                self._spawn(f"sample-{table.kind}", lambda: self._sample_loop(table, key, work))
+            return work
+
+    def _sample_loop(self, table: Table, key: str, work: queue.Queue[Work]) -> None:
+        """Requests that must wait for the table's rate limiter (or are large), in order."""
         while not (self._stop.is_set() and work.empty()):
             try:
                 item = work.get(timeout=0.1)
             except queue.Empty:
                 continue
-            assert item.request is not None
-            if limiter.acquire(item.request.count, self.settings.sample_timeout_s):
-                self._reply(item, key, serve(item.request))
+            count = table.items(item.request)  # type: ignore[arg-type]
+            if table.rate_limiter.acquire(count, self.settings.sample_timeout_s):
+                self._reply(item, key, self._serve(table, item.request))
             else:
-                self._reply(item, key, self._error_reply(name, limiter.reason(item.request.count)))
-
-    def _serve_episodes(self, request: EpisodeRequest) -> bytes:
-        """An EpisodeBatch frame for an admitted request (``error`` set when it cannot be)."""
-        try:
-            with self._lock:
-                keys = self.episode_sampler.choose(
-                    self.trials, request, self._rng_for(request.seed)
-                )
-                trials = {key.trial: self.trials.get(key.trial) for key in keys}
-            sample = self.episode_sampler.cut(trials, keys, request.length)
-        except SampleError as exc:
-            self.rejected.add("bad_sample")
-            return encode(EpisodeBatch(error=f"bad_sample: {exc}"))
-        self.episode_meter.add(len(keys))
-        header = EpisodeBatch(
-            trials=[key.trial for key in keys],
-            windows=[key.window for key in keys],
-            starts=[key.start for key in keys],
-        )
-        return encode(header, sample.arrays(request.length))
-
-    def _serve_transitions(self, request: TransitionRequest) -> bytes:
-        """A TransitionBatch frame for an admitted request (``error`` set when it cannot be)."""
-        header = TransitionBatch(
-            actor_id="replay",
-            actor_kind=request.actor_kind or "",
-            env_id=request.env_id or "",
-            seq=self.transition_sample_meter.total,
-        )
-        try:
-            with self._lock:
-                arrays = self.transition_sampler.sample(
-                    self.transitions, request, self._rng_for(request.seed)
-                )
-        except SampleError as exc:
-            self.rejected.add("bad_sample")
-            header.error = f"bad_sample: {exc}"
-            return encode(header)
-        self.transition_sample_meter.add(request.count)
-        return encode(header, arrays)
+                error = table.error_reply(table.rate_limiter.reason(count))
+                self._reply(item, key, encode(error))
 
     # ------------------------------------------------------------------ status
     def _files(self) -> tuple[int, int]:
@@ -579,54 +343,47 @@ class ReplayServer:
         return count, size
 
     def status(self) -> dict[str, Any]:
-        """The JSON status: sizes, files, rates, rejections, recovery."""
+        """The JSON status: totals over the tables, each table's own, files, recovery."""
         files, size = self._files()
-        episode_rate = self.episode_meter.rate()
-        transition_rate = self.transition_sample_meter.rate()
+        episodes = self.tables.episodes
+        transition_tables = self.tables.transition_tables()
+        writer = self.writer
+        trial_index = self.trial_store.index if self.trial_store is not None else None
+        episode_rate = episodes.sample_meter.rate()
+        transition_rate = sum(t.sample_meter.rate() for t in transition_tables)
         return {
             "service": "replay",
             "namespace": self.keys.namespace,
             "data_dir": str(self.data_dir),
             "pid": os.getpid(),
             "uptime_s": round(time.monotonic() - self._started, 3),
-            "trials": len(self.trials),
-            "steps": self.trials.steps,
-            "transitions": self.transitions.size,
-            "transitions_stored": self.stored_transitions,
-            "capacity": self.transitions.capacity,
-            "evicted": self.transitions.evicted,
+            "trials": episodes.size,
+            "steps": trial_index.steps if trial_index is not None else 0,
+            "transitions": sum(t.size for t in transition_tables),
+            "transitions_stored": writer.stored_transitions if writer else 0,
+            "capacity": sum(t.capacity for t in transition_tables),
+            "evicted": sum(t.store.evicted for t in transition_tables),
             "files": files,
             "bytes": size,
-            "inserts_per_s": round(self.insert_meter.rate(), 3),
+            "inserts_per_s": round(sum(t.insert_meter.rate() for t in transition_tables), 3),
             "samples_per_s": round(episode_rate + transition_rate, 3),
             "episode_samples_per_s": round(episode_rate, 3),
             "transition_samples_per_s": round(transition_rate, 3),
-            "transitions_inserted": self.insert_meter.total,
-            "episodes_sampled": self.episode_meter.total,
-            "transitions_sampled": self.transition_sample_meter.total,
-            "duplicates": self.duplicates,
+            "transitions_inserted": sum(t.insert_meter.total for t in transition_tables),
+            "episodes_sampled": episodes.sample_meter.total,
+            "transitions_sampled": sum(t.sample_meter.total for t in transition_tables),
+            "duplicates": writer.duplicates if writer else 0,
             "rejected": self.rejected.snapshot(),
-            "rate_limited": self.transition_limiter.limited + self.episode_limiter.limited,
-            "ingest_pending": self._queues["ingest"].qsize(),
-            "ingest_errors": list(self.ingest_errors),
+            "rate_limited": sum(t.rate_limiter.limited for t in self.tables.all())
+            + self.waited_for_a_table,
+            "ingest_pending": self._ingests.qsize(),
+            "ingest_errors": list(self.trial_store.ingest_errors) if self.trial_store else [],
             "recovery": self.recovery.summary(),
             "durability": {
-                "fsyncs": self._segments.fsyncs if self._segments is not None else 0,
-                "stream_fsyncs": self.stream_fsyncs,
-                "unsynced_batches": self.unsynced_batches,
+                "fsyncs": writer.segments.fsyncs if writer else 0,
+                "stream_fsyncs": writer.stream_fsyncs if writer else 0,
+                "unsynced_batches": writer.unsynced_batches if writer else 0,
                 "stream_fsync_s": self.settings.stream_fsync_s,
             },
+            "tables": {table.name: table.status() for table in self.tables.all()},
         }
-
-
-def _spec(block: TransitionBlock) -> tuple[Any, ...]:
-    """What must agree across one env's batches: obs shape, action dtype and shape."""
-    action = block.arrays["action"]
-    return tuple(block.arrays["obs"].shape[1:]), action.dtype.str, tuple(action.shape[1:])
-
-
-def _inline_size(request: EpisodeRequest | TransitionRequest) -> int:
-    """Items a request asks for (an all-windows episode request: count * 6 episodes)."""
-    if isinstance(request, EpisodeRequest) and request.window is None:
-        return request.count * 6
-    return request.count

@@ -1,7 +1,8 @@
 """Replay server settings, read from the environment (``SEASNAKE_REPLAY_*``) or CLI flags.
 
-One flat model, like the learner's: every knob of the storage (segment size, fsync policy), the
-sampling index (capacity) and the Reverb-style rate limiting is a documented field here.
+One flat model (a :class:`~seasnake.common.settings.ProcessSettings`): every knob of the storage
+(segment size, fsync policy), the tables (capacities, signatures) and the Reverb-style rate
+limiting is a documented field here; the CLI options are derived from these fields.
 """
 
 from __future__ import annotations
@@ -9,20 +10,42 @@ from __future__ import annotations
 from pathlib import Path
 
 from pydantic import Field
-from pydantic_settings import BaseSettings, SettingsConfigDict
+from pydantic_settings import SettingsConfigDict
+
+from seasnake.common.settings import ProcessSettings
+from seasnake.services.replay.tables import TableConfig
 
 
-class ReplaySettings(BaseSettings):
+class ReplaySettings(ProcessSettings):
     """Configuration of one replay server."""
 
-    model_config = SettingsConfigDict(env_prefix="SEASNAKE_REPLAY_", extra="ignore")
+    model_config = SettingsConfigDict(env_prefix="SEASNAKE_REPLAY_")
 
-    data_dir: Path = Field(default=Path("runs/replay"), description="where segments live")
+    data_dir: Path = Field(default=Path("runs/replay"), description="Data directory")
     segment_bytes: int = Field(
-        default=64 * 1024 * 1024, ge=4096, description="rotate a transition segment past this"
+        default=64 * 1024 * 1024, ge=4096, description="Rotate transition segments past this size"
     )
     capacity: int = Field(
-        default=1_000_000, ge=1, description="online transitions kept in the sampling index"
+        default=1_000_000, ge=1, description="Online transitions kept per table (max_size)"
+    )
+    table_bytes: int = Field(
+        default=256 * 1024 * 1024, ge=1024, description="Bytes kept per transition table"
+    )
+    trial_steps: int = Field(
+        default=50_000_000, ge=1, description="Trial steps kept in the episode table"
+    )
+    trial_bytes: int = Field(
+        default=8 * 1024**3, ge=1024, description="Bytes of trials kept in the episode table"
+    )
+    max_tables: int = Field(default=16, ge=1, description="Most transition tables (one per env id)")
+    signature_from_env: bool = Field(
+        default=True,
+        description="A new env id's table signature from its gymnasium spaces (bounds "
+        "included) when gymnasium can build it; else from its first batch",
+    )
+    tables: list[TableConfig] = Field(
+        default_factory=list,
+        description="Transition tables declared ahead (JSON list of TableConfig)",
     )
     group_commit_max: int = Field(
         default=64, ge=1, description="most inserts written under one flush + fsync"
@@ -50,7 +73,9 @@ class ReplaySettings(BaseSettings):
         description="sampled / inserted transitions limit (None: unlimited), Reverb's SPI",
     )
     spi_error_buffer: float = Field(
-        default=1024.0, ge=0, description="slack of the samples-per-insert limit, in samples"
+        default=1024.0,
+        ge=1,
+        description="slack of the samples-per-insert limit, in samples (>= max(1, spi))",
     )
     sample_timeout_s: float = Field(
         default=1.0, ge=0, description="a rate-limited sample waits this long, then errors"
