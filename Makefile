@@ -21,6 +21,7 @@ up: $(STAMP)
 lint: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
+	$(BIN)/lint-imports --no-cache  # the layering contract in pyproject.toml
 
 test: $(STAMP) lint
 	$(BIN)/python -m pytest -q $(ARGS)

@@ -5,12 +5,33 @@ them, and are installed as ``seasnake.common``, ``seasnake.services``, ``seasnak
 ``seasnake.deploy`` (the compose file and presets as package data), so nothing of this project
 lands in site-packages under a generic top-level name. The rest of the metadata is in
 pyproject.toml.
+
+One file goes to the top of site-packages: ``seasnake-gymnasium.pth``, which registers the
+``seasnake/*`` gymnasium ids when gymnasium is imported (gymnasium >= 1.0 no longer loads plugin
+entry points; see ``common/gym_registration.py``). It is copied in by :class:`BuildPy`, so
+wheels, plain and editable installs all carry it.
 """
 
+from pathlib import Path
+
 from setuptools import find_packages, setup
+from setuptools.command.build_py import build_py
 
 ROOTS = ("common", "services", "cli", "deploy")
 FOUND = find_packages(include=[*ROOTS, *(f"{root}.*" for root in ROOTS)])
+PTH = Path("common") / "seasnake-gymnasium.pth"
+
+
+class BuildPy(build_py):
+    """``build_py`` that also puts the gymnasium hook's ``.pth`` at the root of the build."""
+
+    def run(self) -> None:
+        super().run()
+        self.copy_file(str(PTH), str(Path(self.build_lib) / PTH.name), preserve_mode=0)
+
+    def get_outputs(self, include_bytecode: bool = True) -> list[str]:
+        return [*super().get_outputs(include_bytecode), str(Path(self.build_lib) / PTH.name)]
+
 
 setup(
     packages=[f"seasnake.{name}" for name in FOUND],
@@ -18,4 +39,5 @@ setup(
     package_data={
         "seasnake.deploy": ["compose.yaml", "Dockerfile", "presets/*.yaml"],
     },
+    cmdclass={"build_py": BuildPy},
 )

@@ -1,5 +1,5 @@
-"""Shared building blocks: messages, bus, model, controller, simulation, environments."""
+"""Shared building blocks: messages, bus, model, controller, simulation, environments.
 
-from seasnake.common import (
-    envs as envs,
-)  # registers the seasnake/* gymnasium ids (no simulator import)
+Importing this package imports nothing else (the ``.pth`` hook of the installed distribution
+imports :mod:`seasnake.common.gym_registration` at every interpreter start, so this stays cheap).
+"""
