@@ -4,7 +4,8 @@
     .venv/bin/python bench/bench_replay.py [--batches 400] [--episodes 1000] [--recovery 1000000]
 
 Runs its own Zenoh router on a free loopback port and a real ``python -m seasnake.services.replay``
-process; prints a Markdown table (the one in docs/benchmarks.md).
+process (the shared harness of ``tests/processes.py``), reaches it only through
+``ReplayClient``; prints a Markdown table (the one in docs/benchmarks.md).
 """
 
 from __future__ import annotations
@@ -13,30 +14,27 @@ import argparse
 import json
 import os
 import shutil
-import signal
-import socket
-import subprocess
 import sys
 import tempfile
 import time
-from collections import deque
 from pathlib import Path
 
 import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO))
+sys.path.insert(0, str(REPO / "tests"))  # the one process harness, shared with the tests
 
+import processes  # noqa: E402
 from mcap.reader import make_reader  # noqa: E402
 from mcap.writer import CompressionType, Writer  # noqa: E402
 
-from seasnake.common.bus import open_session, start_router  # noqa: E402
+from seasnake.common.bus import open_session  # noqa: E402
 from seasnake.common.bus_settings import BusSettings  # noqa: E402
-from seasnake.common.codec import decode, encode  # noqa: E402
+from seasnake.common.codec import encode  # noqa: E402
 from seasnake.common.keys import Keys  # noqa: E402
-from seasnake.common.messages.replay import EpisodeRequest, InsertAck, TransitionBatch  # noqa: E402
+from seasnake.common.messages.replay import EpisodeRequest, TransitionBatch  # noqa: E402
 from seasnake.services.replay.client import ReplayClient  # noqa: E402
-from seasnake.services.replay.index import TransitionIndex  # noqa: E402
+from seasnake.services.replay.rate_limiter import MinSize  # noqa: E402
 from seasnake.services.replay.records import (  # noqa: E402
     SCHEMA_BYTES,
     SCHEMA_NAME,
@@ -46,11 +44,15 @@ from seasnake.services.replay.records import (  # noqa: E402
 )
 from seasnake.services.replay.recovery import recover  # noqa: E402
 from seasnake.services.replay.seen_keys import SeenKeys  # noqa: E402
+from seasnake.services.replay.signature import Signature  # noqa: E402
 from seasnake.services.replay.storage import SEGMENT_DIR, SegmentWriter  # noqa: E402
+from seasnake.services.replay.tables import Table  # noqa: E402
 
 BATCH = 256
 OBS = 7
-HARDWARE = REPO.parent / "shared" / "data" / "hardware-trials"
+HARDWARE = (
+    Path(os.environ.get("SEASNAKE_SHARED", REPO.parent / "shared")) / "data" / "hardware-trials"
+)
 
 
 def arrays(seed: int) -> dict[str, np.ndarray]:
@@ -63,12 +65,6 @@ def arrays(seed: int) -> dict[str, np.ndarray]:
         "terminated": np.zeros(BATCH, dtype=bool),
         "truncated": np.zeros(BATCH, dtype=bool),
     }
-
-
-def free_port() -> int:
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        return sock.getsockname()[1]
 
 
 def raw_write(path: Path, blocks: list[TransitionBlock], fsync_each: bool) -> float:
@@ -91,32 +87,25 @@ def raw_write(path: Path, blocks: list[TransitionBlock], fsync_each: bool) -> fl
     return time.perf_counter() - started
 
 
-def acked_rate(session, keys: Keys, frames: list[bytes], window: int) -> float:
+def acked_rate(replay: ReplayClient, frames: list[bytes], window: int) -> float:
     """Transitions/s of acknowledged inserts with ``window`` queries in flight."""
-    inflight: deque = deque()
     started = time.perf_counter()
-
-    def settle() -> None:
-        for reply in inflight.popleft():
-            ack, _ = decode(reply.ok.payload.to_bytes(), InsertAck)
-            assert ack.status == "stored", ack
-
-    for frame in frames:
-        if len(inflight) >= window:
-            settle()
-        inflight.append(session.get(keys.replay_insert, payload=frame, timeout=30.0))
-    while inflight:
-        settle()
-    return len(frames) * BATCH / (time.perf_counter() - started)
+    acks = replay.insert_many(frames, in_flight=window, timeout=30.0)
+    elapsed = time.perf_counter() - started
+    assert all(ack.status == "stored" for ack in acks), [a for a in acks if a.status != "stored"]
+    return len(frames) * BATCH / elapsed
 
 
-def stream_rate(session, replay: ReplayClient, keys: Keys, frames: list[bytes]) -> tuple:
-    """Transitions/s of fire-and-forget puts until the server has stored them, and the loss."""
+def stream_rate(replay: ReplayClient, frames: list[bytes]) -> tuple:
+    """Transitions/s of fire-and-forget puts (the client's stream publisher, as actors use it,
+    with the frames encoded beforehand) until the server has stored them, and the loss."""
     before = replay.status()["transitions_stored"]
-    publisher = session.declare_publisher(keys.replay_stream)
+    stream = replay.transition_stream("stream", "env", "bench", max_pending=len(frames))
+    assert stream.wait_subscribed(30), "the replay server does not subscribe to the stream"
+    publisher = stream.publisher
     started = time.perf_counter()
     for frame in frames:
-        publisher.put(frame)
+        publisher.put(frame, items=BATCH)
     target = before + len(frames) * BATCH
     stored, last_change, last = before, time.monotonic(), before
     while stored < target and time.monotonic() - last_change < 3.0:
@@ -125,7 +114,7 @@ def stream_rate(session, replay: ReplayClient, keys: Keys, frames: list[bytes]) 
         if stored != last:
             last, last_change = stored, time.monotonic()
     elapsed = time.perf_counter() - started
-    publisher.undeclare()
+    stream.close()
     return (stored - before) / elapsed, 1 - (stored - before) / (len(frames) * BATCH)
 
 
@@ -213,10 +202,15 @@ def recovery_bench(directory: Path, transitions: int) -> dict[str, float]:
     complete_s = time.perf_counter() - started
     assert not complete.truncated and len(complete.blocks) == batches
     started = time.perf_counter()
-    index, seen = TransitionIndex(transitions), SeenKeys()
+    table = Table.transitions(
+        "bench", Signature.from_arrays(template), max_size=transitions, max_bytes=1 << 40,
+        rate_limiter=MinSize(1),
+    )  # fmt: skip
+    seen = SeenKeys()
     for block in complete.blocks:  # what the server does next with the recovered batches
+        table.check(block)
         seen.add(block.key)
-        index.add(block)
+        table.insert([block])
     index_s = time.perf_counter() - started
     started = time.perf_counter()
     count = 0
@@ -245,8 +239,8 @@ def main() -> None:
     began = time.perf_counter()
 
     work = Path(tempfile.mkdtemp(prefix="bench-replay-"))
-    endpoint = f"tcp/127.0.0.1:{free_port()}"
-    router = start_router([endpoint])
+    router = processes.router()
+    endpoint = router.__enter__()
     namespace = f"bench{os.getpid()}"
     env = dict(os.environ, SEASNAKE_ZENOH_CONNECT=endpoint, SEASNAKE_NAMESPACE=namespace)
     bus = BusSettings(zenoh_connect=[endpoint], namespace=namespace)
@@ -261,22 +255,15 @@ def main() -> None:
         results["raw_write"] = args.batches * BATCH / raw_s
         results["raw_write_fsync_each"] = args.batches * BATCH / raw_fsync_s
 
-        server = subprocess.Popen(
-            [sys.executable, "-m", "seasnake.services.replay", "--data-dir", str(work / "data"),
-             "--ingest", str(HARDWARE)],
-            cwd=REPO, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-            start_new_session=True,
+        server = processes.start(
+            ["-m", "seasnake.services.replay", "--data-dir", str(work / "data"),
+             "--ingest", str(HARDWARE)], env=env,
         )  # fmt: skip
         session = open_session(bus)
         replay = ReplayClient(session, keys, timeout=30.0)
-        deadline = time.monotonic() + 120
-        while time.monotonic() < deadline:
-            status = replay.status()
-            if status and status["trials"] >= 16:
-                break
-            time.sleep(0.2)
-        else:
-            raise SystemExit("the replay server did not come up with the hardware trials")
+        processes.wait_status(
+            replay.status, lambda s: s["trials"] >= 16, "the server with the hardware trials", 120
+        )
 
         def frames(actor: str) -> list[bytes]:
             return [
@@ -284,11 +271,9 @@ def main() -> None:
                 for i in range(args.batches)
             ]
 
-        results["acked_1"] = acked_rate(session, keys, frames("acked-1"), window=1)
-        results["acked_8"] = acked_rate(session, keys, frames("acked-8"), window=8)
-        results["stream"], results["stream_loss"] = stream_rate(
-            session, replay, keys, frames("stream")
-        )
+        results["acked_1"] = acked_rate(replay, frames("acked-1"), window=1)
+        results["acked_8"] = acked_rate(replay, frames("acked-8"), window=8)
+        results["stream"], results["stream_loss"] = stream_rate(replay, frames("stream"))
         results["episodes"] = episode_latency(replay, args.episodes)
         status = replay.status()
         results["status_group"] = {k: status[k] for k in ("transitions", "files", "bytes")}
@@ -304,9 +289,10 @@ def main() -> None:
         if session is not None:
             session.close()
         if server is not None:
-            os.killpg(server.pid, signal.SIGTERM)
-            server.wait(timeout=30)
-        router.close()
+            output = processes.stop(server, timeout=30)
+            if server.returncode != 0:
+                print(f"replay server exited with {server.returncode}:\n{output[-3000:]}")
+        router.__exit__(None, None, None)
         shutil.rmtree(work, ignore_errors=True)
     results["runtime_s"] = time.perf_counter() - began
     report(results, args)

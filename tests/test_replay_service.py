@@ -255,3 +255,19 @@ def test_random_payloads_are_rejected_and_counted(bus_env, bus_session, namespac
         good = replay.insert(transition_arrays(16), actor_id="after", seq=0)
         assert good.status == "stored"
         replay.close()
+
+
+def test_pipelined_acked_inserts_come_back_in_order(bus_env, bus_session, namespace, tmp_path):
+    frames = [
+        encode(TransitionBatch(actor_id="p", seq=seq % 5, env_id="e7"), transition_arrays(16))
+        for seq in range(7)  # seqs 0..4, then 0 and 1 again
+    ]
+    with running_server(bus_env, tmp_path / "data"):
+        replay = client(bus_session, namespace)
+        wait_status(replay, lambda s: True, "the replay status")
+        acks = replay.insert_many(frames, in_flight=4)
+        assert [(a.status, a.seq) for a in acks] == [("stored", s) for s in range(5)] + [
+            ("duplicate", 0), ("duplicate", 1),
+        ]  # fmt: skip
+        assert replay.status()["transitions"] == 5 * 16
+        replay.close()

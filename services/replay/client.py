@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import json
 import time
+from collections import deque
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -152,6 +153,32 @@ class ReplayClient:
         """Send a ready ``TransitionBatch`` frame; the ack comes once it is durable."""
         ack, _ = decode(self._ask(self.keys.replay_insert, frame), InsertAck)
         return ack
+
+    def insert_many(
+        self, frames: Iterable[bytes], in_flight: int = 8, timeout: float | None = None
+    ) -> list[InsertAck]:
+        """Acknowledged inserts of ready frames with up to ``in_flight`` requests outstanding
+        (the server group-commits what is queued, so pipelining multiplies the acked rate);
+        the acks in order. ``ReplayUnavailable`` if one goes unanswered."""
+        pending: deque[Any] = deque()
+        acks: list[InsertAck] = []
+
+        def settle() -> None:
+            replies = [r.ok.payload.to_bytes() for r in pending.popleft() if r.ok is not None]
+            if not replies:
+                raise ReplayUnavailable(f"no replay server answered on {self.keys.replay_insert}")
+            acks.append(decode(replies[0], InsertAck)[0])
+
+        for frame in frames:
+            if len(pending) >= max(1, in_flight):
+                settle()
+            get = self.session.get(
+                self.keys.replay_insert, payload=frame, timeout=timeout or self.timeout
+            )
+            pending.append(get)
+        while pending:
+            settle()
+        return acks
 
     def insert(self, arrays: Mapping[str, np.ndarray], **header: Any) -> InsertAck:
         """Acknowledged insert of one batch (``header``: actor_id, seq, env_id, actor_kind).
