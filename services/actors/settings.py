@@ -23,7 +23,7 @@ from pydantic_settings import SettingsConfigDict
 
 from seasnake.common.settings import ProcessSettings
 from seasnake.common.window_mdp import EPISODE_LENGTH
-from seasnake.services.learner.settings import LearnerClientSettings
+from seasnake.services.learner.client_settings import LearnerClientSettings
 
 #: ``a3c``: the paper's ``log pi(a|s) A`` (Eq. 10), for on-policy rollouts.
 #: ``awr``: advantage-weighted regression, ``min(exp(z / beta), max_weight) log pi``, z the

@@ -55,7 +55,7 @@ from seasnake.common.keys import Keys
 from seasnake.common.messages import sequence_start
 from seasnake.common.messages.learner import GradientPacket, WeightsMessage
 from seasnake.common.model import ActorCritic, ModelSpec
-from seasnake.services.learner.settings import LearnerClientSettings
+from seasnake.services.learner.client_settings import LearnerClientSettings
 
 __all__ = [
     "LearnerClient",
