@@ -271,3 +271,32 @@ def test_pipelined_acked_inserts_come_back_in_order(bus_env, bus_session, namesp
         ]  # fmt: skip
         assert replay.status()["transitions"] == 5 * 16
         replay.close()
+
+
+def test_the_server_waits_for_a_router_that_starts_later(bus_env, bus_session, tmp_path):
+    """Replay retries the router with backoff (it used to exit at once): once a retry is in
+    its log, a router starts on the endpoint and the server comes up on it."""
+    endpoint = processes.free_endpoint()
+    env = dict(bus_env, SEASNAKE_ZENOH_CONNECT=endpoint)
+    log_path = tmp_path / "replay.log"
+    with open(log_path, "wb") as log_file:
+        proc = processes.start(
+            ["-m", "seasnake.services.replay", "--data-dir", str(tmp_path / "data")],
+            env=env, stdout=log_file,
+        )  # fmt: skip
+    try:
+        processes.wait_until(lambda: b"retrying" in log_path.read_bytes(), 60, what="a retry")
+        assert proc.poll() is None
+        with processes.router(endpoint):
+            from seasnake.common.bus import open_session
+            from seasnake.common.bus_settings import BusSettings
+
+            bus = BusSettings(zenoh_connect=[endpoint], namespace=bus_env["SEASNAKE_NAMESPACE"])
+            with open_session(bus) as session:
+                replay = ReplayClient(session, Keys(bus.namespace), timeout=5.0)
+                status = wait_status(replay, lambda s: True, "the server on the late router", 60)
+                assert status["service"] == "replay"
+            processes.stop(proc)
+        assert proc.returncode == 0, log_path.read_text()
+    finally:
+        processes.stop(proc)

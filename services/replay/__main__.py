@@ -18,6 +18,7 @@ from typing import Annotated
 
 import typer
 
+from seasnake.common.bus import ConnectTimeout, zenoh_error_reason
 from seasnake.common.bus_settings import BusSettings
 from seasnake.common.settings import option, run_directory, write_effective_settings
 from seasnake.services.replay.settings import ReplaySettings
@@ -56,19 +57,25 @@ def serve(
         write_effective_settings(
             run_directory(fallback=server.data_dir), "replay", settings, server.bus
         )
-        server.start(ingest_paths=ingest, allow_unverified=allow_unverified)
+        started = server.start(ingest_paths=ingest, allow_unverified=allow_unverified, stop=stop)
+    except ConnectTimeout as exc:  # (a ConnectionError, so before OSError)
+        server.stop()
+        router = ",".join(server.bus.zenoh_connect)
+        log.error("cannot reach the Zenoh router %s: %s (start one, e.g. `seasnake up`, or set"
+                  " SEASNAKE_ZENOH_CONNECT)", router, exc.reason)  # fmt: skip
+        raise SystemExit(3) from None
     except OSError as exc:
         server.stop()
         log.error("cannot use the data directory %s: %s (pick another with --data-dir)",
                   settings.data_dir, exc)  # fmt: skip
         raise SystemExit(2) from None
-    except zenoh.ZError as exc:
+    except zenoh.ZError as exc:  # a declaration refused by the router
         server.stop()
-        log.error("cannot reach the Zenoh router %s: %s (start one, e.g. `seasnake up`, or set"
-                  " SEASNAKE_ZENOH_CONNECT)", ",".join(server.bus.zenoh_connect), exc)  # fmt: skip
+        log.error("the Zenoh session failed: %s", zenoh_error_reason(exc))
         raise SystemExit(3) from None
     try:
-        stop.wait()
+        if started:
+            stop.wait()
     finally:
         server.stop()
 

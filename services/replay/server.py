@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 import zenoh
 
-from seasnake.common.bus import open_session
+from seasnake.common.bus import connect_with_backoff
 from seasnake.common.bus_settings import BusSettings
 from seasnake.common.codec import FrameError, Message, decode, encode
 from seasnake.common.keys import Keys
@@ -121,8 +121,15 @@ class ReplayServer:
         self._started = time.monotonic()
 
     # ------------------------------------------------------------------ lifecycle
-    def start(self, ingest_paths: list[Path] | None = None, allow_unverified: bool = False) -> None:
-        """Recover the data directory, then serve on the bus."""
+    def start(
+        self,
+        ingest_paths: list[Path] | None = None,
+        allow_unverified: bool = False,
+        stop: threading.Event | None = None,
+    ) -> bool:
+        """Recover the data directory, then serve on the bus (retrying the router for
+        ``connect_timeout_s``: ``ConnectTimeout`` after it); ``False`` if ``stop`` was set
+        while waiting for the router."""
         self.data_dir.mkdir(parents=True, exist_ok=True)
         self.recovery = recover(self.data_dir)
         segments = SegmentWriter(self.data_dir / SEGMENT_DIR, self.settings.segment_bytes)
@@ -146,7 +153,11 @@ class ReplayServer:
                 "allow_unverified": allow_unverified,
             }
             self._ingests.put(Work(json.dumps(request).encode()))
-        self._session = open_session(self.bus)
+        self._session = connect_with_backoff(
+            self.bus, stop or threading.Event(), "replay", timeout_s=self.settings.connect_timeout_s
+        )
+        if self._session is None:
+            return False
         session, keys = self._session, self.keys
         routes = {
             keys.replay_insert: self._enqueuer(self._writes, acked=True),
@@ -163,6 +174,7 @@ class ReplayServer:
         for key, callback in routes.items():
             self._declarations.append(session.declare_queryable(key, callback, complete=True))
         log.info("replay serving on %s/replay (data %s)", keys.prefix, self.data_dir)
+        return True
 
     def _spawn(self, name: str, target: Any) -> None:
         thread = threading.Thread(target=target, name=f"replay-{name}", daemon=True)

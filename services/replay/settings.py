@@ -77,6 +77,9 @@ class ReplaySettings(ProcessSettings):
         ge=1,
         description="slack of the samples-per-insert limit, in samples (>= max(1, spi))",
     )
+    connect_timeout_s: float = Field(
+        default=30.0, ge=0, description="keep retrying the router this long at start"
+    )
     sample_timeout_s: float = Field(
         default=1.0, ge=0, description="a rate-limited sample waits this long, then errors"
     )
