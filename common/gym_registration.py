@@ -8,8 +8,9 @@ program. Two mechanisms, because gymnasium changed:
   ids) calls :func:`register_envs`.
 - gymnasium >= 1.0 (1.4.0 here) no longer loads plugin entry points at all. The distribution
   therefore installs ``seasnake-gymnasium.pth`` into site-packages; at interpreter start it
-  imports only this module (a few microseconds: nothing but ``sys`` and ``importlib``, never
-  gymnasium), which puts a one-shot *post-import hook* at the front of ``sys.meta_path``. When
+  imports only this module (nothing but ``sys``, never gymnasium: about 1 ms, the least of 30
+  ``python -X importtime -c pass`` runs, of a 3.5 ms ``site``), which puts a one-shot
+  *post-import hook* at the front of ``sys.meta_path``. When
   a program imports gymnasium, the hook lets the real finder load
   ``gymnasium.envs.registration`` and, once that module has executed, registers the seasnake ids
   in its registry (lazily: the entry point is a ``"module:Class"`` string, so the simulator is
