@@ -301,7 +301,8 @@ class ReplayServer:
                 continue
             key = str(item.query.key_expr) if item.query is not None else self.keys.replay_ingest
             if key == self.keys.replay_trials:
-                self._reply(item, key, self.trial_store.handle_upload(item.payload))
+                reply = self.trial_store.handle_upload(item.payload, item.sender)
+                self._reply(item, key, reply)
             else:
                 report = self.trial_store.handle_ingest(item.payload)
                 self._reply(item, key, json.dumps(report).encode())

@@ -53,12 +53,17 @@ class TrialStore:
         assert isinstance(self.table.store, TrialIndex)
         return self.table.store
 
-    def handle_upload(self, payload: bytes) -> bytes:
-        """An ``InsertAck`` frame for one ``TrialUpload`` frame."""
+    def handle_upload(self, payload: bytes, sender: str | None = None) -> bytes:
+        """An ``InsertAck`` frame for one ``TrialUpload`` frame (``sender``: the identity the bus
+        vouches for, when known; an upload under another ``actor_id`` is refused)."""
         from seasnake.common.trial_db import TrialDBError, read_trials
 
         try:
             header, arrays = decode(payload, TrialUpload, max_bytes=self.max_frame_bytes)
+            if sender is not None and header.actor_id != sender:
+                raise FrameError(
+                    "identity_mismatch", f"actor_id {header.actor_id!r} sent as {sender!r}"
+                )
             data = require(arrays, "mcap", dtype="|u1", shape=(None,))
             trials = list(read_trials(data.tobytes()))
         except FrameError as exc:

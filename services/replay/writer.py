@@ -40,6 +40,9 @@ class Work:
     payload: bytes
     query: zenoh.Query | None = None
     request: object | None = None
+    #: the identity the bus vouches for (the key's last chunk, once keys carry the sender's id);
+    #: ``None``: not known, nothing to check. An insert whose ``actor_id`` differs is refused.
+    sender: str | None = None
 
 
 Reply = Callable[[Work, str, bytes], None]
@@ -103,14 +106,17 @@ class InsertWriter:
             return False
         return True
 
-    def admit(self, payload: bytes) -> tuple[TransitionBlock, Table]:
-        """Decode and check one batch against the frame limits and its table's signature."""
+    def admit(self, payload: bytes, sender: str | None = None) -> tuple[TransitionBlock, Table]:
+        """Decode and check one batch: frame limits, the sender's identity (when the bus gives
+        one), then its table's signature."""
         block = validate_batch(
             payload,
             max_bytes=self.settings.max_frame_bytes,
             max_batch=self.settings.max_batch,
             max_obs_elements=self.settings.max_obs_elements,
         )
+        if sender is not None and block.actor_id != sender:
+            raise FrameError("identity_mismatch", f"actor_id {block.actor_id!r} sent as {sender!r}")
         table = self.tables.for_insert(block)
         table.check(block)
         return block, table
@@ -121,7 +127,7 @@ class InsertWriter:
         acks: list[tuple[Work, InsertAck, bool]] = []  # (item, ack, accepted)
         for item in group:
             try:
-                block, table = self.admit(item.payload)
+                block, table = self.admit(item.payload, item.sender)
             except FrameError as exc:
                 self.rejected.add(exc.reason)
                 ack = InsertAck(status="rejected", reason=exc.reason, detail=exc.detail[:500])
@@ -166,5 +172,6 @@ class InsertWriter:
                 table.insert([block])
                 self.stored_transitions += block.count
         for item, ack, _ in acks:
-            self.reply(item, self.ack_key, encode(ack))
+            key = str(item.query.key_expr) if item.query is not None else self.ack_key
+            self.reply(item, key, encode(ack))
         return bool(accepted), synced
