@@ -10,6 +10,8 @@ Sizes: the MCAP database against the raw ``.snake`` files.
 Usage::
 
     .venv/bin/python bench/bench_import.py [--data ../shared/data/hardware-trials] [--repeat 5]
+
+(the default data folder is ``$SEASNAKE_SHARED/data/hardware-trials``, as in the tests).
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ from __future__ import annotations
 import argparse
 import io
 import json
+import os
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -26,7 +29,8 @@ from seasnake.common.legacy_log import load_restricted
 from seasnake.common.shape_control import ShapeController
 from seasnake.common.trial_db import read_trials, write_trials
 
-DEFAULT_DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "hardware-trials"
+SHARED = Path(os.environ.get("SEASNAKE_SHARED", Path(__file__).resolve().parents[2] / "shared"))
+DEFAULT_DATA = SHARED / "data" / "hardware-trials"
 
 
 def _best_of(repeat: int, work: Callable[[], object]) -> float:
