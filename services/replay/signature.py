@@ -134,6 +134,9 @@ class Signature:
         """Build ``env_id`` once (gymnasium) and read its spaces; ``ValueError`` if it cannot."""
         import gymnasium
 
+        from seasnake.common.gym_registration import register_envs
+
+        register_envs()  # the seasnake/* ids, also in a source checkout without the .pth hook
         try:
             env = gymnasium.make(env_id)
         except Exception as exc:  # an unregistered id, or an env that fails to build

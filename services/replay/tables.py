@@ -298,7 +298,7 @@ class Tables:
         self,
         episodes: Table,
         defaults: TableConfig,
-        declared: list[TableConfig] = (),  # type: ignore[assignment]
+        declared: list[TableConfig] | None = None,
         *,
         max_tables: int = 16,
         signature_from_env: bool = True,
@@ -313,6 +313,7 @@ class Tables:
         self.on_new = on_new
         self._lock = threading.Lock()
         self._transitions: dict[str, Table] = {}
+        declared = list(declared or [])
         self._declared = {config.name: config for config in declared}
         for config in declared:
             if config.signature == "env":
@@ -363,8 +364,9 @@ class Tables:
         if config.signature == "env" and self.signature_from_env and block.env_id:
             import gymnasium
 
-            import seasnake.common.envs  # noqa: F401 - registers the seasnake/* ids
+            from seasnake.common.gym_registration import register_envs
 
+            register_envs()
             if block.env_id in gymnasium.registry:
                 try:
                     return Signature.from_env(block.env_id)
