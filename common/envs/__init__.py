@@ -1,4 +1,4 @@
-"""Gymnasium environments of seasnake, registered on import (``import seasnake.common.envs``).
+"""Gymnasium environments of seasnake.
 
 - ``seasnake/SnakeWindows-v0``: the paper's decentralized window MDP on the simulated snake
   (:class:`seasnake.common.envs.snake_windows.SnakeWindowsEnv`); ``gymnasium.make`` kwargs:
@@ -7,29 +7,21 @@
   (:class:`seasnake.common.envs.arm_track.ArmTrackEnv`), the trajectory-tracking seed's task.
 - ``seasnake/PlanarArm-v0``: the seed's planar 3-link arm
   (:class:`seasnake.common.envs.planar_arm.PlanarArmEnv`).
+
+An installed seasnake registers these ids whenever gymnasium is imported, with no project import
+(:mod:`seasnake.common.gym_registration`: a post-import hook installed by a ``.pth`` file, and the
+``gymnasium.envs`` entry point for gymnasium versions that load plugins). Importing this package
+registers them too (a source checkout run without installing).
 """
 
 from __future__ import annotations
 
-from gymnasium.envs.registration import register, registry
+from seasnake.common.gym_registration import register_envs
 
 SNAKE_WINDOWS_ID = "seasnake/SnakeWindows-v0"
-
-if SNAKE_WINDOWS_ID not in registry:
-    register(
-        id=SNAKE_WINDOWS_ID,
-        entry_point="seasnake.common.envs.snake_windows:SnakeWindowsEnv",
-        disable_env_checker=False,
-    )
-
 ARM_TRACK_ID = "seasnake/ArmTrack-v0"
 PLANAR_ARM_ID = "seasnake/PlanarArm-v0"
 
-for env_id, entry_point in (
-    (ARM_TRACK_ID, "seasnake.common.envs.arm_track:ArmTrackEnv"),
-    (PLANAR_ARM_ID, "seasnake.common.envs.planar_arm:PlanarArmEnv"),
-):
-    if env_id not in registry:
-        register(id=env_id, entry_point=entry_point, disable_env_checker=False)
+register_envs()
 
-__all__ = ["ARM_TRACK_ID", "PLANAR_ARM_ID", "SNAKE_WINDOWS_ID"]
+__all__ = ["ARM_TRACK_ID", "PLANAR_ARM_ID", "SNAKE_WINDOWS_ID", "register_envs"]

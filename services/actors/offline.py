@@ -18,13 +18,24 @@ from typing import Any, Literal
 import numpy as np
 import zenoh
 
-from seasnake.common.codec import FrameError, decode, encode, require
-from seasnake.common.messages.replay import EpisodeBatch, EpisodeRequest
+from seasnake.common.codec import FrameError, require
+from seasnake.common.messages.replay import EpisodeRequest
 from seasnake.common.model import ActorCritic, window_policy_spec
-from seasnake.services.actors.a3c import discounted_returns, lambda_returns, state_values
+from seasnake.common.window_mdp import EPISODE_LENGTH, N_ACTIONS, STATE_SIZE
+from seasnake.services.actors.a3c import (
+    compute_gradient,
+    discounted_returns,
+    lambda_returns,
+    state_values,
+)
 from seasnake.services.actors.runtime import ActorContext
 from seasnake.services.actors.settings import A3CSettings, BusClientSettings
-from seasnake.services.actors.worker import A3CWorker, same_shape_check
+from seasnake.services.learner.client import (
+    LearnerClient,
+    LearnerClientSettings,
+    same_shape_check,
+)
+from seasnake.services.replay.client import ReplayClient, ReplayUnavailable
 
 log = logging.getLogger("seasnake.actors.offline")
 
@@ -53,47 +64,38 @@ def logged_batch(
     return states[:, :-1], actions[:, :-1], returns
 
 
-def sample_episodes(
-    session: zenoh.Session, key: str, request: EpisodeRequest, timeout: float
-) -> tuple[EpisodeBatch, dict[str, np.ndarray]] | None:
-    """One EpisodeRequest to the replay server; ``None`` if nothing answered in time."""
-    for reply in session.get(key, payload=encode(request), timeout=timeout):
-        if reply.ok is None:
-            continue
-        return decode(reply.ok.payload.to_bytes(), EpisodeBatch)
-    return None
-
-
 def run_offline(
     ctx: ActorContext,
     window: int | None,
     *,
     episodes_per_gradient: int = 1,
-    length: int = 89,
+    length: int = EPISODE_LENGTH,
     source: Literal["hardware", "sim"] | None = None,
     seed: int | None = None,
     settings: A3CSettings | None = None,
     clients: BusClientSettings | None = None,
+    learner_settings: LearnerClientSettings | None = None,
     max_gradients: int | None = None,
-    max_ahead: int | None = 2,
     log_every_s: float = 10.0,
 ) -> dict[str, Any]:
     """Learn from replayed trial episodes until stopped; return the counters.
 
-    Sampling is fast, so by default the worker waits for the learner's next version after two
-    gradients on the same weights (``max_ahead``) instead of flooding it with stale ones."""
+    Sampling is fast, so the learner client's flow control (``max_ahead``) is what keeps the
+    worker from flooding the learner with gradients on old weights."""
     settings = (settings or A3CSettings()).for_logged_data()
     clients = clients or BusClientSettings()
-    worker = A3CWorker(
-        ctx, same_shape_check(window_policy_spec()), settings, clients, max_ahead=max_ahead
-    )
+    learner = LearnerClient(
+        ctx.session, ctx.keys, ctx.actor_id, ctx.kind, same_shape_check(window_policy_spec()),
+        learner_settings, stop=ctx.stop,
+    )  # fmt: skip
+    replay = ReplayClient(ctx.session, ctx.keys, timeout=clients.weights_timeout_s)
     rng = np.random.default_rng(seed)
     errors: Counter[str] = Counter()
     counters: dict[str, Any] = {"gradients": 0, "episodes": 0}
     delay = clients.backoff_initial_s
     last_log = time.monotonic()
     try:
-        if not worker.wait_ready():
+        if not learner.wait_ready():
             return counters
         while not ctx.stop.is_set():
             if max_gradients is not None and counters["gradients"] >= max_gradients:
@@ -107,26 +109,22 @@ def run_offline(
             )
             problem = ""
             try:
-                answer = sample_episodes(
-                    ctx.session, ctx.keys.replay_sample_episodes, request, clients.weights_timeout_s
-                )
-                if answer is None:
-                    problem = "replay_away"
+                batch, arrays = replay.sample_episodes(request)
+                if batch.error:
+                    problem = "replay_error"
+                    log.warning("%s: replay: %s", ctx.actor_id, batch.error)
                 else:
-                    batch, arrays = answer
-                    if batch.error:
-                        problem = "replay_error"
-                        log.warning("%s: replay: %s", ctx.actor_id, batch.error)
-                    else:
-                        states = require(arrays, "states", shape=(None, length, 7), finite=True)
-                        actions = require(
-                            arrays, "actions", dtype="<i8", shape=(len(states), length)
+                    states = require(
+                        arrays, "states", shape=(None, length, STATE_SIZE), finite=True
+                    )
+                    actions = require(arrays, "actions", dtype="<i8", shape=(len(states), length))
+                    rewards = require(arrays, "rewards", shape=(len(states), length), finite=True)
+                    if len(states) == 0 or actions.min() < 0 or actions.max() >= N_ACTIONS:
+                        raise FrameError(
+                            "bad_array", f"empty batch or action outside 0..{N_ACTIONS - 1}"
                         )
-                        rewards = require(
-                            arrays, "rewards", shape=(len(states), length), finite=True
-                        )
-                        if len(states) == 0 or actions.min() < 0 or actions.max() > 8:
-                            raise FrameError("bad_array", "empty batch or action outside 0..8")
+            except ReplayUnavailable:
+                problem = "replay_away"
             except FrameError as exc:
                 problem = f"bad_reply_{exc.reason}"
                 log.warning("%s: bad episode reply: %s", ctx.actor_id, exc)
@@ -140,27 +138,27 @@ def run_offline(
                 delay = min(delay * 2, clients.backoff_max_s)
                 continue
             delay = clients.backoff_initial_s
-            assert worker.model is not None
-            obs, logged, returns = logged_batch(worker.model, states, actions, rewards, settings)
-            worker.learn(
-                obs,
-                logged,
-                returns,
+            model = learner.before_gradient()
+            obs, logged, returns = logged_batch(model, states, actions, rewards, settings)
+            grad, stats = compute_gradient(model, obs, logged, returns, settings)
+            learner.push(
+                grad,
                 env_steps=int(states.shape[0] * length),
                 episode_returns=np.asarray(rewards).sum(axis=1).tolist(),
+                stats=stats,
             )
             counters["gradients"] += 1
             counters["episodes"] += len(states)
-            if not worker.wait_for_learner():
+            if not learner.wait_for_learner():
                 break
             if time.monotonic() - last_log > log_every_s:
                 last_log = time.monotonic()
                 log.info(
                     "%s: gradients %d episodes %d weights v%d errors %s",
-                    ctx.actor_id, counters["gradients"], counters["episodes"], worker.version,
+                    ctx.actor_id, counters["gradients"], counters["episodes"], learner.version,
                     dict(errors),
                 )  # fmt: skip
     finally:
-        worker.close()
-    counters.update(errors=dict(errors), pushed=worker.pusher.sent)
+        learner.close()
+    counters.update(errors=dict(errors), pushed=learner.sent)
     return counters
