@@ -19,9 +19,11 @@ ENVS = {"arm": "seasnake/ArmTrack-v0", "planar": "seasnake/PlanarArm-v0"}
 
 def eval_track_command(
     shape: list[str] = typer.Option(
-        [], "--shape", help="crown | rectangle | helix (arm); semicircle | rectangle (planar); "
+        [],
+        "--shape",
+        help="crown | rectangle | helix (arm); semicircle | rectangle (planar); "
         "repeatable; default: all of the arm's",
-    ),  # fmt: skip
+    ),
     arm: str = typer.Option("arm", "--arm", help="arm (ArmTrack-v0) or planar (PlanarArm-v0)"),
     policy: str = typer.Option(
         "jacobian", "--policy", help="'jacobian' (reference controller) or a policy checkpoint"
