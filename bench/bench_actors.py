@@ -277,8 +277,8 @@ def main() -> None:
     )
     try:
         session = open_session(bus)
-        wait_for_json(session, Keys(bus.namespace).learner_status, 60)
-        wait_for_json(session, Keys(bus.namespace).replay_status, 60)
+        wait_for_json(session, Keys(bus.namespace).learner_status, 180)
+        wait_for_json(session, Keys(bus.namespace).replay_status, 180)
         session.close()
         env_result = bench_env_actor(bus, args.steps, args.rounds)
         if args.cartpole_only:
@@ -299,7 +299,7 @@ def main() -> None:
             ["-m", "seasnake.cli.app", "learner", "--lr", FROZEN_LR], env
         )  # window policy
         session = open_session(bus)
-        wait_for_json(session, Keys(bus.namespace).learner_status, 60)
+        wait_for_json(session, Keys(bus.namespace).learner_status, 180)
         session.close()
         snake = bench_env_actor(bus, args.snake_steps, args.rounds, "seasnake/SnakeWindows-v0")
         windows = bench_windows(bus, env, args.seconds)
