@@ -43,7 +43,7 @@ def _ask_server(request: Callable[[Any], T]) -> T:
     no server answers."""
     import zenoh
 
-    from seasnake.common.bus import session_scope
+    from seasnake.common.bus import session_scope, zenoh_error_reason
     from seasnake.common.bus_settings import BusSettings
     from seasnake.common.keys import Keys
     from seasnake.services.replay.client import ReplayClient, ReplayUnavailable
@@ -55,7 +55,7 @@ def _ask_server(request: Callable[[Any], T]) -> T:
     except zenoh.ZError as exc:
         router = ",".join(bus.zenoh_connect)
         _fail(
-            f"cannot reach the Zenoh router at {router} ({str(exc).split(' at ')[0].strip()});"
+            f"cannot reach the Zenoh router at {router} ({zenoh_error_reason(exc)});"
             " check SEASNAKE_ZENOH_CONNECT",
             EXIT_UNAVAILABLE,
         )
