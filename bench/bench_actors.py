@@ -263,6 +263,8 @@ def main() -> None:
         help="run the router inside this process (how the figures before 13 Dec 12:30 were made)",
     )
     args = parser.parse_args()
+    # `timeout` / SIGTERM: unwind through the finally below, so no service process is left behind
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
     torch.set_num_threads(1)
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     embedded = start_router([endpoint]) if args.embedded_router else None
