@@ -133,7 +133,7 @@ def distributed(args: argparse.Namespace) -> dict:
         keys.learner_weights, lambda _s: received_weights.__setitem__(0, received_weights[0] + 1)
     )
     publisher = session.declare_publisher(
-        keys.learner_gradients, congestion_control=zenoh.CongestionControl.BLOCK
+        keys.learner_gradients_from("bench"), congestion_control=zenoh.CongestionControl.BLOCK
     )
     try:
         end = time.monotonic() + 60

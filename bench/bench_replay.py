@@ -91,7 +91,7 @@ def raw_write(path: Path, blocks: list[TransitionBlock], fsync_each: bool) -> fl
     return time.perf_counter() - started
 
 
-def acked_rate(session, keys: Keys, frames: list[bytes], window: int) -> float:
+def acked_rate(session, keys: Keys, frames: list[bytes], actor: str, window: int) -> float:
     """Transitions/s of acknowledged inserts with ``window`` queries in flight."""
     inflight: deque = deque()
     started = time.perf_counter()
@@ -104,7 +104,7 @@ def acked_rate(session, keys: Keys, frames: list[bytes], window: int) -> float:
     for frame in frames:
         if len(inflight) >= window:
             settle()
-        inflight.append(session.get(keys.replay_insert, payload=frame, timeout=30.0))
+        inflight.append(session.get(keys.replay_insert_from(actor), payload=frame, timeout=30.0))
     while inflight:
         settle()
     return len(frames) * BATCH / (time.perf_counter() - started)
@@ -113,7 +113,7 @@ def acked_rate(session, keys: Keys, frames: list[bytes], window: int) -> float:
 def stream_rate(session, replay: ReplayClient, keys: Keys, frames: list[bytes]) -> tuple:
     """Transitions/s of fire-and-forget puts until the server has stored them, and the loss."""
     before = replay.status()["transitions_stored"]
-    publisher = session.declare_publisher(keys.replay_stream)
+    publisher = session.declare_publisher(keys.replay_stream_from("stream"))
     started = time.perf_counter()
     for frame in frames:
         publisher.put(frame)
@@ -284,8 +284,8 @@ def main() -> None:
                 for i in range(args.batches)
             ]
 
-        results["acked_1"] = acked_rate(session, keys, frames("acked-1"), window=1)
-        results["acked_8"] = acked_rate(session, keys, frames("acked-8"), window=8)
+        results["acked_1"] = acked_rate(session, keys, frames("acked-1"), "acked-1", window=1)
+        results["acked_8"] = acked_rate(session, keys, frames("acked-8"), "acked-8", window=8)
         results["stream"], results["stream_loss"] = stream_rate(
             session, replay, keys, frames("stream")
         )

@@ -4,6 +4,11 @@ Services are Zenoh *clients* of one router (a container in ``deploy/compose.yaml
 embedded router that ``seasnake up`` runs in-process). Multicast scouting is off: peers are found
 through the configured endpoints only, so tests and trainings on one machine never cross-talk.
 
+Security: with credentials (``BusSettings.credentials``, a folder made by ``seasnake certs`` or
+``seasnake up``) a session authenticates with mutual TLS; :func:`router_config` builds the
+router's side (TLS listener + the access control of ``common/access_policy.py``). See
+``docs/security.md``.
+
 Always close sessions (``with open_session(...) as s:`` or ``s.close()``): a process that exits
 with an open Zenoh session can hang in the library's shutdown.
 """
@@ -14,11 +19,14 @@ import json
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
+from pathlib import Path
 from typing import Any
 
 import zenoh
 
+from seasnake.common.access_policy import acl_config
 from seasnake.common.bus_settings import DEFAULT_ROUTER, BusSettings
+from seasnake.common.credentials import MANIFEST, CredentialsError, Manifest, load_identity
 
 
 def _config(mode: str, connect: list[str], listen: list[str]) -> zenoh.Config:
@@ -32,18 +40,110 @@ def _config(mode: str, connect: list[str], listen: list[str]) -> zenoh.Config:
     return config
 
 
+def tls_endpoints(endpoints: list[str]) -> list[str]:
+    """``tcp/ADDR`` as ``tls/ADDR``: with credentials only TLS is spoken (other protocols are
+    refused rather than silently left open)."""
+    out = []
+    for endpoint in endpoints:
+        protocol, sep, address = endpoint.partition("/")
+        if protocol == "tcp":
+            out.append(f"tls/{address}")
+        elif protocol == "tls" and sep:
+            out.append(endpoint)
+        else:
+            raise CredentialsError(f"endpoint {endpoint!r}: a secure bus speaks only tls/")
+    return out
+
+
+def client_config(settings: BusSettings) -> zenoh.Config:
+    """The Zenoh config of a client (or peer) session, with mutual TLS when it has credentials."""
+    if settings.credentials is None:
+        return _config(settings.zenoh_mode, settings.zenoh_connect, settings.zenoh_listen)
+    identity = load_identity(settings.credentials)
+    config = _config(
+        settings.zenoh_mode,
+        tls_endpoints(settings.zenoh_connect),
+        tls_endpoints(settings.zenoh_listen),
+    )
+    tls = {
+        "root_ca_certificate": str(identity.ca),
+        "connect_certificate": str(identity.cert),
+        "connect_private_key": str(identity.key),
+        "enable_mtls": True,
+        "verify_name_on_connect": True,
+        "close_link_on_expiration": True,
+    }
+    config.insert_json5("transport/link/tls", json.dumps(tls))
+    return config
+
+
 def open_session(settings: BusSettings | None = None) -> zenoh.Session:
-    """A Zenoh session configured from ``settings`` (default: environment / local router)."""
-    settings = settings or BusSettings()
-    return zenoh.open(_config(settings.zenoh_mode, settings.zenoh_connect, settings.zenoh_listen))
+    """A Zenoh session configured from ``settings`` (default: environment / local router).
+
+    Raises ``zenoh.ZError`` when no router answers (or it refuses these credentials) and
+    :class:`~seasnake.common.credentials.CredentialsError` for an unusable credentials folder.
+    """
+    return zenoh.open(client_config(settings or BusSettings()))
 
 
-def start_router(listen: list[str] | None = None) -> zenoh.Session:
-    """Start an in-process Zenoh router listening on ``listen`` (default the local endpoint).
+def router_identity_dir(credentials: Path | str) -> Path:
+    """The router's folder: ``credentials`` itself, or its ``router/`` (a whole credentials
+    root, as ``seasnake certs`` writes it, is accepted too)."""
+    path = Path(credentials).expanduser()
+    if (path / MANIFEST).is_file():
+        return path
+    if (path / "router" / MANIFEST).is_file():
+        return path / "router"
+    raise CredentialsError(
+        f"no router credentials at {path}: expected {MANIFEST} with ca.pem, cert.pem and key.pem "
+        "(made by `seasnake certs` or `seasnake up`)"
+    )
+
+
+def router_config(
+    listen: list[str] | None = None,
+    credentials: Path | str | None = None,
+    namespace: str = "*",
+) -> zenoh.Config:
+    """The Zenoh config of a router listening on ``listen``.
+
+    With ``credentials`` (the router's folder or a whole credentials root): TLS listeners only
+    (``tcp/`` endpoints become ``tls/``), client certificates required and verified against the
+    authority (mutual TLS), and the access control built from the folder's ``identities.json``
+    (``common/access_policy.py``; ``namespace`` limits it to one namespace). Without: an open
+    ``tcp`` router (``--insecure``). ``seasnake up``'s embedded router and ``seasnake router``
+    both start from this.
+    """
+    listen = listen or [DEFAULT_ROUTER]
+    if credentials is None:
+        return _config("router", [], listen)
+    directory = router_identity_dir(credentials)
+    identity = load_identity(directory)
+    manifest = Manifest.load(directory / MANIFEST)
+    config = _config("router", [], tls_endpoints(listen))
+    tls = {
+        "root_ca_certificate": str(identity.ca),
+        "listen_certificate": str(identity.cert),
+        "listen_private_key": str(identity.key),
+        "enable_mtls": True,
+        "close_link_on_expiration": True,
+    }
+    config.insert_json5("transport/link/tls", json.dumps(tls))
+    config.insert_json5("access_control", json.dumps(acl_config(manifest, namespace)))
+    return config
+
+
+def start_router(
+    listen: list[str] | None = None,
+    credentials: Path | str | None = None,
+    namespace: str = "*",
+) -> zenoh.Session:
+    """Start an in-process Zenoh router (see :func:`router_config`; default: open, on the local
+    endpoint).
 
     Raises ``zenoh.ZError`` if the endpoint is taken (another router already runs there).
     """
-    return zenoh.open(_config("router", [], listen or [DEFAULT_ROUTER]))
+    return zenoh.open(router_config(listen, credentials, namespace))
 
 
 @contextmanager

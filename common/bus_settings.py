@@ -8,6 +8,7 @@ variables in ``deploy/compose.yaml``, by flags on the command line, or by the de
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Annotated, Literal
 
 from pydantic import Field, field_validator
@@ -26,7 +27,10 @@ class BusSettings(BaseSettings):
     """Where to find the Zenoh router and which training namespace to use.
 
     ``SEASNAKE_ZENOH_CONNECT`` and ``SEASNAKE_ZENOH_LISTEN`` take comma-separated endpoints;
-    ``SEASNAKE_NAMESPACE`` separates trainings that share one router.
+    ``SEASNAKE_NAMESPACE`` separates trainings that share one router. ``SEASNAKE_CREDENTIALS``
+    is this process's credentials folder (``common/credentials.py``): with it the session
+    authenticates to the router over mutual TLS (``tcp/`` endpoints are taken as ``tls/`` on the
+    same address); without it the session is the open ``tcp`` bus of ``seasnake up --insecure``.
     """
 
     model_config = SettingsConfigDict(env_prefix="SEASNAKE_", extra="ignore")
@@ -35,8 +39,14 @@ class BusSettings(BaseSettings):
     zenoh_listen: Annotated[list[str], NoDecode] = Field(default_factory=list)
     zenoh_mode: Literal["client", "peer"] = "client"
     namespace: str = Field(default="default", pattern=r"^[A-Za-z0-9_\-]+$")
+    credentials: Path | None = None
 
     @field_validator("zenoh_connect", "zenoh_listen", mode="before")
     @classmethod
     def _comma_separated(cls, value: object) -> object:
         return _split_endpoints(value)
+
+    @field_validator("credentials", mode="before")
+    @classmethod
+    def _empty_is_none(cls, value: object) -> object:
+        return None if value == "" else value

@@ -3,6 +3,11 @@
 Every key any service publishes, subscribes or queries is built here, and documented in
 ``docs/protocol.md``. Keeping them in one place lets several trainings share a router and lets a
 reader find the whole wire at a glance.
+
+Keys an actor writes end in its identity (``learner/gradients/<actor_id>``, ...): the router's
+access control lets each authenticated identity write only its own (``common/access_policy.py``)
+and receivers check the payload's ``actor_id`` against that last chunk. The plain properties
+(``learner_gradients``, ``replay_stream``, ...) are the wildcards the receivers subscribe to.
 """
 
 from __future__ import annotations
@@ -30,8 +35,12 @@ class Keys:
 
     @property
     def learner_gradients(self) -> str:
-        """Put (actors) -> subscriber (learner): gradient frames."""
-        return f"{self.prefix}/learner/gradients"
+        """Subscriber (learner): gradient frames of every actor."""
+        return f"{self.prefix}/learner/gradients/*"
+
+    def learner_gradients_from(self, actor_id: str) -> str:
+        """Put (actor ``actor_id``) -> the learner: its gradient frames."""
+        return f"{self.prefix}/learner/gradients/{actor_id}"
 
     @property
     def learner_weights(self) -> str:
@@ -55,18 +64,30 @@ class Keys:
 
     @property
     def replay_insert(self) -> str:
-        """Queryable (replay): acknowledged transition inserts."""
-        return f"{self.prefix}/replay/insert"
+        """Queryable (replay): acknowledged transition inserts of every actor."""
+        return f"{self.prefix}/replay/insert/*"
+
+    def replay_insert_from(self, actor_id: str) -> str:
+        """Get (actor ``actor_id``) -> replay: an acknowledged insert."""
+        return f"{self.prefix}/replay/insert/{actor_id}"
 
     @property
     def replay_stream(self) -> str:
-        """Put (actors) -> subscriber (replay): fire-and-forget transition inserts."""
-        return f"{self.prefix}/replay/stream"
+        """Subscriber (replay): fire-and-forget transition inserts of every actor."""
+        return f"{self.prefix}/replay/stream/*"
+
+    def replay_stream_from(self, actor_id: str) -> str:
+        """Put (actor ``actor_id``) -> replay: fire-and-forget transition inserts."""
+        return f"{self.prefix}/replay/stream/{actor_id}"
 
     @property
     def replay_trials(self) -> str:
-        """Queryable (replay): acknowledged insert of whole trials (recorder actors)."""
-        return f"{self.prefix}/replay/trials"
+        """Queryable (replay): acknowledged insert of whole trials of every uploader."""
+        return f"{self.prefix}/replay/trials/*"
+
+    def replay_trials_from(self, actor_id: str) -> str:
+        """Get (recorder ``actor_id``, or an operator) -> replay: a trial upload."""
+        return f"{self.prefix}/replay/trials/{actor_id}"
 
     @property
     def replay_ingest(self) -> str:

@@ -57,7 +57,8 @@ def _send(session, keys, seqs: range, version: int) -> None:
     for seq in seqs:
         grad = rng.standard_normal(5834).astype(np.float32)
         packet = GradientPacket(actor_id="crash-test", seq=seq, weights_version=version)
-        session.put(keys.learner_gradients, encode(packet, {"grad": grad}), **BLOCK)
+        key = keys.learner_gradients_from(packet.actor_id)
+        session.put(key, encode(packet, {"grad": grad}), **BLOCK)
 
 
 def test_kill_9_then_restart_resumes_from_the_checkpoint(

@@ -126,7 +126,8 @@ def test_real_gradients_advance_the_version_exactly(learner) -> None:
             sent_at=time.time(),
             **losses,
         )
-        session.put(keys.learner_gradients, encode(packet, {"grad": grad}), **BLOCK)
+        key = keys.learner_gradients_from(packet.actor_id)
+        session.put(key, encode(packet, {"grad": grad}), **BLOCK)
     after = wait_received(session, keys, before["gradients"]["received"] + 8)
     assert after["version"] == before["version"] + 8
     assert after["updates"] == before["updates"] + 8
@@ -157,7 +158,9 @@ def test_bad_packets_are_counted_and_leave_weights_bit_identical(learner) -> Non
     for seq in range(warmup):
         packet = GradientPacket(actor_id=actor, seq=seq, weights_version=base["version"] + seq)
         session.put(
-            keys.learner_gradients, encode(packet, {"grad": np.full(n, 0.01, np.float32)}), **BLOCK
+            keys.learner_gradients_from(actor),
+            encode(packet, {"grad": np.full(n, 0.01, np.float32)}),
+            **BLOCK,
         )
     before = wait_received(session, keys, base["gradients"]["received"] + warmup)
     version = before["version"]
@@ -185,7 +188,7 @@ def test_bad_packets_are_counted_and_leave_weights_bit_identical(learner) -> Non
         "bad_header": encode(packet(107), {"grad": good}).replace(b'"seq":107', b'"seq":-10'),
     }
     for frame in cases.values():
-        session.put(keys.learner_gradients, frame, **BLOCK)
+        session.put(keys.learner_gradients_from(actor), frame, **BLOCK)
     after = wait_received(session, keys, before["gradients"]["received"] + len(cases))
 
     rejected_before = before["gradients"]["rejected"]
@@ -213,7 +216,8 @@ def test_weights_are_published_on_every_update(learner) -> None:
     def send_until_published() -> bool:
         # The subscription takes a moment to reach the router: keep sending until one lands.
         packet = GradientPacket(actor_id=actor, seq=len(sent), weights_version=header.version)
-        session.put(keys.learner_gradients, encode(packet, {"grad": np.ones_like(params)}), **BLOCK)
+        key = keys.learner_gradients_from(actor)
+        session.put(key, encode(packet, {"grad": np.ones_like(params)}), **BLOCK)
         sent.append(packet)
         return bool(received)
 
@@ -308,7 +312,7 @@ def test_random_payloads_never_crash_the_learner(learner) -> None:
     )
     @given(_frames())
     def send(frame: bytes) -> None:
-        session.put(keys.learner_gradients, frame, **BLOCK)
+        session.put(keys.learner_gradients_from("fuzz"), frame, **BLOCK)
         sent.append(frame)
 
     send()

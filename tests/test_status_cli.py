@@ -54,9 +54,8 @@ def services(bus_settings, bus_session):
         n = learner.applier.num_params
         for seq in range(2):
             packet = GradientPacket(actor_id="cli", seq=seq, weights_version=0)
-            bus_session.put(
-                keys.learner_gradients, encode(packet, {"grad": np.ones(n, "f4")}), **BLOCK
-            )
+            frame = encode(packet, {"grad": np.ones(n, "f4")})
+            bus_session.put(keys.learner_gradients_from("cli"), frame, **BLOCK)
         wait_until(lambda: learner.status()["updates"] == 2, what="two updates")
         yield keys
     finally:

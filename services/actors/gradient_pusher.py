@@ -46,7 +46,7 @@ class GradientPusher:
         # BLOCK, not Zenoh's default DROP: back-to-back gradient puts were silently lost with DROP
         # (8 of 12 in one run), and the learner cannot count what never reaches it.
         self._publisher = session.declare_publisher(
-            keys.learner_gradients, congestion_control=zenoh.CongestionControl.BLOCK
+            keys.learner_gradients_from(actor_id), congestion_control=zenoh.CongestionControl.BLOCK
         )
         self._matching_lock = threading.Lock()
         self._matching: bool | None = None  # None until the listener has reported once

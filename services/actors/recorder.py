@@ -70,7 +70,8 @@ def run_recorder(
         delay = clients.backoff_initial_s
         while not ctx.stop.is_set():
             try:
-                ack = upload(ctx.session, ctx.keys.replay_trials, frame, upload_timeout_s)
+                key = ctx.keys.replay_trials_from(ctx.actor_id)
+                ack = upload(ctx.session, key, frame, upload_timeout_s)
             except (FrameError, zenoh.ZError) as exc:
                 counters["bad_ack"] += 1
                 log.warning("%s: upload %d: %s", ctx.actor_id, seq, exc)

@@ -41,7 +41,7 @@ class ReplayAdder(Adder):
         self.env_id = env_id
         # BLOCK: with Zenoh's default DROP, back-to-back puts are lost without a trace.
         self._publisher = session.declare_publisher(
-            keys.replay_stream, congestion_control=zenoh.CongestionControl.BLOCK
+            keys.replay_stream_from(actor_id), congestion_control=zenoh.CongestionControl.BLOCK
         )
         self._batch_size = settings.transition_batch
         self._max_pending = settings.max_pending_batches

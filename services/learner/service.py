@@ -30,6 +30,7 @@ from typing import Any
 import torch
 import zenoh
 
+from seasnake.common.access_policy import sender_of
 from seasnake.common.bus import open_session
 from seasnake.common.bus_settings import BusSettings
 from seasnake.common.checkpoints import (
@@ -80,7 +81,10 @@ class LearnerService(Learner, Saveable):
         self.resumed_from: Path | None = None
         self.learner_id = uuid.uuid4().hex[:16]  # this run; actors see restarts through it
         self._lock = threading.Lock()
-        self._queue: queue.Queue[bytes] = queue.Queue(maxsize=settings.queue_size)
+        # (frame, sender): sender is the identity chunk of the key it came on (None in-process)
+        self._queue: queue.Queue[tuple[bytes, str | None]] = queue.Queue(
+            maxsize=settings.queue_size
+        )
         self._stop = threading.Event()
         self._weights_cache: tuple[int, bytes] | None = None
         self._published_version = -1
@@ -220,9 +224,9 @@ class LearnerService(Learner, Saveable):
     def step(self) -> None:
         """Apply the next queued gradient (waiting up to a tick for one), then do what is due:
         publish when idle, sample the update rate, checkpoint, log scalars."""
-        frame = self._take(timeout=TICK_S / 2)
-        if frame is not None:
-            self._handle_safely(frame)
+        item = self._take(timeout=TICK_S / 2)
+        if item is not None:
+            self._handle_safely(item)
         if self._queue.empty() and self.applier.version != self._published_version:
             self._publish()  # idle: the newest weights always go out
         now = time.monotonic()
@@ -237,13 +241,19 @@ class LearnerService(Learner, Saveable):
         self._log_tensorboard(now)
 
     # gradients -----------------------------------------------------------------------------
-    def _handle(self, frame: bytes) -> None:
+    def _handle(self, frame: bytes, sender: str | None = None) -> None:
         """Decode, check and apply one frame; count every outcome."""
         try:
             packet, arrays = decode(frame, GradientPacket, max_bytes=self.settings.max_frame_bytes)
         except FrameError as exc:
             with self._lock:
                 self.stats.reject(exc.reason, exc.detail)
+            return
+        if sender is not None and sender != packet.actor_id:  # docs/security.md: binding
+            with self._lock:
+                self.stats.reject(
+                    "identity_mismatch", f"actor_id {packet.actor_id!r} sent as {sender!r}"
+                )
             return
         with self._lock:
             try:
@@ -260,9 +270,9 @@ class LearnerService(Learner, Saveable):
         if every and applied.version - (self._last_checkpoint_version or 0) >= every:
             self._checkpoint()
 
-    def _handle_safely(self, frame: bytes) -> None:
+    def _handle_safely(self, item: tuple[bytes, str | None]) -> None:
         try:
-            self._handle(frame)
+            self._handle(*item)
         except Exception:  # a bug on one packet must not stop training: logged and counted
             log.exception("internal error while handling a gradient frame")
             with self._lock:
@@ -271,12 +281,12 @@ class LearnerService(Learner, Saveable):
     def process_pending(self) -> int:
         """Apply every queued frame now (for in-process use and benchmarks); return the count."""
         count = 0
-        while (frame := self._take(timeout=0)) is not None:
-            self._handle_safely(frame)
+        while (item := self._take(timeout=0)) is not None:
+            self._handle_safely(item)
             count += 1
         return count
 
-    def submit(self, frame: bytes) -> bool:
+    def submit(self, frame: bytes, sender: str | None = None) -> bool:
         """Queue one frame as the bus callback does; ``False`` (and counted) when the queue is
         full, by count (``queue_size``) or by bytes (``queue_max_bytes``)."""
         size = len(frame)
@@ -287,7 +297,7 @@ class LearnerService(Learner, Saveable):
                 return False
             self._queued_bytes += size
         try:
-            self._queue.put_nowait(frame)
+            self._queue.put_nowait((frame, sender))
         except queue.Full:
             with self._lock:
                 self._queued_bytes -= size
@@ -295,15 +305,15 @@ class LearnerService(Learner, Saveable):
             return False
         return True
 
-    def _take(self, timeout: float | None) -> bytes | None:
-        """The next queued frame (``None`` when none came within ``timeout``; 0 = no wait)."""
+    def _take(self, timeout: float | None) -> tuple[bytes, str | None] | None:
+        """The next queued (frame, sender) (``None`` when none came within ``timeout``)."""
         try:
-            frame = self._queue.get(timeout=timeout) if timeout else self._queue.get_nowait()
+            item = self._queue.get(timeout=timeout) if timeout else self._queue.get_nowait()
         except queue.Empty:
             return None
         with self._lock:
-            self._queued_bytes -= len(frame)
-        return frame
+            self._queued_bytes -= len(item[0])
+        return item
 
     def _on_gradient(self, sample: zenoh.Sample) -> None:
         if len(sample.payload) > self.settings.max_frame_bytes:  # refuse before copying it
@@ -311,7 +321,7 @@ class LearnerService(Learner, Saveable):
                 self.stats.received += 1
                 self.stats.reject("too_large", f"{len(sample.payload)} bytes")
             return
-        self.submit(sample.payload.to_bytes())
+        self.submit(sample.payload.to_bytes(), sender=sender_of(sample.key_expr))
 
     # weights -------------------------------------------------------------------------------
     def _weights_frame(self, version: int, params: Any) -> bytes:

@@ -19,7 +19,7 @@ import numpy as np
 import zenoh
 
 from seasnake.common.bus import query_bytes, query_json
-from seasnake.common.codec import decode, encode
+from seasnake.common.codec import FrameError, decode, encode
 from seasnake.common.keys import Keys
 from seasnake.common.messages.replay import (
     EpisodeBatch,
@@ -50,20 +50,34 @@ class ReplayClient:
             raise ReplayUnavailable(f"no replay server answered on {key}")
         return replies[0]
 
-    def insert_frame(self, frame: bytes) -> InsertAck:
-        """Send a ready ``TransitionBatch`` frame; the ack comes once it is durable."""
-        ack, _ = decode(self._ask(self.keys.replay_insert, frame), InsertAck)
+    def insert_frame(self, frame: bytes, actor_id: str | None = None) -> InsertAck:
+        """Send a ready ``TransitionBatch`` frame (on the key of its ``actor_id``, read from the
+        frame when not given); the ack comes once it is durable."""
+        if actor_id is None:
+            try:
+                actor_id = decode(frame, TransitionBatch)[0].actor_id
+            except FrameError:  # sent anyway: the server counts the reason
+                actor_id = "unknown"
+        ack, _ = decode(self._ask(self.keys.replay_insert_from(actor_id), frame), InsertAck)
         return ack
 
     def insert(self, arrays: Mapping[str, np.ndarray], **header: Any) -> InsertAck:
         """Acknowledged insert of one batch (``header``: actor_id, seq, env_id, actor_kind)."""
-        return self.insert_frame(encode(TransitionBatch(**header), arrays))
+        batch = TransitionBatch(**header)
+        return self.insert_frame(encode(batch, arrays), batch.actor_id)
 
     def stream(self, arrays: Mapping[str, np.ndarray], **header: Any) -> None:
         """Fire-and-forget insert: no reply, may be lost (see docs/protocol.md)."""
-        if self._stream is None:
-            self._stream = self.session.declare_publisher(self.keys.replay_stream)
-        self._stream.put(encode(TransitionBatch(**header), arrays))
+        batch = TransitionBatch(**header)
+        if self._stream is None or str(self._stream.key_expr) != self.keys.replay_stream_from(
+            batch.actor_id
+        ):
+            if self._stream is not None:
+                self._stream.undeclare()
+            self._stream = self.session.declare_publisher(
+                self.keys.replay_stream_from(batch.actor_id)
+            )
+        self._stream.put(encode(batch, arrays))
 
     def upload_trials(self, database: bytes, actor_id: str, seq: int) -> InsertAck:
         """Acknowledged insert of the trials in ``database`` (trial MCAP bytes)."""
@@ -71,7 +85,8 @@ class ReplayClient:
             TrialUpload(actor_id=actor_id, seq=seq),
             {"mcap": np.frombuffer(database, dtype=np.uint8)},
         )
-        ack, _ = decode(self._ask(self.keys.replay_trials, frame, timeout=120.0), InsertAck)
+        key = self.keys.replay_trials_from(actor_id)
+        ack, _ = decode(self._ask(key, frame, timeout=120.0), InsertAck)
         return ack
 
     def ingest(self, paths: list[Path], allow_unverified: bool = False) -> dict[str, Any]:

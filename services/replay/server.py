@@ -27,6 +27,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import zenoh
 
+from seasnake.common.access_policy import sender_of
 from seasnake.common.bus import open_session
 from seasnake.common.bus_settings import BusSettings
 from seasnake.common.codec import FrameError, decode, encode, require
@@ -68,6 +69,7 @@ class _Item:
     payload: bytes
     query: zenoh.Query | None = None
     request: EpisodeRequest | TransitionRequest | None = None
+    sender: str | None = None  # identity chunk of the key it came on (None: from the process)
 
 
 @dataclass
@@ -201,7 +203,7 @@ class ReplayServer:
         def enqueue(query: zenoh.Query) -> None:
             payload = query.payload.to_bytes() if query.payload is not None else b""
             try:
-                work.put_nowait(_Item(payload, query))
+                work.put_nowait(_Item(payload, query, sender=sender_of(query.key_expr)))
             except queue.Full:
                 self.rejected.add("overloaded")
                 detail = "the replay server's queue is full; retry later"
@@ -255,7 +257,8 @@ class ReplayServer:
 
     def _on_stream(self, sample: zenoh.Sample) -> None:
         try:
-            self._queues["insert"].put_nowait(_Item(sample.payload.to_bytes()))
+            item = _Item(sample.payload.to_bytes(), sender=sender_of(sample.key_expr))
+            self._queues["insert"].put_nowait(item)
         except queue.Full:
             self.rejected.add("overloaded")
 
@@ -311,13 +314,15 @@ class ReplayServer:
             return False
         return True
 
-    def _admit(self, payload: bytes) -> TransitionBlock:
+    def _admit(self, payload: bytes, sender: str | None = None) -> TransitionBlock:
         block = validate_batch(
             payload,
             max_bytes=self.settings.max_frame_bytes,
             max_batch=self.settings.max_batch,
             max_obs_elements=self.settings.max_obs_elements,
         )
+        if sender is not None and block.actor_id != sender:  # docs/security.md: binding
+            raise FrameError("identity_mismatch", f"actor_id {block.actor_id!r} sent as {sender!r}")
         spec = _spec(block)
         known = self._env_specs.setdefault(block.env_id, spec)
         if known != spec:
@@ -334,7 +339,7 @@ class ReplayServer:
         acks: list[tuple[_Item, InsertAck, TransitionBlock | None]] = []
         for item in group:
             try:
-                block = self._admit(item.payload)
+                block = self._admit(item.payload, item.sender)
             except FrameError as exc:
                 self.rejected.add(exc.reason)
                 ack = InsertAck(status="rejected", reason=exc.reason, detail=exc.detail[:500])
@@ -383,7 +388,8 @@ class ReplayServer:
             self.insert_meter.add(count)
             self.transition_limiter.inserted_items(count, self.transitions.size)
         for item, ack, _ in acks:
-            self._reply(item, self.keys.replay_insert, encode(ack))
+            key = str(item.query.key_expr) if item.query is not None else self.keys.replay_insert
+            self._reply(item, key, encode(ack))
         return bool(accepted), synced
 
     # ------------------------------------------------------------------ trials
@@ -395,16 +401,20 @@ class ReplayServer:
             except queue.Empty:
                 continue
             key = str(item.query.key_expr) if item.query is not None else self.keys.replay_ingest
-            if key == self.keys.replay_trials:
-                self._reply(item, key, self._handle_upload(item.payload))
+            if key.startswith(self.keys.replay_trials.removesuffix("*")):
+                self._reply(item, key, self._handle_upload(item.payload, item.sender))
             else:
                 self._reply(item, key, json.dumps(self._handle_ingest(item.payload)).encode())
 
-    def _handle_upload(self, payload: bytes) -> bytes:
+    def _handle_upload(self, payload: bytes, sender: str | None = None) -> bytes:
         from seasnake.common.trial_db import TrialDBError, read_trials
 
         try:
             header, arrays = decode(payload, TrialUpload, max_bytes=self.settings.max_frame_bytes)
+            if sender is not None and header.actor_id != sender:  # docs/security.md: binding
+                raise FrameError(
+                    "identity_mismatch", f"actor_id {header.actor_id!r} sent as {sender!r}"
+                )
             data = require(arrays, "mcap", dtype="|u1", shape=(None,))
             trials = list(read_trials(data.tobytes()))
         except FrameError as exc:
