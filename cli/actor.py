@@ -26,6 +26,14 @@ Connect = Annotated[
 Namespace = Annotated[
     str | None, typer.Option("--namespace", help="training namespace (env SEASNAKE_NAMESPACE)")
 ]
+Credentials = Annotated[
+    str | None,
+    typer.Option(
+        "--credentials",
+        help="credentials folder (env SEASNAKE_CREDENTIALS), e.g. RUN_DIR/credentials/guest-1 of "
+        "a `seasnake up` session; the actor id is then the certificate's name",
+    ),
+]
 ActorId = Annotated[
     str | None,
     typer.Option("--actor-id", envvar="SEASNAKE_ACTOR_ID", help="default: KIND-HOST-PID"),
@@ -42,7 +50,7 @@ EnvKwargs = Annotated[
 ]
 
 
-def _bus(connect: str | None, namespace: str | None) -> Any:
+def _bus(connect: str | None, namespace: str | None, credentials: str | None = None) -> Any:
     from seasnake.common.bus_settings import BusSettings
 
     overrides: dict[str, Any] = {}
@@ -50,6 +58,8 @@ def _bus(connect: str | None, namespace: str | None) -> Any:
         overrides["zenoh_connect"] = connect
     if namespace:
         overrides["namespace"] = namespace
+    if credentials:
+        overrides["credentials"] = credentials
     try:
         return BusSettings(**overrides)
     except ValueError as exc:
@@ -93,6 +103,7 @@ def env_command(
     connect: Connect = None,
     namespace: Namespace = None,
     actor_id: ActorId = None,
+    credentials: Credentials = None,
 ) -> None:
     """One environment copy (any registered gymnasium id) as an A3C worker."""
     from seasnake.services.actors.env_actor import run_env_actor
@@ -101,7 +112,7 @@ def env_command(
     setup_logging()
     kwargs = _json_kwargs(env_kwargs)
     settings = _settings(n_steps, gamma, entropy_coef)
-    with actor_runtime("env", _bus(connect, namespace), actor_id) as ctx:
+    with actor_runtime("env", _bus(connect, namespace, credentials), actor_id) as ctx:
         _report(
             run_env_actor(
                 ctx, env_id, env_kwargs=kwargs, seed=seed, settings=settings, max_steps=max_steps
@@ -124,6 +135,7 @@ def body_command(
     connect: Connect = None,
     namespace: Namespace = None,
     actor_id: ActorId = None,
+    credentials: Credentials = None,
 ) -> None:
     """One simulated snake whose 6 windows are `window` actors."""
     from seasnake.services.actors.body import run_body
@@ -131,7 +143,7 @@ def body_command(
 
     setup_logging()
     kwargs = _json_kwargs(env_kwargs)
-    with actor_runtime("body", _bus(connect, namespace), actor_id) as ctx:
+    with actor_runtime("body", _bus(connect, namespace, credentials), actor_id) as ctx:
         _report(
             run_body(
                 ctx, body_id, env_kwargs=kwargs, seed=seed, deadline_s=deadline, max_steps=max_steps
@@ -157,6 +169,7 @@ def window_command(
     connect: Connect = None,
     namespace: Namespace = None,
     actor_id: ActorId = None,
+    credentials: Credentials = None,
 ) -> None:
     """The A3C worker of one window of a `body`."""
     from seasnake.services.actors.runtime import actor_runtime, setup_logging
@@ -167,7 +180,7 @@ def window_command(
     if not 0 <= window < 64:
         raise typer.BadParameter(f"window {window} is outside 0..63")
     settings = _settings(n_steps, gamma, entropy_coef)
-    with actor_runtime("window", _bus(connect, namespace), actor_id) as ctx:
+    with actor_runtime("window", _bus(connect, namespace, credentials), actor_id) as ctx:
         _report(run_window(ctx, body_id, window, settings=settings))
 
 
@@ -187,6 +200,7 @@ def offline_command(
     connect: Connect = None,
     namespace: Namespace = None,
     actor_id: ActorId = None,
+    credentials: Credentials = None,
 ) -> None:
     """The paper's training: A3C gradients on trial episodes sampled from replay."""
     from seasnake.services.actors.offline import run_offline
@@ -196,7 +210,7 @@ def offline_command(
     if source not in (None, "hardware", "sim"):
         raise typer.BadParameter(f"--source must be hardware or sim, got {source!r}")
     settings = _settings(length, gamma, entropy_coef)
-    with actor_runtime("offline", _bus(connect, namespace), actor_id) as ctx:
+    with actor_runtime("offline", _bus(connect, namespace, credentials), actor_id) as ctx:
         _report(
             run_offline(
                 ctx, window, episodes_per_gradient=episodes, length=length,
@@ -213,13 +227,14 @@ def recorder_command(
     connect: Connect = None,
     namespace: Namespace = None,
     actor_id: ActorId = None,
+    credentials: Credentials = None,
 ) -> None:
     """Compliant-controller trials in the simulator, uploaded to replay as they finish."""
     from seasnake.services.actors.recorder import run_recorder
     from seasnake.services.actors.runtime import actor_runtime, setup_logging
 
     setup_logging()
-    with actor_runtime("recorder", _bus(connect, namespace), actor_id) as ctx:
+    with actor_runtime("recorder", _bus(connect, namespace, credentials), actor_id) as ctx:
         _report(run_recorder(ctx, seconds=seconds, seed=seed, max_trials=max_trials))
 
 

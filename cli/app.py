@@ -10,6 +10,7 @@ import typer
 
 from seasnake.cli import (
     actor,
+    certs,
     evaluate,
     experiment,
     learner,
@@ -34,6 +35,7 @@ status.register(app)
 replay.register(app)
 actor.register(app)
 up.register(app)
+certs.register(app)
 app.add_typer(experiment.app, name="experiment")
 
 

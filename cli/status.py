@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import time
+from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
@@ -162,6 +163,16 @@ def status(
         str | None, typer.Option(help="Zenoh endpoints to connect to (comma-separated).")
     ] = None,
     namespace: Annotated[str | None, typer.Option(help="Training namespace.")] = None,
+    credentials: Annotated[
+        Path | None,
+        typer.Option(
+            help="Credentials folder (env SEASNAKE_CREDENTIALS), e.g. RUN_DIR/credentials/reader "
+            "of a `seasnake up` session.",
+        ),
+    ] = None,
+    insecure: Annotated[
+        bool, typer.Option("--insecure", help="Connect without credentials (open tcp bus).")
+    ] = False,
 ) -> None:
     """Show learner and replay status (exit code 1 when neither answers)."""
     import zenoh
@@ -170,10 +181,13 @@ def status(
 
     from seasnake.common.bus import open_session
     from seasnake.common.bus_settings import BusSettings
+    from seasnake.common.credentials import CredentialsError
     from seasnake.common.keys import Keys
 
-    bus_given = {"zenoh_connect": connect, "namespace": namespace}
+    bus_given = {"zenoh_connect": connect, "namespace": namespace, "credentials": credentials}
     bus = BusSettings(**{k: v for k, v in bus_given.items() if v is not None})
+    if insecure:
+        bus.credentials = None
     keys = Keys(bus.namespace)
     via = ",".join(bus.zenoh_connect)
     nobody = (
@@ -185,11 +199,20 @@ def status(
     console = Console()
     try:
         session = open_session(bus)
+    except CredentialsError as exc:
+        typer.echo(f"error: {exc}", err=True)
+        raise typer.Exit(2) from None
     except zenoh.ZError as exc:
+        hint = (
+            "A secure session (the default of `seasnake up`) needs --credentials "
+            "RUN_DIR/credentials/reader."
+            if bus.credentials is None
+            else "Do these credentials belong to that session's router?"
+        )
         typer.echo(
             f"error: cannot reach the Zenoh router at {','.join(bus.zenoh_connect)} "
             f"({str(exc).split(' at ')[0]}). Is `seasnake up` running? Check "
-            "SEASNAKE_ZENOH_CONNECT (or --connect).",
+            f"SEASNAKE_ZENOH_CONNECT (or --connect). {hint}",
             err=True,
         )
         raise typer.Exit(1) from None

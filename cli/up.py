@@ -56,6 +56,23 @@ def up(
     print_plan: Annotated[
         bool, typer.Option("--print-plan", help="print the processes as JSON and exit")
     ] = False,
+    insecure: Annotated[
+        bool,
+        typer.Option(
+            "--insecure",
+            help="open tcp bus, no credentials (loopback experiments only; default: TLS + "
+            "access control with throwaway credentials in RUN_DIR/credentials)",
+        ),
+    ] = False,
+    guests: Annotated[
+        int,
+        typer.Option(
+            help="spare actor identities (RUN_DIR/credentials/guest-N) for actors joining "
+            "from other shells",
+            min=0,
+            max=100,
+        ),
+    ] = 2,
 ) -> None:
     """Run a local training session: embedded router + the compose file's services."""
     import logging
@@ -71,6 +88,7 @@ def up(
         options = SessionOptions(
             compose_file=file, preset=preset, scale=_parse_scale(scale or []), duration=duration,
             listen=listen, namespace=namespace, run_dir=run_dir, print_plan=print_plan,
+            insecure=insecure, guests=guests,
         )  # fmt: skip
         code = run_session(options, echo=typer.echo)
     except SessionError as exc:

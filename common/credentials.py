@@ -277,21 +277,21 @@ def make_credentials(
     certificate must list them: clients verify the router's name); loopback and ``router`` (the
     compose service name) are always included.
     """
-    root = Path(root)
-    root.mkdir(parents=True, exist_ok=True, mode=0o700)
-    os.chmod(root, 0o700)
-    authority = Authority.create(days)
-    authority.save(root)
-    hosts = list(dict.fromkeys([*DEFAULT_ROUTER_HOSTS, *(router_hosts or [])]))
     roles: dict[str, str] = {"router": "router"}
     for role, names in (
         ("learner", learners), ("replay", replays), ("reader", readers),
         ("operator", operators), ("actor", tuple(actors)),
     ):  # fmt: skip
         for name in names:
-            if name in roles:
-                raise CredentialsError(f"identity {name!r} is given twice")
+            if name in roles or name == "ca":
+                raise CredentialsError(f"identity {name!r} is given twice (or is reserved)")
             roles[check_identity_name(name)] = role
+    root = Path(root)
+    root.mkdir(parents=True, exist_ok=True, mode=0o700)
+    os.chmod(root, 0o700)
+    authority = Authority.create(days)
+    authority.save(root)
+    hosts = list(dict.fromkeys([*DEFAULT_ROUTER_HOSTS, *(router_hosts or [])]))
     authority.issue(root, "router", days, hosts=hosts)
     for name in roles:
         if name != "router":

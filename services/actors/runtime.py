@@ -43,6 +43,29 @@ def default_actor_id(kind: str) -> str:
     return f"{kind}-{socket.gethostname()}-{os.getpid()}"
 
 
+def bound_actor_id(kind: str, bus: BusSettings, actor_id: str | None) -> str:
+    """The actor's id: with credentials, its certificate's name (the router lets it write only
+    keys ending in that name, docs/security.md); else ``actor_id`` or :func:`default_actor_id`.
+
+    Raises ``SystemExit`` with a one-line message for unusable credentials or a different
+    ``--actor-id``.
+    """
+    if bus.credentials is None:
+        return actor_id or default_actor_id(kind)
+    from seasnake.common.credentials import CredentialsError, load_identity
+
+    try:
+        name = load_identity(bus.credentials).name
+    except CredentialsError as exc:
+        raise SystemExit(f"seasnake actor: {exc}") from None
+    if actor_id not in (None, name):
+        raise SystemExit(
+            f"seasnake actor: --actor-id {actor_id!r} differs from the credentials' identity "
+            f"{name!r} (with credentials the actor id is the certificate's name)"
+        )
+    return name
+
+
 @dataclass
 class ActorContext:
     session: zenoh.Session
@@ -81,7 +104,7 @@ def actor_runtime(
     import torch
 
     torch.set_num_threads(1)
-    actor_id = actor_id or default_actor_id(kind)
+    actor_id = bound_actor_id(kind, bus, actor_id)
     stop = threading.Event()
 
     def _on_signal(signum: int, _frame: object) -> None:

@@ -15,6 +15,7 @@ from typing import Any
 
 import zenoh
 
+from seasnake.common.access_policy import sender_matches
 from seasnake.common.bus import query_json
 from seasnake.common.codec import FrameError, decode
 from seasnake.common.keys import Keys
@@ -67,6 +68,9 @@ class SessionMonitor:
         try:
             packet, _ = decode(sample.payload.to_bytes(), GradientPacket)
         except FrameError:
+            self.bad_frames += 1
+            return
+        if not sender_matches(sample.key_expr, packet.actor_id):  # as the learner rejects it
             self.bad_frames += 1
             return
         with self._lock:

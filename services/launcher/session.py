@@ -5,6 +5,10 @@ planned processes in dependency order (waiting on a dependency's status key when
 ``service_healthy``), prints a live status line, and ends after ``--duration`` or on Ctrl-C /
 SIGTERM: every process stopped in stop order (the learner checkpoints on SIGTERM), then a short
 evaluation of the final checkpoint.
+
+Secure by default: throwaway credentials under ``<run-dir>/credentials`` (one identity per
+process, ``services/launcher/credentials.py``), the router on TLS with the access control of
+``common/access_policy.py``; ``--insecure`` keeps the open ``tcp`` bus for loopback experiments.
 """
 
 from __future__ import annotations
@@ -22,11 +26,21 @@ from pathlib import Path
 import zenoh
 from pydantic import BaseModel, Field
 
-from seasnake.common.bus import open_session, query_json, start_router
+from seasnake.common.bus import open_session, query_json, start_router, tls_endpoints
 from seasnake.common.bus_settings import BusSettings
+from seasnake.common.credentials import CredentialsError
 from seasnake.common.keys import Keys
 from seasnake.deploy import COMPOSE_FILE
 from seasnake.services.launcher.compose import ComposeError, load_services
+from seasnake.services.launcher.credentials import (
+    CREDENTIALS_DIR,
+    READER,
+    guest_names,
+    role_of,
+    session_credentials,
+    with_credentials,
+    without_credentials,
+)
 from seasnake.services.launcher.monitor import SessionMonitor, status_line
 from seasnake.services.launcher.plan import ProcessSpec, build_plan
 from seasnake.services.launcher.presets import Preset, PresetError, load_preset
@@ -50,6 +64,8 @@ class SessionOptions(BaseModel):
     status_every_s: float = Field(default=2.0, gt=0)
     health_timeout_s: float = Field(default=120.0, gt=0)
     stop_timeout_s: float = Field(default=30.0, gt=0)
+    insecure: bool = False
+    guests: int = Field(default=2, ge=0, le=100)
 
 
 class SessionError(RuntimeError):
@@ -67,9 +83,31 @@ def prepare(options: SessionOptions) -> tuple[list[ProcessSpec], Preset, Path, s
             services, preset, router_endpoint=options.listen, run_dir=run_dir.resolve(),
             namespace=namespace, scale=options.scale,
         )  # fmt: skip
-    except (ComposeError, PresetError) as exc:
+        if options.insecure:
+            plan = without_credentials(plan)
+        else:
+            root = (run_dir / CREDENTIALS_DIR).resolve()
+            plan = with_credentials(plan, root, router_endpoint(options))
+    except (ComposeError, PresetError, CredentialsError) as exc:
         raise SessionError(str(exc)) from None
     return plan, preset, run_dir, namespace
+
+
+def router_endpoint(options: SessionOptions) -> str:
+    """Where the session's processes connect: ``--listen``, as ``tls/`` unless ``--insecure``."""
+    return options.listen if options.insecure else tls_endpoints([options.listen])[0]
+
+
+def _make_credentials(options: SessionOptions, plan: list[ProcessSpec], run_dir: Path) -> Path:
+    """The session's throwaway authority and identities; returns the credentials root."""
+    root = (run_dir / CREDENTIALS_DIR).resolve()
+    services = load_services(options.compose_file)
+    roles = {name: role_of(service) for name, service in services.items()}
+    try:
+        session_credentials(plan, root, roles, guests=options.guests)
+    except (CredentialsError, OSError) as exc:
+        raise SessionError(f"cannot write the session's credentials in {root}: {exc}") from None
+    return root
 
 
 def run_session(options: SessionOptions, echo: Callable[[str], None] = print) -> int:
@@ -87,23 +125,36 @@ def run_session(options: SessionOptions, echo: Callable[[str], None] = print) ->
         reason[0] = signal.Signals(signum).name
         stop.set()
 
+    run_dir.mkdir(parents=True, exist_ok=True)
+    credentials = None if options.insecure else _make_credentials(options, plan, run_dir)
     try:
-        router = start_router([options.listen])
+        router = start_router([options.listen], credentials=credentials)
     except zenoh.ZError as exc:  # the endpoint is taken, or not a valid endpoint
         raise SessionError(
             f"cannot listen on {options.listen} ({exc}); is another session running? "
             "Try --listen tcp/127.0.0.1:PORT with a free port."
         ) from None
     previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
-    run_dir.mkdir(parents=True, exist_ok=True)
     supervisor = Supervisor(run_dir / "logs", cwd=Path.cwd())
-    session = open_session(BusSettings(zenoh_connect=[options.listen], namespace=namespace))
+    endpoint = router_endpoint(options)
+    reader = None if credentials is None else credentials / READER
+    bus = BusSettings(zenoh_connect=[endpoint], namespace=namespace, credentials=reader)
+    session = open_session(bus)
     keys = Keys(namespace)
     monitor = SessionMonitor(session, keys)
     echo(
-        f"seasnake up: preset {preset.name!r}, {len(plan)} processes, router {options.listen}"
+        f"seasnake up: preset {preset.name!r}, {len(plan)} processes, router {endpoint}"
         f", namespace {namespace}, logs in {run_dir / 'logs'}"
     )
+    if credentials is None:
+        echo("seasnake up: --insecure: the bus is open to anyone who can reach it")
+    else:
+        guests = guest_names(options.guests)
+        echo(
+            f"seasnake up: credentials in {credentials} (TLS + access control); "
+            f"`seasnake status --connect {endpoint} --credentials {credentials / READER}`"
+            + (f"; join an actor with --credentials {credentials / guests[0]}" if guests else "")
+        )
     end = None if duration is None else time.monotonic() + duration
     try:
         healthy: set[str] = set()
