@@ -106,7 +106,10 @@ def test_up_runs_the_compose_services_with_their_commands_env_and_replicas(tmp_p
         local = [a.replace(str(shared_trials), "/data/hardware-trials") for a in local]
         assert local == service.command[1:], process["name"]
         env = process["env"]
-        assert env["SEASNAKE_ZENOH_CONNECT"] == ENDPOINT  # the only rewritten variable
+        # the rewritten variables: the router (TLS by default) and this process's credentials
+        assert env["SEASNAKE_ZENOH_CONNECT"] == ENDPOINT.replace("tcp/", "tls/")
+        identity = process["name"].replace(".", "-")
+        assert env["SEASNAKE_CREDENTIALS"] == str(tmp_path.resolve() / "credentials" / identity)
         assert env["SEASNAKE_NAMESPACE"] == "plan1"
         for key, value in service.environment.items():
             if key not in ("SEASNAKE_ZENOH_CONNECT", "SEASNAKE_NAMESPACE"):

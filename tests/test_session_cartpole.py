@@ -1,6 +1,9 @@
 """`seasnake up` end to end on the default preset: CartPole-v1 env actors learn to a mean return
 of 195 within a fixed env-step budget, an extra actor joins from "another shell" and shows in
-status, and the session stops cleanly with a checkpoint and an evaluation, leaving no process."""
+status, and the session stops cleanly with a checkpoint and an evaluation, leaving no process.
+
+The session is the default, secure one (TLS + access control): this test reads the bus with the
+session's ``reader`` credentials and the extra actor joins with its ``guest-1`` identity."""
 
 from __future__ import annotations
 
@@ -18,6 +21,7 @@ from seasnake.common.keys import Keys
 
 ENV_STEP_BUDGET = 200_000  # CartPole steps (all actors) to reach a mean return of 195
 GOAL = 195.0
+JOINER = "guest-1"  # the spare identity `seasnake up` makes for an actor joining
 
 
 def _replica_pids(namespace: str, replica: str) -> list[int]:
@@ -47,7 +51,11 @@ def test_cartpole_session_learns_lets_an_actor_join_and_stops_cleanly(
     try:
         wait_until(lambda: port_open(endpoint) or up.poll() is not None, 60, what="router")
         assert up.poll() is None, stop(up)
-        session = open_session(BusSettings(zenoh_connect=[endpoint], namespace=namespace))
+        credentials = tmp_path / "credentials"
+        bus = BusSettings(
+            zenoh_connect=[endpoint], namespace=namespace, credentials=credentials / "reader"
+        )
+        session = open_session(bus)
         keys = Keys(namespace)
         log = GradientLog(session, keys.learner_gradients)
         try:
@@ -70,16 +78,17 @@ def test_cartpole_session_learns_lets_an_actor_join_and_stops_cleanly(
             # an extra actor joins from another shell and shows in status within seconds
             joined = start(
                 ["-m", "seasnake.cli.app", "actor", "env", "--env", "CartPole-v1", "--connect",
-                 endpoint, "--namespace", namespace, "--actor-id", "joiner"],
+                 endpoint, "--namespace", namespace, "--credentials",
+                 str(credentials / "guest-1")],
             )  # fmt: skip
             wait_until(
-                lambda: "joiner" in _alive(query_json(session, keys.learner_status, 1.0)),
+                lambda: JOINER in _alive(query_json(session, keys.learner_status, 1.0)),
                 60, interval_s=0.3, what="the joining actor in status",
             )  # fmt: skip
-            wait_until(lambda: "joiner" in log.actors, 30, what="the joiner's gradients")
+            wait_until(lambda: JOINER in log.actors, 30, what="the joiner's gradients")
             assert stop(joined) and joined.returncode == 0
             wait_until(
-                lambda: "joiner" not in _alive(query_json(session, keys.learner_status, 1.0)),
+                lambda: JOINER not in _alive(query_json(session, keys.learner_status, 1.0)),
                 30, interval_s=0.3, what="the joiner leaving status",
             )  # fmt: skip
             # the session goes on without it
