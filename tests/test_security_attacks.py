@@ -4,7 +4,8 @@ A *stranger* (no certificate, or one from another authority) does not get a conn
 Each attack is then repeated by holders of valid credentials that lack the role for it: a
 hostile actor (the session's spare ``guest-2`` identity) and a ``reader``. Nothing forged may be
 applied, stored or shown; every process stays up (same pids, no restarts) and the learner keeps
-advancing; with valid credentials an extra actor (``guest-1``) joins from another shell.
+advancing. (With valid credentials an extra actor joins from another shell:
+``test_session_cartpole.py`` does that on its secure session, with the ``guest-1`` identity.)
 
 Attacks whose defence is in the services' input handling (a deep-nesting header accepted by the
 ACL, a flood of valid inserts, out-of-bounds observations from an actor allowed to insert) are
@@ -15,7 +16,6 @@ them.
 from __future__ import annotations
 
 import json
-import os
 import signal
 import struct
 import subprocess
@@ -44,7 +44,6 @@ from seasnake.common.model import ModelSpec
 
 BLOCK = {"congestion_control": zenoh.CongestionControl.BLOCK}
 HOSTILE = "guest-2"  # a spare actor identity of the session, used as a hostile actor
-JOINER = "guest-1"
 REFUSED_WAIT_S = 1.0  # how long a get waits for an answer that must not come
 FUTURE = 10**9
 
@@ -331,25 +330,6 @@ def test_ingest_and_deep_nesting_from_non_operators_are_refused(session: Session
     finally:
         hostile.close()
     assert len(answer) == 1 and json.loads(answer[0])["files"] == 0
-
-
-def test_an_extra_actor_joins_with_valid_credentials(session: Session) -> None:
-    joined = start(
-        ["-m", "seasnake.cli.app", "actor", "env", "--env", "CartPole-v1", "--connect",
-         session.endpoint, "--namespace", session.namespace, "--credentials",
-         str(session.credentials / JOINER), "--max-steps", "3000"],
-        env={k: v for k, v in os.environ.items() if k != "SEASNAKE_NAMESPACE"},
-    )  # fmt: skip
-    try:
-        wait_until(
-            lambda: any(
-                a["id"] == JOINER and a["applied"] > 0 for a in session.status()["actors"]
-            ),
-            120, interval_s=0.5, what="the joining actor's gradients applied",
-        )  # fmt: skip
-    finally:
-        out = stop(joined, timeout=60)
-    assert joined.returncode == 0, out
 
 
 def test_every_process_stayed_up_and_the_learner_kept_advancing(session: Session) -> None:
