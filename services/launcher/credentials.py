@@ -88,5 +88,5 @@ def session_credentials(
         replays=tuple(by_role["replay"]),
         readers=(READER,),
         operators=(OPERATOR,),
-        days=7,
+        days=30,
     )
