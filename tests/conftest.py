@@ -35,7 +35,11 @@ def free_port() -> int:
 
 @pytest.fixture(scope="session")
 def zenoh_router() -> Iterator[str]:
-    """A real Zenoh router (in this process) on a free loopback port; yields its endpoint."""
+    """A real Zenoh router (in this process) on a free loopback port; yields its endpoint.
+
+    Deliberately the open (``--insecure``) bus: service tests speak as any actor id they like.
+    The secure default (TLS + ACL) is what every ``seasnake up`` test runs, and
+    ``test_security_*.py`` test it directly (docs/security.md)."""
     from seasnake.common.bus import start_router
 
     endpoint = f"tcp/127.0.0.1:{free_port()}"
