@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import os
-import socket
 import uuid
 from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+from processes import free_port, router
 
 REPO = Path(__file__).resolve().parents[1]
 SHARED = Path(os.environ.get("SEASNAKE_SHARED", REPO.parent / "shared"))
@@ -27,10 +27,7 @@ def hardware_trials() -> Path:
     return HARDWARE_TRIALS
 
 
-def free_port() -> int:
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        return sock.getsockname()[1]
+__all__ = ["free_port"]  # tests import it from here too
 
 
 @pytest.fixture(scope="session")
@@ -40,14 +37,8 @@ def zenoh_router() -> Iterator[str]:
     Deliberately the open (``--insecure``) bus: service tests speak as any actor id they like.
     The secure default (TLS + ACL) is what every ``seasnake up`` test runs, and
     ``test_security_*.py`` test it directly (docs/security.md)."""
-    from seasnake.common.bus import start_router
-
-    endpoint = f"tcp/127.0.0.1:{free_port()}"
-    router = start_router([endpoint])
-    try:
+    with router() as endpoint:
         yield endpoint
-    finally:
-        router.close()
 
 
 @pytest.fixture
