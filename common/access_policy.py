@@ -95,7 +95,12 @@ def role_rules(prefix: str) -> dict[str, list[Rule]]:
             INGRESS,
             (f"{p}/actors/alive/*", f"{p}/body/*/alive"),
         ),
-        Rule("all:liveliness-replies", ("reply",), EGRESS, (f"{p}/actors/alive/*",)),
+        Rule(
+            "all:liveliness-replies",
+            ("reply",),
+            EGRESS,
+            (f"{p}/actors/alive/*", f"{p}/body/*/alive"),
+        ),
     ]
     samples = (f"{p}/replay/sample/**",)
     body = (f"{p}/body/**",)
