@@ -54,8 +54,8 @@ class TrialStore:
         return self.table.store
 
     def handle_upload(self, payload: bytes, sender: str | None = None) -> bytes:
-        """An ``InsertAck`` frame for one ``TrialUpload`` frame (``sender``: the identity its
-        key ends in; another ``actor_id`` is ``identity_mismatch``, docs/security.md)."""
+        """An ``InsertAck`` frame for one ``TrialUpload`` frame (``sender``: the identity the bus
+        vouches for, when known; an upload under another ``actor_id`` is refused)."""
         from seasnake.common.trial_db import TrialDBError, read_trials
 
         try:

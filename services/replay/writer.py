@@ -40,7 +40,9 @@ class Work:
     payload: bytes
     query: zenoh.Query | None = None
     request: object | None = None
-    sender: str | None = None  # identity chunk of the key it came on (None: from the process)
+    #: the identity the bus vouches for (the key's last chunk, once keys carry the sender's id);
+    #: ``None``: not known, nothing to check. An insert whose ``actor_id`` differs is refused.
+    sender: str | None = None
 
 
 Reply = Callable[[Work, str, bytes], None]
@@ -105,8 +107,8 @@ class InsertWriter:
         return True
 
     def admit(self, payload: bytes, sender: str | None = None) -> tuple[TransitionBlock, Table]:
-        """Decode and check one batch against the frame limits, its sender (the identity its
-        key ends in, docs/security.md) and its table's signature."""
+        """Decode and check one batch: frame limits, the sender's identity (when the bus gives
+        one), then its table's signature."""
         block = validate_batch(
             payload,
             max_bytes=self.settings.max_frame_bytes,
