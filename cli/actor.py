@@ -43,9 +43,17 @@ Connect = Annotated[
 Namespace = Annotated[
     str | None, typer.Option("--namespace", help="training namespace (env SEASNAKE_NAMESPACE)")
 ]
+Credentials = Annotated[
+    str | None,
+    typer.Option(
+        "--credentials",
+        help="credentials folder (env SEASNAKE_CREDENTIALS), e.g. RUN_DIR/credentials/guest-1 of "
+        "a `seasnake up` session; the actor id is then the certificate's name",
+    ),
+]
 
 
-def _bus(connect: str | None, namespace: str | None) -> Any:
+def _bus(connect: str | None, namespace: str | None, credentials: str | None = None) -> Any:
     from seasnake.common.bus_settings import BusSettings
 
     overrides: dict[str, Any] = {}
@@ -53,6 +61,8 @@ def _bus(connect: str | None, namespace: str | None) -> Any:
         overrides["zenoh_connect"] = connect
     if namespace:
         overrides["namespace"] = namespace
+    if credentials:
+        overrides["credentials"] = credentials
     try:
         return BusSettings(**overrides)
     except ValueError as exc:
@@ -123,6 +133,7 @@ def env_command(
     connect: Connect = None,
     namespace: Namespace = None,
     actor_id: Annotated[str | None, option(Env, "actor_id")] = None,
+    credentials: Credentials = None,
 ) -> None:
     """One environment copy (any registered gymnasium id) as an A3C worker."""
     from seasnake.services.actors.env_actor import run_env_actor
@@ -133,7 +144,7 @@ def env_command(
         Env, env_id=env_id, env_kwargs=env_kwargs, seed=seed, n_steps=n_steps, gamma=gamma,
         entropy_coef=entropy_coef, max_steps=max_steps, actor_id=actor_id,
     )  # fmt: skip
-    bus = _bus(connect, namespace)
+    bus = _bus(connect, namespace, credentials)
     with actor_runtime("env", bus, s.actor_id) as ctx:
         _record(ctx, s, bus)
         _report(
@@ -155,6 +166,7 @@ def body_command(
     connect: Connect = None,
     namespace: Namespace = None,
     actor_id: Annotated[str | None, option(Body, "actor_id")] = None,
+    credentials: Credentials = None,
 ) -> None:
     """One simulated snake whose 6 windows are `window` actors."""
     from seasnake.services.actors.body import run_body
@@ -165,7 +177,7 @@ def body_command(
         Body, body_id=body_id, env_kwargs=env_kwargs, seed=seed, deadline_s=deadline,
         max_steps=max_steps, actor_id=actor_id,
     )  # fmt: skip
-    bus = _bus(connect, namespace)
+    bus = _bus(connect, namespace, credentials)
     with actor_runtime("body", bus, s.actor_id) as ctx:
         _record(ctx, s, bus)
         _report(
@@ -187,6 +199,7 @@ def window_command(
     connect: Connect = None,
     namespace: Namespace = None,
     actor_id: Annotated[str | None, option(Win, "actor_id")] = None,
+    credentials: Credentials = None,
 ) -> None:
     """The A3C worker of one window of a `body`."""
     from seasnake.services.actors.runtime import actor_runtime, setup_logging
@@ -197,7 +210,7 @@ def window_command(
         Win, window=window, replica=replica, body_id=body_id, n_steps=n_steps, gamma=gamma,
         entropy_coef=entropy_coef, actor_id=actor_id,
     )  # fmt: skip
-    bus = _bus(connect, namespace)
+    bus = _bus(connect, namespace, credentials)
     with actor_runtime("window", bus, s.actor_id) as ctx:
         _record(ctx, s, bus)
         _report(
@@ -220,6 +233,7 @@ def offline_command(
     connect: Connect = None,
     namespace: Namespace = None,
     actor_id: Annotated[str | None, option(Off, "actor_id")] = None,
+    credentials: Credentials = None,
 ) -> None:
     """The paper's training: A3C gradients on trial episodes sampled from replay."""
     from seasnake.services.actors.offline import run_offline
@@ -230,7 +244,7 @@ def offline_command(
         Off, window=window, episodes=episodes, length=length, trial_source=source, seed=seed,
         gamma=gamma, entropy_coef=entropy_coef, actor_id=actor_id,
     )  # fmt: skip
-    bus = _bus(connect, namespace)
+    bus = _bus(connect, namespace, credentials)
     with actor_runtime("offline", bus, s.actor_id) as ctx:
         _record(ctx, s, bus)
         _report(
@@ -250,6 +264,7 @@ def recorder_command(
     connect: Connect = None,
     namespace: Namespace = None,
     actor_id: Annotated[str | None, option(Rec, "actor_id")] = None,
+    credentials: Credentials = None,
 ) -> None:
     """Compliant-controller trials in the simulator, uploaded to replay as they finish."""
     from seasnake.services.actors.recorder import run_recorder
@@ -257,7 +272,7 @@ def recorder_command(
 
     setup_logging()
     s = _settings(Rec, seconds=seconds, seed=seed, max_trials=max_trials, actor_id=actor_id)
-    bus = _bus(connect, namespace)
+    bus = _bus(connect, namespace, credentials)
     with actor_runtime("recorder", bus, s.actor_id) as ctx:
         _record(ctx, s, bus)
         _report(run_recorder(ctx, seconds=s.seconds, seed=s.seed, max_trials=s.max_trials))

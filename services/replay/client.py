@@ -33,7 +33,7 @@ import zenoh
 
 from seasnake.common.buffered_publisher import BufferedPublisher
 from seasnake.common.bus import query_bytes, query_json
-from seasnake.common.codec import decode, encode
+from seasnake.common.codec import FrameError, decode, encode
 from seasnake.common.keys import Keys
 from seasnake.common.messages.replay import (
     EpisodeBatch,
@@ -86,7 +86,7 @@ class TransitionStream:
         self.actor_kind = actor_kind
         self.env_id = env_id
         self.seq = first_seq
-        self.publisher = BufferedPublisher(session, keys.replay_stream, max_pending)
+        self.publisher = BufferedPublisher(session, keys.replay_stream_from(actor_id), max_pending)
 
     def send(self, arrays: Mapping[str, np.ndarray]) -> bool:
         """Number and send one batch (``True``: it went out now, ``False``: buffered)."""
@@ -140,7 +140,7 @@ class ReplayClient:
         self.session = session
         self.keys = keys
         self.timeout = timeout
-        self._stream: BufferedPublisher | None = None
+        self._streams: dict[str, BufferedPublisher] = {}  # by actor id: its key
 
     def _ask(self, key: str, payload: bytes, timeout: float | None = None) -> bytes:
         replies = query_bytes(self.session, key, payload, timeout=timeout or self.timeout)
@@ -149,9 +149,19 @@ class ReplayClient:
         return replies[0]
 
     # ------------------------------------------------------------------ inserts
-    def insert_frame(self, frame: bytes) -> InsertAck:
-        """Send a ready ``TransitionBatch`` frame; the ack comes once it is durable."""
-        ack, _ = decode(self._ask(self.keys.replay_insert, frame), InsertAck)
+    def _insert_key(self, frame: bytes, actor_id: str | None = None) -> str:
+        """The key of an insert: it ends in the frame's ``actor_id`` (docs/security.md)."""
+        if actor_id is None:
+            try:
+                actor_id = decode(frame, TransitionBatch)[0].actor_id
+            except FrameError:  # sent anyway: the server counts the reason
+                actor_id = "unknown"
+        return self.keys.replay_insert_from(actor_id)
+
+    def insert_frame(self, frame: bytes, actor_id: str | None = None) -> InsertAck:
+        """Send a ready ``TransitionBatch`` frame (on the key of its ``actor_id``, read from the
+        frame when not given); the ack comes once it is durable."""
+        ack, _ = decode(self._ask(self._insert_key(frame, actor_id), frame), InsertAck)
         return ack
 
     def insert_many(
@@ -173,7 +183,7 @@ class ReplayClient:
             if len(pending) >= max(1, in_flight):
                 settle()
             get = self.session.get(
-                self.keys.replay_insert, payload=frame, timeout=timeout or self.timeout
+                self._insert_key(frame), payload=frame, timeout=timeout or self.timeout
             )
             pending.append(get)
         while pending:
@@ -183,23 +193,28 @@ class ReplayClient:
     def insert(self, arrays: Mapping[str, np.ndarray], **header: Any) -> InsertAck:
         """Acknowledged insert of one batch (``header``: actor_id, seq, env_id, actor_kind).
         Retrying with the same ``(actor_id, seq)`` is safe: it is stored once."""
-        return self.insert_frame(encode(TransitionBatch(**header), arrays))
+        batch = TransitionBatch(**header)
+        return self.insert_frame(encode(batch, arrays), batch.actor_id)
 
     def stream(self, arrays: Mapping[str, np.ndarray], **header: Any) -> bool:
         """Fire-and-forget insert of one batch with an explicit header (``seq`` included): no
         reply, buffered (drop oldest, 64 batches) while no server listens, may be lost (see
         docs/protocol.md). An actor uses :meth:`transition_stream`, which numbers its batches."""
-        if self._stream is None:
-            self._stream = BufferedPublisher(self.session, self.keys.replay_stream, 64)
+        batch = TransitionBatch(**header)
         items = int(np.asarray(arrays["reward"]).shape[0])
-        return self._stream.put(encode(TransitionBatch(**header), arrays), items=items)
+        return self._stream_of(batch.actor_id).put(encode(batch, arrays), items=items)
 
-    def stream_ready(self, timeout: float) -> bool:
-        """Wait until :meth:`stream`'s publisher sees a replay server (``False`` after
-        ``timeout`` s); call it before streaming batches that nothing else will flush."""
-        if self._stream is None:
-            self._stream = BufferedPublisher(self.session, self.keys.replay_stream, 64)
-        return _wait(self._stream.subscribed, timeout)
+    def _stream_of(self, actor_id: str) -> BufferedPublisher:
+        if actor_id not in self._streams:
+            key = self.keys.replay_stream_from(actor_id)
+            self._streams[actor_id] = BufferedPublisher(self.session, key, 64)
+        return self._streams[actor_id]
+
+    def stream_ready(self, timeout: float, actor_id: str) -> bool:
+        """Wait until :meth:`stream`'s publisher for ``actor_id`` sees a replay server
+        (``False`` after ``timeout`` s); call it before streaming batches that nothing else
+        will flush."""
+        return _wait(self._stream_of(actor_id).subscribed, timeout)
 
     def transition_stream(
         self,
@@ -235,7 +250,8 @@ class ReplayClient:
             TrialUpload(actor_id=actor_id, seq=seq),
             {"mcap": np.frombuffer(database, dtype=np.uint8)},
         )
-        ack, _ = decode(self._ask(self.keys.replay_trials, frame, timeout=timeout), InsertAck)
+        key = self.keys.replay_trials_from(actor_id)
+        ack, _ = decode(self._ask(key, frame, timeout=timeout), InsertAck)
         return ack
 
     def ingest(self, paths: list[Path], allow_unverified: bool = False) -> dict[str, Any]:
@@ -285,7 +301,7 @@ class ReplayClient:
 
     def close(self) -> None:
         """Send what :meth:`stream` buffered (if replay listens) and undeclare."""
-        if self._stream is not None:
-            self._stream.flush()
-            self._stream.close()
-            self._stream = None
+        for stream in self._streams.values():
+            stream.flush()
+            stream.close()
+        self._streams.clear()

@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 import zenoh
 
+from seasnake.common.access_policy import sender_of
 from seasnake.common.bus import connect_with_backoff
 from seasnake.common.bus_settings import BusSettings
 from seasnake.common.codec import FrameError, Message, decode, encode
@@ -220,7 +221,8 @@ class ReplayServer:
     # ------------------------------------------------------------------ bus callbacks
     def _enqueuer(self, work: queue.Queue[Work], acked: bool = False):
         def enqueue(query: zenoh.Query) -> None:
-            item = Work(query.payload.to_bytes() if query.payload is not None else b"", query)
+            payload = query.payload.to_bytes() if query.payload is not None else b""
+            item = Work(payload, query, sender=sender_of(query.key_expr))
             try:
                 work.put_nowait(item)
             except queue.Full:
@@ -270,7 +272,8 @@ class ReplayServer:
 
     def _on_stream(self, sample: zenoh.Sample) -> None:
         try:
-            self._writes.put_nowait(Work(sample.payload.to_bytes()))
+            item = Work(sample.payload.to_bytes(), sender=sender_of(sample.key_expr))
+            self._writes.put_nowait(item)
         except queue.Full:
             self.rejected.add("overloaded")
 
@@ -300,7 +303,7 @@ class ReplayServer:
             except queue.Empty:
                 continue
             key = str(item.query.key_expr) if item.query is not None else self.keys.replay_ingest
-            if key == self.keys.replay_trials:
+            if key.startswith(self.keys.replay_trials.removesuffix("*")):  # trials/<actor_id>
                 reply = self.trial_store.handle_upload(item.payload, item.sender)
                 self._reply(item, key, reply)
             else:
