@@ -65,10 +65,13 @@ services:
 
   replay:
     <<: *seasnake
-    command: ["seasnake", "replay", "--data-dir", "/data/replay", "--ingest", "/data/hardware-trials"]
+    # the project's own trial database (deploy/trials/, also inside the image at this path);
+    # `seasnake up` maps the bind mount to the installed copy
+    command: ["seasnake", "replay", "--data-dir", "/data/replay",
+              "--ingest", "/opt/seasnake/trials/hardware-trials.mcap"]
     volumes:
       - replay-data:/data/replay
-      - ${SEASNAKE_SHARED:-../../shared}/data/hardware-trials:/data/hardware-trials:ro
+      - ./trials:/opt/seasnake/trials:ro
     depends_on:
       router:
         condition: service_started

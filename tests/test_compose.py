@@ -102,8 +102,8 @@ def test_up_runs_the_compose_services_with_their_commands_env_and_replicas(tmp_p
         assert argv[:3] == [sys.executable, "-m", "seasnake.cli.app"]
         local = [a.replace(str(tmp_path / "checkpoints"), "/data/checkpoints") for a in argv[3:]]
         local = [a.replace(str(tmp_path / "replay-data"), "/data/replay") for a in local]
-        shared_trials = (COMPOSE.parent / "../../shared/data/hardware-trials").resolve()
-        local = [a.replace(str(shared_trials), "/data/hardware-trials") for a in local]
+        shipped = COMPOSE.parent / "trials"  # the bind mount of the shipped trial database
+        local = [a.replace(str(shipped), "/opt/seasnake/trials") for a in local]
         assert local == service.command[1:], process["name"]
         env = process["env"]
         assert env["SEASNAKE_ZENOH_CONNECT"] == ENDPOINT  # the only rewritten variable
@@ -191,10 +191,8 @@ def test_unknown_preset_says_which_exist() -> None:
         load_preset("nosuch", COMPOSE)
 
 
-def test_volumes_become_run_folders_and_bind_mounts_their_host_paths(
-    tmp_path: Path, hardware_trials: Path
-) -> None:
-    services = load_services(COMPOSE, env={"SEASNAKE_SHARED": str(hardware_trials.parents[1])})
+def test_volumes_become_run_folders_and_bind_mounts_their_host_paths(tmp_path: Path) -> None:
+    services = load_services(COMPOSE, env={})
     plan = build_plan(
         services, load_preset("paper", COMPOSE), router_endpoint=ENDPOINT, run_dir=tmp_path
     )
@@ -202,7 +200,7 @@ def test_volumes_become_run_folders_and_bind_mounts_their_host_paths(
     argv = replay.argv
     assert argv[argv.index("--data-dir") + 1] == str(tmp_path / "replay-data")
     ingest = Path(argv[argv.index("--ingest") + 1])
-    assert ingest == hardware_trials.resolve() and ingest.is_dir()
+    assert ingest == COMPOSE.parent / "trials" / "hardware-trials.mcap" and ingest.is_file()
     learner = next(p for p in plan if p.service == "learner")
     assert learner.argv[learner.argv.index("--checkpoint-dir") + 1] == str(tmp_path / "checkpoints")
     assert {p.stop_order for p in plan if p.service in ("offline", "recorder", "actor")} == {0}

@@ -1,0 +1,58 @@
+"""The project's own trial database (deploy/trials/hardware-trials.mcap) is exactly what
+``seasnake trials import`` makes of the robot's raw logs, is installed with the package, and is
+what compose's replay service (so every preset and ``seasnake up``) ingests."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+from seasnake.common.trial_db import read_trials, trial_infos
+from seasnake.deploy import COMPOSE_FILE, TRIAL_DB
+from seasnake.services.launcher.compose import load_services
+from seasnake.services.launcher.plan import build_plan
+from seasnake.services.launcher.presets import available_presets, load_preset
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def test_reimporting_the_raw_logs_reproduces_the_shipped_database(
+    tmp_path: Path, hardware_trials: Path
+) -> None:
+    fresh = tmp_path / "fresh.mcap"
+    result = subprocess.run(
+        [sys.executable, "-m", "seasnake.cli.app", "trials", "import", str(hardware_trials),
+         "--out", str(fresh), "--quiet"],
+        capture_output=True, text=True, timeout=240,
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    assert trial_infos(fresh) == trial_infos(TRIAL_DB)
+    shipped = [(t.name, t.content_digest()) for t in read_trials(TRIAL_DB)]
+    again = [(t.name, t.content_digest()) for t in read_trials(fresh)]
+    assert again == shipped
+    assert len(shipped) == 16 == len(list(hardware_trials.rglob("*.snake")))
+    controllers = [info["controller"] for info in trial_infos(TRIAL_DB)]
+    assert controllers.count("compliant") == 8 and controllers.count("learned") == 8
+
+
+def test_the_database_is_package_data_next_to_the_compose_file() -> None:
+    assert TRIAL_DB.parent.parent == COMPOSE_FILE.parent
+    assert TRIAL_DB.is_file() and 1_000_000 < TRIAL_DB.stat().st_size < 10_000_000
+    tracked = subprocess.run(
+        ["git", "ls-files", "--error-unmatch", str(TRIAL_DB.relative_to(REPO))],
+        cwd=REPO, capture_output=True, text=True,
+    )  # fmt: skip
+    assert tracked.returncode == 0, "deploy/trials/hardware-trials.mcap is not committed"
+
+
+def test_every_preset_ingests_the_shipped_database(tmp_path: Path) -> None:
+    services = load_services(COMPOSE_FILE, env={})
+    for name in [*available_presets(COMPOSE_FILE), "full"]:
+        plan = build_plan(
+            services, load_preset(name, COMPOSE_FILE), router_endpoint="tcp/127.0.0.1:1",
+            run_dir=tmp_path,
+        )  # fmt: skip
+        replay = next(p for p in plan if p.service == "replay")
+        ingest = replay.argv[replay.argv.index("--ingest") + 1]
+        assert Path(ingest) == TRIAL_DB, name
