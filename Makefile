@@ -5,7 +5,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: setup up test lint bench clean
+.PHONY: setup up test lint bench clean image test-deploy
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -24,6 +24,16 @@ lint: $(STAMP)
 
 test: $(STAMP) lint
 	$(BIN)/python -m pytest -q $(ARGS)
+
+# The project's image (deploy/image.sh: python:3.11-slim + PyTorch's CPU index where Docker Hub
+# answers, else a debootstrap base + a wheelhouse pip fills here). SEASNAKE_IMAGE names it.
+image: $(STAMP)
+	PYTHON=$(abspath $(BIN)/python) bash deploy/image.sh
+
+# The deployment tests (tests_deploy/): engine, image, compose up/scale/kill/down, two hosts.
+test-deploy: $(STAMP)
+	PYTHON=$(abspath $(BIN)/python) $(BIN)/python -m pytest -s -p no:cacheprovider \
+		--rootdir=. tests_deploy $(ARGS)
 
 clean:
 	rm -rf $(VENV) runs .pytest_cache .ruff_cache

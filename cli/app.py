@@ -14,6 +14,7 @@ from seasnake.cli import (
     experiment,
     learner,
     replay,
+    router,
     status,
     trials,
     trials_generate,
@@ -34,6 +35,7 @@ status.register(app)
 replay.register(app)
 actor.register(app)
 up.register(app)
+router.register(app)
 app.add_typer(experiment.app, name="experiment")
 
 

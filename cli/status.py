@@ -162,8 +162,15 @@ def status(
         str | None, typer.Option(help="Zenoh endpoints to connect to (comma-separated).")
     ] = None,
     namespace: Annotated[str | None, typer.Option(help="Training namespace.")] = None,
+    require: Annotated[
+        list[str] | None,
+        typer.Option(
+            help="Exit 1 unless this one answers: router, learner or replay (repeatable; "
+            "for health checks)."
+        ),
+    ] = None,
 ) -> None:
-    """Show learner and replay status (exit code 1 when neither answers)."""
+    """Show learner and replay status (exit code 1 when neither answers, or one of --require)."""
     import zenoh
     from rich.console import Console
     from rich.live import Live
@@ -182,6 +189,9 @@ def status(
         "Is a learner or replay server running? Check SEASNAKE_ZENOH_CONNECT and "
         "SEASNAKE_NAMESPACE (or --connect / --namespace)."
     )
+    required = set(require or [])
+    if not required <= {"router", *SERVICES}:
+        raise typer.BadParameter(f"--require takes router, learner or replay, not {require}")
     console = Console()
     try:
         session = open_session(bus)
@@ -194,8 +204,15 @@ def status(
         )
         raise typer.Exit(1) from None
     try:
+        if required == {"router"}:  # the session opened: the router accepts clients
+            return
         if not watch:
             found = fetch_status(session, bus.namespace, timeout)
+            silent = sorted(name for name in required - {"router"} if found[name] is None)
+            if silent:
+                typer.echo(f"error: {', '.join(silent)} did not answer within {timeout:g} s",
+                           err=True)  # fmt: skip
+                raise typer.Exit(1)
             if json_output:
                 typer.echo(json.dumps(found, indent=2))
             elif any(v is not None for v in found.values()):

@@ -1,19 +1,28 @@
-# seasnake: the distributed A3C training service, one container per process.
+# seasnake: the distributed A3C training service, one container per process, all from the
+# project's own image (deploy/Dockerfile; `make image` builds it, also where Docker Hub is not
+# reachable).
 #
-#   docker compose -f deploy/compose.yaml up --scale actor=4
-#   curl http://localhost:8000/seasnake/default/learner/status      # the REST plugin
+#   docker compose -f deploy/compose.yaml up -d                   # router, learner, replay, 2 actors
+#   docker compose -f deploy/compose.yaml up -d --scale actor=4   # more environment copies
+#   docker compose -f deploy/compose.yaml --profile paper up -d   # + offline workers, recorder
+#   docker compose -f deploy/compose.yaml --profile windows up -d # + one snake body, 6 windows
+#   seasnake status --connect tcp/127.0.0.1:7447                  # from the host
 #
+# Actors on other machines: deploy/multi-host.md (their own router joined to this one).
 # `seasnake up` runs these same services as local processes (same commands, environment and
-# replicas) around an embedded router that stands in for `router`; see deploy/presets/.
-# Configuration is by SEASNAKE_* environment variables (common/bus_settings.py,
-# services/learner/settings.py, `seasnake actor KIND --help`).
-name: seasnake
+# replicas; it ignores profiles) around an embedded router that stands in for `router`; see
+# deploy/presets/. Configuration is by SEASNAKE_* environment variables
+# (common/bus_settings.py, services/learner/settings.py, `seasnake actor KIND --help`).
+#
+# INSECURE MODE: the routers listen on plain TCP without access control (any client that reaches
+# port 7447 may publish). Publish the port only on a trusted network; docs/security.md.
 
 x-seasnake: &seasnake
-  image: seasnake:latest
+  image: ${SEASNAKE_IMAGE:-seasnake:latest}
   build:
     context: ..
     dockerfile: deploy/Dockerfile
+  init: true
   restart: unless-stopped
   environment: &bus
     SEASNAKE_ZENOH_CONNECT: tcp/router:7447
@@ -23,23 +32,36 @@ x-seasnake: &seasnake
       condition: service_healthy
     replay:
       condition: service_healthy
+  stop_grace_period: 10s
   labels: &actor-labels
     org.seasnake.stop-order: "0"
 
 x-window: &window
   <<: *seasnake
   command: ["seasnake", "actor", "window", "--body-id", "body-0"]
+  profiles: ["windows"]
 
 services:
+  # the project's Zenoh router (`seasnake router`); SEASNAKE_ROUTER_CONNECT joins another host's
+  # router (deploy/multi-host.md). Documented alternative: image eclipse/zenoh:1.10.0 with
+  # command ["-l", "tcp/0.0.0.0:7447", "--no-multicast-scouting"] (then no health check).
   router:
-    image: eclipse/zenoh:1.10.0
-    command: ["-l", "tcp/0.0.0.0:7447", "--rest-http-port", "8000", "--no-multicast-scouting"]
+    <<: *seasnake
+    command: ["seasnake", "router", "--listen", "tcp/0.0.0.0:7447"]
+    environment:
+      SEASNAKE_ROUTER_CONNECT: ${SEASNAKE_ROUTER_CONNECT:-}
     ports:
-      - "7447:7447"
-      - "8000:8000"
-    restart: unless-stopped
+      - "${SEASNAKE_ROUTER_ADDRESS:-0.0.0.0}:${SEASNAKE_ROUTER_PORT:-7447}:7447"
+    depends_on: []
     labels:
       org.seasnake.local: router
+      org.seasnake.stop-order: "4"
+    healthcheck:
+      test: ["CMD", "seasnake", "status", "--connect", "tcp/127.0.0.1:7447", "--require", "router"]
+      interval: 10s
+      timeout: 30s
+      retries: 5
+      start_period: 60s
 
   learner:
     <<: *seasnake
@@ -47,21 +69,21 @@ services:
     environment:
       <<: *bus
       SEASNAKE_LEARNER_LR: ${SEASNAKE_LEARNER_LR:-0.0001}
+      SEASNAKE_LEARNER_CHECKPOINT_EVERY_S: ${SEASNAKE_LEARNER_CHECKPOINT_EVERY_S:-60}
     volumes:
       - checkpoints:/data/checkpoints
     depends_on:
       router:
-        condition: service_started
-    stop_grace_period: 30s
+        condition: service_healthy
     labels:
       org.seasnake.status-key: learner/status
       org.seasnake.stop-order: "2"
     healthcheck:
-      test: ["CMD-SHELL", "curl -sf http://router:8000/seasnake/$${SEASNAKE_NAMESPACE}/learner/status | grep -q version"]
+      test: ["CMD-SHELL", "seasnake status --require learner --json > /dev/null"]
       interval: 10s
-      timeout: 5s
+      timeout: 30s
       retries: 5
-      start_period: 30s
+      start_period: 120s
 
   replay:
     <<: *seasnake
@@ -74,17 +96,16 @@ services:
       - ./trials:/opt/seasnake/trials:ro
     depends_on:
       router:
-        condition: service_started
-    stop_grace_period: 30s
+        condition: service_healthy
     labels:
       org.seasnake.status-key: replay/status
       org.seasnake.stop-order: "3"
     healthcheck:
-      test: ["CMD-SHELL", "curl -sf http://router:8000/seasnake/$${SEASNAKE_NAMESPACE}/replay/status | grep -q '{'"]
+      test: ["CMD-SHELL", "seasnake status --require replay --json > /dev/null"]
       interval: 10s
-      timeout: 5s
+      timeout: 30s
       retries: 5
-      start_period: 30s
+      start_period: 120s
 
   # environment copies, `docker compose up --scale actor=N`
   actor:
@@ -100,6 +121,7 @@ services:
   body:
     <<: *seasnake
     command: ["seasnake", "actor", "body", "--body-id", "body-0"]
+    profiles: ["windows"]
     labels:
       org.seasnake.stop-order: "1"
 
@@ -126,6 +148,7 @@ services:
   offline:
     <<: *seasnake
     command: ["seasnake", "actor", "offline"]
+    profiles: ["paper"]
     deploy:
       replicas: 2
 
@@ -133,6 +156,7 @@ services:
   recorder:
     <<: *seasnake
     command: ["seasnake", "actor", "recorder", "--seconds", "15"]
+    profiles: ["paper"]
     deploy:
       replicas: 1
 
