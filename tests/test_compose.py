@@ -31,20 +31,29 @@ def test_compose_file_matches_the_compose_spec(shared_dir: Path) -> None:
         assert yaml.safe_load(preset.read_text()), preset
 
 
-def test_deployment_has_router_rest_volumes_replicas_and_health_checks() -> None:
+def test_deployment_runs_the_projects_router_with_health_checks_volumes_replicas() -> None:
+    """Every service runs from the project's image (the router too: ``seasnake router``), its
+    health checked by ``seasnake status --require``, with init as PID 1 (SIGTERM reaches it)."""
     document = yaml.safe_load(COMPOSE.read_text())
     services = document["services"]
     router = services["router"]
-    assert router["image"].startswith("eclipse/zenoh:")
-    assert "8000:8000" in router["ports"] and "--rest-http-port" in router["command"]
+    assert router["command"][:2] == ["seasnake", "router"]
+    assert any(str(p).endswith(":7447") for p in router["ports"])
+    assert router["healthcheck"]["test"][1:] == [
+        "seasnake", "status", "--connect", "tcp/127.0.0.1:7447", "--require", "router",
+    ]  # fmt: skip
     for name in ("learner", "replay"):
         test = " ".join(services[name]["healthcheck"]["test"])
-        assert f"router:8000/seasnake/$${{SEASNAKE_NAMESPACE}}/{name}/status" in test
+        assert f"seasnake status --require {name}" in test
+        assert services[name]["depends_on"]["router"]["condition"] == "service_healthy"
     assert any(v.startswith("replay-data:") for v in services["replay"]["volumes"])
     assert services["actor"]["deploy"]["replicas"] >= 1
     assert {f"window-{j}" for j in range(6)} <= set(services)
+    assert services["offline"]["profiles"] == ["paper"] == services["recorder"]["profiles"]
     for name, service in services.items():
         assert service.get("restart") == "unless-stopped", name
+        assert service.get("init") is True, name
+        assert service["image"] == "${SEASNAKE_IMAGE:-seasnake:latest}", name
         if name != "router":
             env = service["environment"]
             assert env["SEASNAKE_ZENOH_CONNECT"] == "tcp/router:7447", name
