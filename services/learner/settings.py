@@ -6,23 +6,34 @@ catches outliers (the window policy's offline gradients have a median norm of ~8
 of ~20 over 8,000 updates, ``docs/results.md``), while Adam, being invariant to a gradient's
 scale, would not change its steps if every gradient were clipped. ``max_grad_norm`` 0 is off.
 The rest trades freshness against load (how often weights are published) and safety against
-throughput (staleness limit, queue bound, checkpoint cadence).
+throughput (staleness policy, queue bound, checkpoint cadence). ``kind`` selects the learning
+algorithm (``services/learner/kind.py``); a kind's own knobs are fields here too.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
 
-from pydantic import Field
-from pydantic_settings import BaseSettings, SettingsConfigDict
+from pydantic import Field, field_validator
+from pydantic_settings import SettingsConfigDict
 
 from seasnake.common.model import ModelSpec, window_policy_spec
+from seasnake.common.settings import ProcessSettings
 
 
-class LearnerSettings(BaseSettings):
-    """Configuration of one learner process."""
+class LearnerSettings(ProcessSettings):
+    """Configuration of one learner process (``seasnake learner`` derives its flags from it)."""
 
-    model_config = SettingsConfigDict(env_prefix="SEASNAKE_LEARNER_", extra="ignore")
+    model_config = SettingsConfigDict(
+        env_prefix="SEASNAKE_LEARNER_", extra="ignore", validate_default=True
+    )
+
+    # algorithm -----------------------------------------------------------------------------
+    kind: str = Field(
+        default="a3c",
+        description="learning algorithm (services/learner/kind.py KINDS): a3c = apply actors' "
+        "A3C gradients with Adam",
+    )
 
     # model ---------------------------------------------------------------------------------
     env: str | None = Field(
@@ -34,14 +45,23 @@ class LearnerSettings(BaseSettings):
 
     # optimisation --------------------------------------------------------------------------
     lr: float = Field(default=1e-4, gt=0, description="Adam learning rate (paper: 1e-4)")
-    adam_eps: float = Field(default=1e-8, gt=0)
+    adam_eps: float = Field(default=1e-8, gt=0, description="Adam epsilon")
     max_grad_norm: float = Field(
         default=40.0,
         ge=0,
         description="clip each gradient to this L2 norm; 0 = no clipping",
     )
     max_staleness: int = Field(
-        default=32, ge=0, description="reject gradients computed on weights older than this lag"
+        default=32,
+        ge=0,
+        description="a gradient lagging more versions than this is stale if the actor's own "
+        "lag also exceeds max_own_lag",
+    )
+    max_own_lag: int = Field(
+        default=8,
+        ge=0,
+        description="a gradient is stale (if also over max_staleness) when more of the same "
+        "actor's own gradients than this were applied since its weights",
     )
 
     # traffic -------------------------------------------------------------------------------
@@ -55,19 +75,36 @@ class LearnerSettings(BaseSettings):
     queue_max_bytes: int = Field(
         default=256 * 1024 * 1024, gt=0, description="byte budget of the incoming queue"
     )
-    max_frame_bytes: int = Field(default=16 * 1024 * 1024, gt=0)
+    max_frame_bytes: int = Field(
+        default=16 * 1024 * 1024, gt=0, description="larger gradient frames are refused unread"
+    )
 
     connect_timeout_s: float = Field(
         default=30.0, ge=0, description="keep retrying the router this long at start"
     )
 
     # persistence and logs ------------------------------------------------------------------
-    checkpoint_dir: Path | None = None
-    checkpoint_every_updates: int = Field(default=1000, ge=0, description="0 = never by count")
-    checkpoint_every_s: float = Field(default=60.0, ge=0, description="0 = never by time")
-    keep_checkpoints: int = Field(default=3, ge=1)
-    tensorboard_dir: Path | None = None
-    tensorboard_every_s: float = Field(default=2.0, gt=0)
+    checkpoint_dir: Path | None = Field(
+        default=None, description="write checkpoints here and resume from the newest"
+    )
+    checkpoint_every_updates: int = Field(
+        default=1000, ge=0, description="checkpoint every N updates (0 = never by count)"
+    )
+    checkpoint_every_s: float = Field(
+        default=60.0, ge=0, description="checkpoint every T seconds (0 = never by time)"
+    )
+    keep_checkpoints: int = Field(default=3, ge=1, description="how many checkpoints to keep")
+    tensorboard_dir: Path | None = Field(default=None, description="write TensorBoard scalars here")
+    tensorboard_every_s: float = Field(default=2.0, gt=0, description="TensorBoard period")
+
+    @field_validator("kind")
+    @classmethod
+    def _known_kind(cls, value: str) -> str:
+        from seasnake.services.learner.kind import kind_names
+
+        if value not in kind_names():
+            raise ValueError(f"unknown learner kind {value!r}; known: {', '.join(kind_names())}")
+        return value
 
     def model_spec(self) -> ModelSpec:
         """The network this learner trains: from ``env``'s spaces, else the window policy."""
