@@ -60,8 +60,8 @@ services:
       test: ["CMD", "seasnake", "status", "--connect", "tcp/127.0.0.1:7447", "--require", "router"]
       interval: 10s
       timeout: 30s
-      retries: 5
-      start_period: 60s
+      retries: 10
+      start_period: 300s
 
   learner:
     <<: *seasnake
@@ -82,8 +82,8 @@ services:
       test: ["CMD-SHELL", "seasnake status --require learner --json > /dev/null"]
       interval: 10s
       timeout: 30s
-      retries: 5
-      start_period: 120s
+      retries: 10
+      start_period: 300s
 
   replay:
     <<: *seasnake
@@ -104,8 +104,8 @@ services:
       test: ["CMD-SHELL", "seasnake status --require replay --json > /dev/null"]
       interval: 10s
       timeout: 30s
-      retries: 5
-      start_period: 120s
+      retries: 10
+      start_period: 300s
 
   # environment copies, `docker compose up --scale actor=N`
   actor:

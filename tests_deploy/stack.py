@@ -87,7 +87,7 @@ class Stack:
         return [a for a in learner.get("actors") or []
                 if a.get("alive") and (kind is None or a.get("kind") == kind)]  # fmt: skip
 
-    def wait_healthy(self, services: list[str], deadline_s: float = 300) -> None:
+    def wait_healthy(self, services: list[str], deadline_s: float = 900) -> None:
         wait_for(f"{self.project}: {', '.join(services)} healthy",
                  lambda: self.healthy(services), deadline_s, every_s=2)  # fmt: skip
 

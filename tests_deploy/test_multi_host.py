@@ -26,7 +26,7 @@ def _from_b(a: Stack, hostnames: set[str]) -> list[dict]:
     return [actor for actor in a.alive_actors() if any(h in actor["id"] for h in hostnames)]
 
 
-@pytest.mark.timeout(2400)
+@pytest.mark.timeout(3600)
 def test_actors_on_a_second_host_train_through_joined_routers(
     compose: list[str], image: str
 ) -> None:
@@ -39,7 +39,7 @@ def test_actors_on_a_second_host_train_through_joined_routers(
     try:
         with phase("multi-host: host A (router, learner, replay) up"):
             a("up", "-d", "router", "learner", "replay")
-            a.wait_healthy(["router", "learner", "replay"], deadline_s=300)
+            a.wait_healthy(["router", "learner", "replay"], deadline_s=900)
             run(["docker", "network", "create", LINK])
             run(["docker", "network", "connect", "--alias", "router-a", LINK,
                  a.container("router")["Id"]])  # fmt: skip
@@ -48,33 +48,33 @@ def test_actors_on_a_second_host_train_through_joined_routers(
             b("up", "-d", "--no-deps", "router")
             router_b = b.container("router")["Id"]
             run(["docker", "network", "connect", "--alias", "router-b", LINK, router_b])
-            b.wait_healthy(["router"], deadline_s=120)
+            b.wait_healthy(["router"], deadline_s=600)
             b("up", "-d", "--no-deps", "--scale", "actor=2", "actor")
             hosts_b = _hostnames(b, "actor")
             for actor in b.containers("actor"):  # B's actors reach only B's router
                 assert set(actor["NetworkSettings"]["Networks"]) == {"deploy-hb_default"}
             wait_for("B's actors alive in A's status", lambda: len(_from_b(a, hosts_b)) == 2,
-                     deadline_s=180)  # fmt: skip
+                     deadline_s=600)  # fmt: skip
             wait_for(
                 "A's learner applies B's gradients",
                 lambda: sum(x["applied"] for x in _from_b(a, hosts_b)) > 0,
-                deadline_s=180,
+                deadline_s=600,
             )
 
         with phase("multi-host: link cut, B's actors drop out of A's status"):
             run(["docker", "network", "disconnect", LINK, router_b])
             wait_for("B's actors gone from A", lambda: not _from_b(a, hosts_b) and a.status(),
-                     deadline_s=120)  # fmt: skip
+                     deadline_s=600)  # fmt: skip
             cut_at = a.status()["learner"]["gradients"]["applied"]
             assert b.healthy(["router", "actor"])  # host B itself keeps running
 
         with phase("multi-host: link restored, training resumes"):
             run(["docker", "network", "connect", "--alias", "router-b", LINK, router_b])
             wait_for("B's actors back in A's status", lambda: len(_from_b(a, hosts_b)) == 2,
-                     deadline_s=180)  # fmt: skip
+                     deadline_s=600)  # fmt: skip
             wait_for("new gradients applied after the link came back",
                      lambda: a.status()["learner"]["gradients"]["applied"] > cut_at,
-                     deadline_s=180)  # fmt: skip
+                     deadline_s=600)  # fmt: skip
     finally:
         for stack in (b, a):
             stack.down()

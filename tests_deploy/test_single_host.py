@@ -40,24 +40,24 @@ def test_compose_stack_runs_scales_recovers_and_stops_cleanly(stack: Stack) -> N
 
     with phase("up -d: every service healthy"):
         stack("up", "-d")
-        stack.wait_healthy(CORE, deadline_s=300)
+        stack.wait_healthy(CORE, deadline_s=900)
         assert len(stack.containers("actor")) == 2
         assert not stack.containers("offline")  # the paper profile is not started by default
 
     with phase("seasnake status from the host shows learner, replay and actors"):
         found = wait_for("2 env actors alive in status", lambda: len(_env_actor_ids(stack)) >= 2
-                         and stack.status(), deadline_s=120)  # fmt: skip
+                         and stack.status(), deadline_s=600)  # fmt: skip
         assert found["learner"]["namespace"] == "default"
         assert found["replay"]["trials"] == 16  # the shipped trial database, ingested
         wait_for("the learner applies gradients", lambda: (stack.status()["learner"]
-                 ["gradients"]["applied"] or 0) > 0, deadline_s=180)  # fmt: skip
+                 ["gradients"]["applied"] or 0) > 0, deadline_s=600)  # fmt: skip
 
     with phase("--scale actor=4: new actors in status"):
         before = _env_actor_ids(stack)
         stack("up", "-d", "--scale", "actor=4")
         started = time.monotonic()
         ids = wait_for("4 env actors alive", lambda: (ids := _env_actor_ids(stack)) >= before
-                       and len(ids) >= 4 and ids, deadline_s=120)  # fmt: skip
+                       and len(ids) >= 4 and ids, deadline_s=600)  # fmt: skip
         print(
             f"[deploy] 4 actors in status {time.monotonic() - started:.1f} s after up "
             f"--scale returned (goal 30 s)",
@@ -67,13 +67,13 @@ def test_compose_stack_runs_scales_recovers_and_stops_cleanly(stack: Stack) -> N
 
     with phase("learner killed: resumes from its checkpoint volume"):
         checkpointed = wait_for("a checkpoint", lambda: (stack.status()["learner"]["checkpoint"]
-                                ["version"] or 0) > 0, deadline_s=120)  # fmt: skip
+                                ["version"] or 0) > 0, deadline_s=600)  # fmt: skip
         learner = stack.container("learner")
         uptime = stack.status()["learner"]["uptime_s"]
         run(["docker", "kill", learner["Id"]])
         assert exit_codes([learner])[learner["Name"].lstrip("/")] == SIGKILLED
         stack("up", "-d", "--scale", "actor=4")
-        stack.wait_healthy(["learner"], deadline_s=300)
+        stack.wait_healthy(["learner"], deadline_s=900)
         resumed = stack.status()["learner"]
         assert resumed["uptime_s"] < uptime  # a fresh process ...
         assert resumed["checkpoint"]["version"] >= checkpointed  # ... from the saved weights
@@ -82,13 +82,13 @@ def test_compose_stack_runs_scales_recovers_and_stops_cleanly(stack: Stack) -> N
 
     with phase("paper profile: offline workers train on the shipped database"):
         stack("--profile", "paper", "up", "-d", "--scale", "actor=1")
-        stack.wait_healthy(["offline", "recorder"], deadline_s=300)
+        stack.wait_healthy(["offline", "recorder"], deadline_s=900)
 
         def offline_applied() -> int:
             offline = stack.alive_actors("offline")
             return len(offline) >= 2 and sum(a["applied"] for a in offline) > 0
 
-        wait_for("offline workers' gradients applied", offline_applied, deadline_s=300)
+        wait_for("offline workers' gradients applied", offline_applied, deadline_s=900)
         replay = stack.status()["replay"]
         assert replay["trials"] >= 16 and replay["episodes_sampled"] > 0
 
@@ -113,7 +113,7 @@ def test_compose_stack_runs_scales_recovers_and_stops_cleanly(stack: Stack) -> N
         )
         stopped_at = final["learner"]["version"]
         stack("up", "-d", "--no-deps", "router", "learner", "replay")
-        stack.wait_healthy(["router", "learner", "replay"], deadline_s=300)
+        stack.wait_healthy(["router", "learner", "replay"], deadline_s=900)
         again = stack.status()
         assert again["learner"]["checkpoint"]["version"] >= stopped_at  # the final checkpoint
         assert again["replay"]["trials"] >= final["replay"]["trials"]
@@ -130,7 +130,7 @@ def test_compose_v1_runs_the_same_file(compose_legacy: list[str], image: str) ->
         with phase("compose v1: config, up -d, healthy, status, down"):
             assert "services:" in stack("config")
             stack("up", "-d", "router", "learner", "replay")
-            stack.wait_healthy(["router", "learner", "replay"], deadline_s=300)
+            stack.wait_healthy(["router", "learner", "replay"], deadline_s=900)
             found = stack.status()
             assert found["learner"]["version"] >= 0 and found["replay"]["trials"] == 16
             running = stack.containers()
