@@ -65,6 +65,7 @@ services:
 
   learner:
     <<: *seasnake
+    stop_grace_period: 30s  # time for the final checkpoint / flush on a loaded machine
     command: ["seasnake", "learner", "--checkpoint-dir", "/data/checkpoints"]
     environment:
       <<: *bus
@@ -87,6 +88,7 @@ services:
 
   replay:
     <<: *seasnake
+    stop_grace_period: 30s  # time for the final checkpoint / flush on a loaded machine
     # the project's own trial database (deploy/trials/, also inside the image at this path);
     # `seasnake up` maps the bind mount to the installed copy
     command: ["seasnake", "replay", "--data-dir", "/data/replay",

@@ -96,10 +96,10 @@ def test_compose_stack_runs_scales_recovers_and_stops_cleanly(stack: Stack) -> N
         final = stack.status()
         running = stack.containers()
         started = time.monotonic()
-        stack("--profile", "paper", "stop", "-t", "10")
+        stack("--profile", "paper", "stop")
         stopped = time.monotonic() - started
         codes = exit_codes(running)
-        stack("--profile", "paper", "down", "-t", "10")
+        stack("--profile", "paper", "down")
         took = time.monotonic() - started
         assert not stack.containers(running_only=False), "containers left after down"
         # the learner (final checkpoint) and replay (flushed segments) stopped on SIGTERM; an
@@ -134,11 +134,11 @@ def test_compose_v1_runs_the_same_file(compose_legacy: list[str], image: str) ->
             found = stack.status()
             assert found["learner"]["version"] >= 0 and found["replay"]["trials"] == 16
             running = stack.containers()
-            stack("stop", "-t", "10")
+            stack("stop")
             codes = exit_codes(running)
             print(f"[deploy] compose v1 stop: exit codes {codes}", flush=True)
             assert {c for n, c in codes.items() if "_learner_" in n or "_replay_" in n} == {0}
-            stack("down", "-t", "10")
+            stack("down")
     finally:
         stack.down()
     assert COMPOSE_FILE.is_file()
