@@ -2,9 +2,9 @@
 
 ``common/``, ``services/``, ``cli/`` and ``deploy/`` stay where a reader of the repository expects
 them, and are installed as ``seasnake.common``, ``seasnake.services``, ``seasnake.cli`` and
-``seasnake.deploy`` (the compose file and presets as package data), so nothing of this project
-lands in site-packages under a generic top-level name. The rest of the metadata is in
-pyproject.toml.
+``seasnake.deploy`` (the compose file, presets and the shipped trial database as package data),
+so nothing of this project lands in site-packages under a generic top-level name. The rest of the
+metadata is in pyproject.toml.
 
 One file goes to the top of site-packages: ``seasnake-gymnasium.pth``, which registers the
 ``seasnake/*`` gymnasium ids when gymnasium is imported (gymnasium >= 1.0 no longer loads plugin
@@ -37,7 +37,7 @@ setup(
     packages=[f"seasnake.{name}" for name in FOUND],
     package_dir={f"seasnake.{root}": root for root in ROOTS},
     package_data={
-        "seasnake.deploy": ["compose.yaml", "Dockerfile", "presets/*.yaml"],
+        "seasnake.deploy": ["compose.yaml", "Dockerfile", "presets/*.yaml", "trials/*.mcap"],
     },
     cmdclass={"build_py": BuildPy},
 )

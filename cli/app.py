@@ -15,6 +15,7 @@ from seasnake.cli import (
     experiment,
     learner,
     replay,
+    router,
     status,
     trials,
     trials_generate,
@@ -36,6 +37,7 @@ replay.register(app)
 actor.register(app)
 up.register(app)
 certs.register(app)
+router.register(app)
 app.add_typer(experiment.app, name="experiment")
 
 

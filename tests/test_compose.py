@@ -31,20 +31,29 @@ def test_compose_file_matches_the_compose_spec(shared_dir: Path) -> None:
         assert yaml.safe_load(preset.read_text()), preset
 
 
-def test_deployment_has_router_rest_volumes_replicas_and_health_checks() -> None:
+def test_deployment_runs_the_projects_router_with_health_checks_volumes_replicas() -> None:
+    """Every service runs from the project's image (the router too: ``seasnake router``), its
+    health checked by ``seasnake status --require``, with init as PID 1 (SIGTERM reaches it)."""
     document = yaml.safe_load(COMPOSE.read_text())
     services = document["services"]
     router = services["router"]
-    assert router["image"].startswith("eclipse/zenoh:")
-    assert "8000:8000" in router["ports"] and "--rest-http-port" in router["command"]
+    assert router["command"][:2] == ["seasnake", "router"]
+    assert any(str(p).endswith(":7447") for p in router["ports"])
+    assert router["healthcheck"]["test"][1:] == [
+        "seasnake", "status", "--connect", "tcp/127.0.0.1:7447", "--require", "router",
+    ]  # fmt: skip
     for name in ("learner", "replay"):
         test = " ".join(services[name]["healthcheck"]["test"])
-        assert f"router:8000/seasnake/$${{SEASNAKE_NAMESPACE}}/{name}/status" in test
+        assert f"seasnake status --require {name}" in test
+        assert services[name]["depends_on"]["router"]["condition"] == "service_healthy"
     assert any(v.startswith("replay-data:") for v in services["replay"]["volumes"])
     assert services["actor"]["deploy"]["replicas"] >= 1
     assert {f"window-{j}" for j in range(6)} <= set(services)
+    assert services["offline"]["profiles"] == ["paper"] == services["recorder"]["profiles"]
     for name, service in services.items():
         assert service.get("restart") == "unless-stopped", name
+        assert service.get("init") is True, name
+        assert service["image"] == "${SEASNAKE_IMAGE:-seasnake:latest}", name
         if name != "router":
             env = service["environment"]
             assert env["SEASNAKE_ZENOH_CONNECT"] == "tcp/router:7447", name
@@ -102,8 +111,8 @@ def test_up_runs_the_compose_services_with_their_commands_env_and_replicas(tmp_p
         assert argv[:3] == [sys.executable, "-m", "seasnake.cli.app"]
         local = [a.replace(str(tmp_path / "checkpoints"), "/data/checkpoints") for a in argv[3:]]
         local = [a.replace(str(tmp_path / "replay-data"), "/data/replay") for a in local]
-        shared_trials = (COMPOSE.parent / "../../shared/data/hardware-trials").resolve()
-        local = [a.replace(str(shared_trials), "/data/hardware-trials") for a in local]
+        shipped = COMPOSE.parent / "trials"  # the bind mount of the shipped trial database
+        local = [a.replace(str(shipped), "/opt/seasnake/trials") for a in local]
         assert local == service.command[1:], process["name"]
         env = process["env"]
         # the rewritten variables: the router (TLS by default) and this process's credentials
@@ -194,10 +203,8 @@ def test_unknown_preset_says_which_exist() -> None:
         load_preset("nosuch", COMPOSE)
 
 
-def test_volumes_become_run_folders_and_bind_mounts_their_host_paths(
-    tmp_path: Path, hardware_trials: Path
-) -> None:
-    services = load_services(COMPOSE, env={"SEASNAKE_SHARED": str(hardware_trials.parents[1])})
+def test_volumes_become_run_folders_and_bind_mounts_their_host_paths(tmp_path: Path) -> None:
+    services = load_services(COMPOSE, env={})
     plan = build_plan(
         services, load_preset("paper", COMPOSE), router_endpoint=ENDPOINT, run_dir=tmp_path
     )
@@ -205,7 +212,7 @@ def test_volumes_become_run_folders_and_bind_mounts_their_host_paths(
     argv = replay.argv
     assert argv[argv.index("--data-dir") + 1] == str(tmp_path / "replay-data")
     ingest = Path(argv[argv.index("--ingest") + 1])
-    assert ingest == hardware_trials.resolve() and ingest.is_dir()
+    assert ingest == COMPOSE.parent / "trials" / "hardware-trials.mcap" and ingest.is_file()
     learner = next(p for p in plan if p.service == "learner")
     assert learner.argv[learner.argv.index("--checkpoint-dir") + 1] == str(tmp_path / "checkpoints")
     assert {p.stop_order for p in plan if p.service in ("offline", "recorder", "actor")} == {0}
