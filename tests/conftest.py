@@ -32,7 +32,11 @@ __all__ = ["free_port"]  # tests import it from here too
 
 @pytest.fixture(scope="session")
 def zenoh_router() -> Iterator[str]:
-    """A real Zenoh router (in this process) on a free loopback port; yields its endpoint."""
+    """A real Zenoh router (in this process) on a free loopback port; yields its endpoint.
+
+    Deliberately the open (``--insecure``) bus: service tests speak as any actor id they like.
+    The secure default (TLS + ACL) is what every ``seasnake up`` test runs, and
+    ``test_security_*.py`` test it directly (docs/security.md)."""
     with router() as endpoint:
         yield endpoint
 

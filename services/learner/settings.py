@@ -13,12 +13,15 @@ algorithm (``services/learner/kind.py``); a kind's own knobs are fields here too
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from pydantic import Field, field_validator
 from pydantic_settings import SettingsConfigDict
 
-from seasnake.common.model import ModelSpec, window_policy_spec
 from seasnake.common.settings import ProcessSettings
+
+if TYPE_CHECKING:  # torch is imported only when a model is built (the CLI's --help stays fast)
+    from seasnake.common.model import ModelSpec
 
 
 class LearnerSettings(ProcessSettings):
@@ -108,6 +111,8 @@ class LearnerSettings(ProcessSettings):
 
     def model_spec(self) -> ModelSpec:
         """The network this learner trains: from ``env``'s spaces, else the window policy."""
+        from seasnake.common.model import window_policy_spec
+
         widths = {"actor_hidden": self.actor_hidden, "critic_hidden": self.critic_hidden}
         if self.env is None:
             return window_policy_spec(**widths)
@@ -119,6 +124,8 @@ def spec_from_env(env_id: str, **widths: object) -> ModelSpec:
     import importlib.util
 
     import gymnasium
+
+    from seasnake.common.model import ModelSpec
 
     if importlib.util.find_spec("seasnake.common.envs") is not None:
         import seasnake.common.envs  # noqa: F401 - registers seasnake/* ids
