@@ -11,11 +11,14 @@ from typing import Annotated, Any
 
 import typer
 
+from seasnake.cli import actor_qlearning
+
 actor_app = typer.Typer(
     help="Start an A3C actor: env copy, body + window workers, offline worker, recorder.",
     no_args_is_help=True,
     pretty_exceptions_enable=False,
 )
+actor_qlearning.register(actor_app)
 
 Connect = Annotated[
     str | None,

@@ -3,6 +3,8 @@
 - ``seasnake/SnakeWindows-v0``: the paper's decentralized window MDP on the simulated snake
   (:class:`seasnake.common.envs.snake_windows.SnakeWindowsEnv`); ``gymnasium.make`` kwargs:
   ``peg_density``, ``seed``, ``episode_seconds``, ``render_mode``, ``squared_reward``.
+- ``seasnake/Snake3Joint-v0`` / ``seasnake/Snake2Joint-v0``: the online Q-learning seed's cube
+  snake (:class:`seasnake.common.envs.snake3joint.CubeSnakeEnv`); kwargs ``horizon``, ``axis``.
 """
 
 from __future__ import annotations
@@ -18,4 +20,15 @@ if SNAKE_WINDOWS_ID not in registry:
         disable_env_checker=False,
     )
 
-__all__ = ["SNAKE_WINDOWS_ID"]
+for _joints in (3, 2):
+    if f"seasnake/Snake{_joints}Joint-v0" not in registry:
+        register(
+            id=f"seasnake/Snake{_joints}Joint-v0",
+            entry_point="seasnake.common.envs.snake3joint:CubeSnakeEnv",
+            kwargs={"n_joints": _joints},
+            disable_env_checker=False,
+        )
+SNAKE3_ID = "seasnake/Snake3Joint-v0"
+SNAKE2_ID = "seasnake/Snake2Joint-v0"
+
+__all__ = ["SNAKE2_ID", "SNAKE3_ID", "SNAKE_WINDOWS_ID"]

@@ -1,0 +1,104 @@
+"""``qlearning`` actor: online Q-learning ON BOARD, with every transition streamed to replay.
+
+The seed learns while the robot moves: each 0.2 s action is chosen epsilon-greedily from the
+Q-function as updated by the previous transition. This actor keeps that loop whole, in the robot's
+process, and sends every transition to the replay server (``replay/stream``) for the trial
+database; why the Q-function is not held by the learner service is argued in docs/qlearning.md
+(a round trip per 0.2 s action for a microsecond update, and 18 independent learners that share
+nothing).
+
+One process can host several trials (one cube snake and one learner each), advanced in lockstep
+(:func:`run_in_lockstep`), so the experiment's 2-process CPU budget runs all its trials together
+and a run stopped early still has every trial at the same iteration. Each trial's record is
+written to ``out_dir`` (``<policy>-<n>j-seed<k>.npz``) every ``checkpoint_every`` rounds and at
+the end.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+from pathlib import Path
+
+from seasnake.services.actors.replay_adder import ReplayAdder
+from seasnake.services.actors.runtime import ActorContext
+from seasnake.services.learner.qlearning.settings import POLICIES, Policy, QLearningSettings
+from seasnake.services.learner.qlearning.trial import OnlineTrial, run_in_lockstep, save_record
+
+log = logging.getLogger("seasnake.actors.qlearning")
+
+
+@dataclass(frozen=True)
+class TrialSpec:
+    """One trial: ``POLICY:SEED`` or ``POLICY:SEED:ITERATIONS`` on the command line."""
+
+    policy: Policy
+    seed: int
+    iterations: int
+    n_joints: int = 3
+
+    @classmethod
+    def parse(cls, text: str, iterations: int, n_joints: int = 3) -> TrialSpec:
+        parts = text.strip().split(":")
+        if len(parts) not in (2, 3, 4) or parts[0] not in POLICIES:
+            raise ValueError(
+                f"trial {text!r}: expected POLICY:SEED[:ITERATIONS[:JOINTS]] with POLICY one of"
+                f" {', '.join(POLICIES)}"
+            )
+        try:
+            numbers = [int(p) for p in parts[1:]]
+        except ValueError:
+            raise ValueError(f"trial {text!r}: SEED, ITERATIONS and JOINTS are integers") from None
+        seed = numbers[0]
+        its = numbers[1] if len(numbers) > 1 else iterations
+        joints = numbers[2] if len(numbers) > 2 else n_joints
+        if its < 1 or joints not in (2, 3):
+            raise ValueError(f"trial {text!r}: iterations >= 1 and 2 or 3 joints")
+        return cls(policy=parts[0], seed=seed, iterations=its, n_joints=joints)  # type: ignore[arg-type]
+
+
+def run_qlearning_actor(
+    ctx: ActorContext,
+    trials: list[TrialSpec],
+    out_dir: Path,
+    settings: QLearningSettings | None = None,
+    stream: bool = True,
+    checkpoint_every: int = 25_000,
+) -> dict[str, object]:
+    """Run the trials to the end (or the stop flag); returns the actor's counters."""
+    adder = (
+        ReplayAdder(ctx.session, ctx.keys, ctx.actor_id, ctx.kind, env_id="seasnake/CubeSnake")
+        if stream
+        else None
+    )
+    sink = None
+    if adder is not None:
+
+        def sink(obs, action, reward, next_obs) -> None:  # type: ignore[no-untyped-def]
+            adder.add(obs, action, reward, next_obs, False, False)
+
+    online = [
+        OnlineTrial(t.policy, t.iterations, t.seed, t.n_joints, settings, sink) for t in trials
+    ]
+
+    def checkpoint(current: list[OnlineTrial]) -> None:
+        for trial in current:
+            save_record(trial.record, out_dir)
+        log.info(
+            "%s: %s", ctx.actor_id, ", ".join(f"{t.name} {t.record.completed}" for t in current)
+        )
+
+    try:
+        run_in_lockstep(online, ctx.stop.is_set, checkpoint_every, checkpoint)
+    finally:
+        for trial in online:
+            trial.close()
+        if adder is not None:
+            adder.close()
+    return {
+        "actor_id": ctx.actor_id,
+        "trials": {t.name: t.record.completed for t in online},
+        "sent_transitions": adder.sent_transitions if adder else 0,
+        "dropped_batches": adder.dropped_batches if adder else 0,
+        "stopped": ctx.stop.is_set(),
+    }

@@ -1,0 +1,59 @@
+"""The interface the online actor loop drives, and the factory of the three policies."""
+
+from __future__ import annotations
+
+from typing import Protocol
+
+import numpy as np
+
+from seasnake.services.learner.qlearning.settings import Policy, QLearningSettings
+
+
+class OnlineAgent(Protocol):
+    """One online learner: choose an action, learn from the transition it led to."""
+
+    def act(self, obs: np.ndarray) -> int:
+        """epsilon-greedy (or random) action for the discrete state ``obs``."""
+        ...
+
+    def greedy(self, obs: np.ndarray) -> int:
+        """The action the current Q-function prefers (ties broken at random)."""
+        ...
+
+    def update(self, obs: np.ndarray, action: int, reward: float, next_obs: np.ndarray) -> float:
+        """One Q-learning step on ``(s, a, r, s')``; returns the TD error (0 for random)."""
+        ...
+
+    @property
+    def n_features(self) -> int:
+        """Parameters per action: states (tabular), features (iFDD), 0 (random)."""
+        ...
+
+
+def make_agent(
+    policy: Policy,
+    nvec: np.ndarray,
+    n_actions: int,
+    settings: QLearningSettings | None = None,
+    seed: int = 0,
+) -> OnlineAgent:
+    """The named policy for a ``MultiDiscrete(nvec)`` state and ``Discrete(n_actions)`` action."""
+    from seasnake.services.learner.qlearning.ifdd import IFDDQLearning
+    from seasnake.services.learner.qlearning.random_policy import RandomPolicy
+    from seasnake.services.learner.qlearning.tabular import TabularQLearning
+
+    settings = settings if settings is not None else QLearningSettings()
+    rng = np.random.default_rng(seed)
+    if policy == "random":
+        return RandomPolicy(n_actions, rng)
+    if policy == "tabular":
+        return TabularQLearning(nvec, n_actions, settings, rng)
+    if policy == "ifdd":
+        return IFDDQLearning(nvec, n_actions, settings, rng)
+    raise ValueError(f"unknown policy {policy!r}; expected one of random, tabular, ifdd")
+
+
+def argmax_random_tie(q: np.ndarray, rng: np.random.Generator) -> int:
+    """Index of the largest value, a uniform pick among ties (an untrained Q is all zeros)."""
+    best = np.flatnonzero(q == q.max())
+    return int(best[0]) if best.size == 1 else int(rng.choice(best))

@@ -1,0 +1,141 @@
+"""Q-learning with incremental Feature Dependency Discovery (iFDD; Geramifard et al., ICML 2011).
+
+Representation. The initial features are binary, one per value of each state dimension (3 joint
+angles x 7 bins + 3 orientation angles x 10 bins = 51 for the 3-joint snake). A feature is a set
+of initial features (their conjunction). Q(s, a) = sum of theta[f, a] over the features active
+in s. As in RLPy's ``iFDD`` (``sparsify=True``), the active features of s are found greedily:
+the initial features of s are covered by the largest discovered features first (newest first
+among equal sizes), each initial feature by one feature only, so a discovered conjunction
+*replaces* its parts in the states it covers.
+
+Learning, once per transition (s, a, r, s'):
+
+1. delta = r + gamma * max_a' Q(s', a') - Q(s, a);
+2. theta[f, a] += alpha / |phi(s)| * delta for each active f (alpha normalised by the number of
+   active features, as RLPy's agents do with binary features);
+3. discovery: for every pair (g, h) of features active in s whose union is not yet a feature,
+   relevance[g | h] += |delta| (the ICML 2011 relevance, RLPy's ``iFDDPlus=0``); once it reaches
+   ``discovery_threshold`` the union becomes a feature whose weights start at theta[g] + theta[h]
+   (so Q(s) does not jump where the new feature replaces its two parents).
+
+Cost per iteration: one greedy cover of at most 2**6 - 1 candidate subsets per state, a sum of a
+few weight rows, and at most 15 pairs; no part grows with the number of features except the
+dictionary lookups, which are constant time.
+"""
+
+from __future__ import annotations
+
+from itertools import combinations
+
+import numpy as np
+
+from seasnake.services.learner.qlearning.agent import argmax_random_tie
+from seasnake.services.learner.qlearning.settings import QLearningSettings
+
+
+class IFDDQLearning:
+    def __init__(
+        self,
+        nvec: np.ndarray,
+        n_actions: int,
+        settings: QLearningSettings,
+        rng: np.random.Generator,
+    ) -> None:
+        nvec = np.asarray(nvec, dtype=np.int64)
+        self.settings = settings
+        self.rng = rng
+        self.n_actions = n_actions
+        self.offsets = np.concatenate([[0], np.cumsum(nvec)[:-1]]).astype(np.int64)
+        self.n_initial = int(nvec.sum())
+        # feature index -> its set of initial features; the reverse map; weights per action.
+        self.feature_sets: list[frozenset[int]] = [frozenset([i]) for i in range(self.n_initial)]
+        self.index_of: dict[frozenset[int], int] = {f: i for i, f in enumerate(self.feature_sets)}
+        self.theta = np.zeros((max(64, 2 * self.n_initial), n_actions))
+        self.relevance: dict[frozenset[int], float] = {}
+        self.discovered_at: list[int] = []  # update count at each discovery, for the plots
+        self.updates = 0
+
+    # -- representation ----------------------------------------------------------------------
+
+    def initial_features(self, obs: np.ndarray) -> tuple[int, ...]:
+        """The active initial feature of each dimension: ``offset[d] + obs[d]``."""
+        return tuple(int(i) for i in self.offsets + np.asarray(obs, dtype=np.int64))
+
+    def active_features(self, obs: np.ndarray) -> list[int]:
+        """Greedy sparse cover of s's initial features, largest then newest features first."""
+        remaining = set(self.initial_features(obs))
+        active: list[int] = []
+        for size in range(len(remaining), 0, -1):
+            if not remaining:
+                break
+            candidates = sorted(
+                (
+                    self.index_of[key]
+                    for c in combinations(sorted(remaining), size)
+                    if (key := frozenset(c)) in self.index_of
+                ),
+                reverse=True,
+            )
+            for index in candidates:
+                fset = self.feature_sets[index]
+                if fset <= remaining:
+                    active.append(index)
+                    remaining -= fset
+        return active
+
+    def q_values(self, active: list[int]) -> np.ndarray:
+        return self.theta[active].sum(axis=0)
+
+    @property
+    def n_features(self) -> int:
+        return len(self.feature_sets)
+
+    # -- behaviour -----------------------------------------------------------------------------
+
+    def greedy(self, obs: np.ndarray) -> int:
+        return argmax_random_tie(self.q_values(self.active_features(obs)), self.rng)
+
+    def act(self, obs: np.ndarray) -> int:
+        if self.rng.random() < self.settings.epsilon:
+            return int(self.rng.integers(self.n_actions))
+        return self.greedy(obs)
+
+    # -- learning ------------------------------------------------------------------------------
+
+    def update(self, obs: np.ndarray, action: int, reward: float, next_obs: np.ndarray) -> float:
+        active = self.active_features(obs)
+        q_next = float(self.q_values(self.active_features(next_obs)).max())
+        td = reward + self.settings.gamma * q_next - float(self.theta[active, action].sum())
+        self.theta[active, action] += self.settings.learning_rate / len(active) * td
+        self.updates += 1
+        self.discover(active, abs(td))
+        return td
+
+    def discover(self, active: list[int], abs_td: float) -> int:
+        """Credit ``abs_td`` to every pair of co-active features; add those past the threshold."""
+        added = 0
+        for g, h in combinations(active, 2):
+            union = self.feature_sets[g] | self.feature_sets[h]
+            if union in self.index_of:
+                continue
+            score = self.relevance.get(union, 0.0) + abs_td
+            if score >= self.settings.discovery_threshold and (
+                self.n_features < self.settings.max_features
+            ):
+                self.relevance.pop(union, None)
+                self._add_feature(union, g, h)
+                added += 1
+            else:
+                self.relevance[union] = score
+        return added
+
+    def _add_feature(self, fset: frozenset[int], g: int, h: int) -> None:
+        index = len(self.feature_sets)
+        if index >= self.theta.shape[0]:
+            grown = np.zeros((2 * self.theta.shape[0], self.n_actions))
+            grown[:index] = self.theta
+            self.theta = grown
+        self.theta[index] = self.theta[g] + self.theta[h]
+        self.feature_sets.append(fset)
+        self.index_of[fset] = index
+        self.discovered_at.append(self.updates)

@@ -1,0 +1,52 @@
+"""Tabular Q-learning over the seed's discrete states (one float32 value per state-action pair).
+
+Q(s, a) += alpha * (r + gamma * max_a' Q(s', a') - Q(s, a)), epsilon-greedy behaviour, Q = 0 at
+the start ("no knowledge"). The table is dense: 9,261,000 pairs are 37 MB, and indexing it is
+one dot product, faster than any hash of the state.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from seasnake.services.learner.qlearning.agent import argmax_random_tie
+from seasnake.services.learner.qlearning.settings import QLearningSettings
+
+
+class TabularQLearning:
+    def __init__(
+        self,
+        nvec: np.ndarray,
+        n_actions: int,
+        settings: QLearningSettings,
+        rng: np.random.Generator,
+    ) -> None:
+        nvec = np.asarray(nvec, dtype=np.int64)
+        self.settings = settings
+        self.rng = rng
+        self.n_actions = n_actions
+        # Row-major strides: state index = obs . strides (np.ravel_multi_index without its checks).
+        self.strides = np.cumprod(np.concatenate([nvec[1:], [1]])[::-1])[::-1].astype(np.int64)
+        self.n_states = int(np.prod(nvec))
+        self.q = np.zeros((self.n_states, n_actions), dtype=np.float32)
+
+    def state_index(self, obs: np.ndarray) -> int:
+        return int(np.dot(obs, self.strides))
+
+    def greedy(self, obs: np.ndarray) -> int:
+        return argmax_random_tie(self.q[self.state_index(obs)], self.rng)
+
+    def act(self, obs: np.ndarray) -> int:
+        if self.rng.random() < self.settings.epsilon:
+            return int(self.rng.integers(self.n_actions))
+        return self.greedy(obs)
+
+    def update(self, obs: np.ndarray, action: int, reward: float, next_obs: np.ndarray) -> float:
+        s, s2 = self.state_index(obs), self.state_index(next_obs)
+        td = reward + self.settings.gamma * float(self.q[s2].max()) - float(self.q[s, action])
+        self.q[s, action] += self.settings.learning_rate * td
+        return td
+
+    @property
+    def n_features(self) -> int:
+        return self.n_states

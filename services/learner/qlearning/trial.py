@@ -1,0 +1,207 @@
+"""One online trial: a policy learning on the cube snake from no knowledge, for N iterations.
+
+The loop is the seed's: observe the discrete state, act (epsilon-greedy on the current Q), let the
+snake move for 0.2 s, learn from the transition, never reset (the truncation horizon only starts
+a new bookkeeping episode from the current pose). Because the trial is one uninterrupted run, its
+first n iterations ARE the trial of n iterations with the same seed, so one run per seed serves
+every budget (25k, ..., 500k).
+
+What is kept: the reward (displacement along the axis, m) of every iteration (float32, 2 MB per
+500k), the learner's compute time of every iteration (act + update, the part that must fit in
+the robot's 200 ms period; the simulated physics is not on the robot's budget), and the number
+of features at regular points.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from seasnake.common.envs.snake3joint import CubeSnakeEnv
+from seasnake.services.learner.qlearning.agent import make_agent
+from seasnake.services.learner.qlearning.settings import Policy, QLearningSettings
+
+#: (obs, action, reward, next_obs) -> None; e.g. the replay adder.
+TransitionSink = Callable[[np.ndarray, int, float, np.ndarray], None]
+
+
+@dataclass
+class TrialRecord:
+    policy: str
+    n_joints: int
+    seed: int
+    iterations: int
+    rewards: np.ndarray  # (iterations,) float32, m along the axis per iteration
+    compute_s: np.ndarray  # (iterations,) float32, learner seconds per iteration
+    feature_counts: list[tuple[int, int]] = field(default_factory=list)  # (iteration, features)
+    wall_s: float = 0.0
+    completed: int = 0  # iterations actually run (less than iterations if stopped)
+
+    def distance_per_iteration(self, budget: int) -> float:
+        """Net displacement along the axis over the first ``budget`` iterations, divided by it."""
+        if budget > self.completed:
+            raise ValueError(f"trial ran {self.completed} iterations, not {budget}")
+        return float(np.sum(self.rewards[:budget], dtype=np.float64) / budget)
+
+
+class OnlineTrial:
+    """One trial's environment, agent and record, advanced one iteration per :meth:`step`."""
+
+    def __init__(
+        self,
+        policy: Policy,
+        iterations: int,
+        seed: int,
+        n_joints: int = 3,
+        settings: QLearningSettings | None = None,
+        sink: TransitionSink | None = None,
+        feature_every: int = 5000,
+        horizon: int = 1000,
+    ) -> None:
+        self.env = CubeSnakeEnv(n_joints=n_joints, horizon=horizon)
+        self.agent = make_agent(
+            policy, self.env.observation_space.nvec, int(self.env.action_space.n), settings, seed
+        )
+        self.sink = sink
+        self.feature_every = feature_every
+        self.record = TrialRecord(
+            policy=policy,
+            n_joints=n_joints,
+            seed=seed,
+            iterations=iterations,
+            rewards=np.zeros(iterations, dtype=np.float32),
+            compute_s=np.zeros(iterations, dtype=np.float32),
+        )
+        self.obs, _ = self.env.reset(seed=seed)
+
+    @property
+    def name(self) -> str:
+        return trial_name(self.record.policy, self.record.n_joints, self.record.seed)
+
+    @property
+    def done(self) -> bool:
+        return self.record.completed >= self.record.iterations
+
+    def step(self) -> None:
+        clock = time.perf_counter
+        record, obs = self.record, self.obs
+        t0 = clock()
+        action = self.agent.act(obs)
+        t1 = clock()
+        next_obs, reward, _, truncated, _ = self.env.step(action)
+        t2 = clock()
+        self.agent.update(obs, action, reward, next_obs)
+        t3 = clock()
+        it = record.completed
+        record.rewards[it] = reward
+        record.compute_s[it] = (t1 - t0) + (t3 - t2)
+        if self.sink is not None:
+            self.sink(obs, action, reward, next_obs)
+        self.obs = next_obs
+        if truncated:
+            self.obs, _ = self.env.reset(options={"continue": True})
+        record.completed = it + 1
+        if record.completed % self.feature_every == 0:
+            record.feature_counts.append((record.completed, self.agent.n_features))
+
+    def close(self) -> None:
+        self.env.close()
+
+
+def trial_name(policy: str, n_joints: int, seed: int) -> str:
+    return f"{policy}-{n_joints}j-seed{seed}"
+
+
+def run_in_lockstep(
+    trials: list[OnlineTrial],
+    should_stop: Callable[[], bool] | None = None,
+    checkpoint_every: int = 0,
+    on_checkpoint: Callable[[list[OnlineTrial]], None] | None = None,
+) -> None:
+    """Advance every unfinished trial by one iteration per round, until all are done.
+
+    One process hosting several trials this way keeps them equally far along, so a run stopped
+    early (by its budget or a signal) still has every trial at the same iteration count.
+    """
+    start = time.perf_counter()
+    rounds = 0
+    while not all(t.done for t in trials):
+        if should_stop is not None and should_stop():
+            break
+        for trial in trials:
+            if not trial.done:
+                trial.step()
+        rounds += 1
+        if checkpoint_every and on_checkpoint is not None and rounds % checkpoint_every == 0:
+            on_checkpoint(trials)
+    elapsed = time.perf_counter() - start
+    for trial in trials:
+        trial.record.wall_s = elapsed
+    if on_checkpoint is not None:
+        on_checkpoint(trials)
+
+
+def run_trial(
+    policy: Policy,
+    iterations: int,
+    seed: int,
+    n_joints: int = 3,
+    settings: QLearningSettings | None = None,
+    sink: TransitionSink | None = None,
+    should_stop: Callable[[], bool] | None = None,
+    feature_every: int = 5000,
+) -> TrialRecord:
+    """Run one trial to the end (or until ``should_stop``) and return its record."""
+    trial = OnlineTrial(policy, iterations, seed, n_joints, settings, sink, feature_every)
+    try:
+        run_in_lockstep([trial], should_stop)
+    finally:
+        trial.close()
+    return trial.record
+
+
+def save_record(record: TrialRecord, directory: Path) -> Path:
+    """``DIR/<policy>-<n>j-seed<k>.npz`` (plain arrays, no pickle), replaced atomically."""
+    directory.mkdir(parents=True, exist_ok=True)
+    path = directory / f"{trial_name(record.policy, record.n_joints, record.seed)}.npz"
+    tmp = path.with_suffix(".tmp.npz")
+    n = record.completed
+    np.savez(
+        tmp,
+        rewards=record.rewards[:n],
+        compute_s=record.compute_s[:n],
+        feature_counts=np.array(record.feature_counts, dtype=np.int64).reshape(-1, 2),
+        meta=np.array(
+            [
+                record.policy,
+                str(record.n_joints),
+                str(record.seed),
+                str(record.iterations),
+                repr(record.wall_s),
+            ]
+        ),
+    )
+    os.replace(tmp, path)
+    return path
+
+
+def load_record(path: Path) -> TrialRecord:
+    with np.load(path, allow_pickle=False) as data:
+        policy, n_joints, seed, iterations, wall_s = (str(x) for x in data["meta"])
+        rewards = data["rewards"]
+        return TrialRecord(
+            policy=policy,
+            n_joints=int(n_joints),
+            seed=int(seed),
+            iterations=int(iterations),
+            rewards=rewards,
+            compute_s=data["compute_s"],
+            feature_counts=[(int(a), int(b)) for a, b in data["feature_counts"]],
+            wall_s=float(wall_s),
+            completed=len(rewards),
+        )
