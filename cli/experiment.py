@@ -8,7 +8,10 @@ from __future__ import annotations
 
 import typer
 
+from seasnake.cli import experiment_qlearning
+
 app = typer.Typer(
     help="Regenerate an experiment (stages, JSON results and PNG figures) through the service.",
     no_args_is_help=True,
 )
+experiment_qlearning.register(app)

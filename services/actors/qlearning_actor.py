@@ -66,19 +66,26 @@ def run_qlearning_actor(
     checkpoint_every: int = 25_000,
 ) -> dict[str, object]:
     """Run the trials to the end (or the stop flag); returns the actor's counters."""
-    adder = (
-        ReplayAdder(ctx.session, ctx.keys, ctx.actor_id, ctx.kind, env_id="seasnake/CubeSnake")
-        if stream
-        else None
-    )
-    sink = None
-    if adder is not None:
+    adders: list[ReplayAdder] = []
+
+    def sink_for(spec: TrialSpec):  # type: ignore[no-untyped-def]
+        """One adder per trial: its own sequence numbers and env id, batches of one shape."""
+        if not stream:
+            return None
+        adder = ReplayAdder(
+            ctx.session, ctx.keys, ctx.actor_id, ctx.kind,
+            env_id=f"seasnake/Snake{spec.n_joints}Joint-v0",
+        )  # fmt: skip
+        adders.append(adder)
 
         def sink(obs, action, reward, next_obs) -> None:  # type: ignore[no-untyped-def]
             adder.add(obs, action, reward, next_obs, False, False)
 
+        return sink
+
     online = [
-        OnlineTrial(t.policy, t.iterations, t.seed, t.n_joints, settings, sink) for t in trials
+        OnlineTrial(t.policy, t.iterations, t.seed, t.n_joints, settings, sink_for(t))
+        for t in trials
     ]
 
     def checkpoint(current: list[OnlineTrial]) -> None:
@@ -93,12 +100,12 @@ def run_qlearning_actor(
     finally:
         for trial in online:
             trial.close()
-        if adder is not None:
+        for adder in adders:
             adder.close()
     return {
         "actor_id": ctx.actor_id,
         "trials": {t.name: t.record.completed for t in online},
-        "sent_transitions": adder.sent_transitions if adder else 0,
-        "dropped_batches": adder.dropped_batches if adder else 0,
+        "sent_transitions": sum(a.sent_transitions for a in adders),
+        "dropped_batches": sum(a.dropped_batches for a in adders),
         "stopped": ctx.stop.is_set(),
     }

@@ -8,7 +8,8 @@ every budget (25k, ..., 500k).
 
 What is kept: the reward (displacement along the axis, m) of every iteration (float32, 2 MB per
 500k), the learner's compute time of every iteration (act + update, the part that must fit in
-the robot's 200 ms period; the simulated physics is not on the robot's budget), and the number
+the robot's 200 ms period; the simulated physics is not on the robot's budget; thread CPU time,
+so other processes on a shared machine do not inflate it), and the number
 of features at regular points.
 """
 
@@ -37,7 +38,7 @@ class TrialRecord:
     seed: int
     iterations: int
     rewards: np.ndarray  # (iterations,) float32, m along the axis per iteration
-    compute_s: np.ndarray  # (iterations,) float32, learner seconds per iteration
+    compute_s: np.ndarray  # (iterations,) float32, learner CPU seconds per iteration
     feature_counts: list[tuple[int, int]] = field(default_factory=list)  # (iteration, features)
     wall_s: float = 0.0
     completed: int = 0  # iterations actually run (less than iterations if stopped)
@@ -60,7 +61,7 @@ class OnlineTrial:
         n_joints: int = 3,
         settings: QLearningSettings | None = None,
         sink: TransitionSink | None = None,
-        feature_every: int = 5000,
+        feature_every: int = 1000,
         horizon: int = 1000,
     ) -> None:
         self.env = CubeSnakeEnv(n_joints=n_joints, horizon=horizon)
@@ -88,8 +89,8 @@ class OnlineTrial:
         return self.record.completed >= self.record.iterations
 
     def step(self) -> None:
-        clock = time.perf_counter
-        record, obs = self.record, self.obs
+        clock = time.thread_time  # CPU time of this thread: what the learner costs, not the
+        record, obs = self.record, self.obs  # waits of a shared machine
         t0 = clock()
         action = self.agent.act(obs)
         t1 = clock()
@@ -106,7 +107,7 @@ class OnlineTrial:
         if truncated:
             self.obs, _ = self.env.reset(options={"continue": True})
         record.completed = it + 1
-        if record.completed % self.feature_every == 0:
+        if record.completed % self.feature_every == 0 or self.done:
             record.feature_counts.append((record.completed, self.agent.n_features))
 
     def close(self) -> None:
@@ -154,7 +155,7 @@ def run_trial(
     settings: QLearningSettings | None = None,
     sink: TransitionSink | None = None,
     should_stop: Callable[[], bool] | None = None,
-    feature_every: int = 5000,
+    feature_every: int = 1000,
 ) -> TrialRecord:
     """Run one trial to the end (or until ``should_stop``) and return its record."""
     trial = OnlineTrial(policy, iterations, seed, n_joints, settings, sink, feature_every)

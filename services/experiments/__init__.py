@@ -1,0 +1,1 @@
+"""Published experiments regenerated through the service, one module each."""

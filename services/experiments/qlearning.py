@@ -1,0 +1,351 @@
+"""The online Q-learning seed's evaluation, regenerated: random, tabular and iFDD on the cube snake.
+
+Stages:
+
+1. an embedded Zenoh router (and, with ``replay``, a replay server receiving every transition);
+2. ``processes`` ``seasnake actor qlearning`` processes, each hosting an equal share of the trials
+   (6 per policy, each from no knowledge, seeds ``first_seed ...``), stepped in lockstep; one
+   uninterrupted run per trial serves every budget, since the trial of N iterations is the first
+   N iterations of the longest one with the same seed. The 2-joint trials run beside them, to
+   ``two_joint_iterations``;
+3. the analysis: distance per iteration (net displacement along the axis / N) at each budget the
+   trials reached, one-tailed two-sample t-tests (scipy, Student's) of each learner against random
+   and of iFDD against tabular, the learners' per-iteration compute time, the number of iFDD
+   features over time, and the 2-joint against 3-joint comparison; ``results.json`` and PNGs.
+
+``time_limit_s`` stops the actors (SIGTERM: they write their records and exit) when a run would
+not fit the session; the results then say which budgets were reached.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+import uuid
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+
+from seasnake.services.learner.qlearning.settings import POLICIES, QLearningSettings
+from seasnake.services.learner.qlearning.trial import TrialRecord, load_record
+
+log = logging.getLogger("seasnake.experiments.qlearning")
+
+#: The seed's figures (3-joint snake), for the tables beside ours.
+SEED_BUDGETS = (25_000, 50_000, 100_000, 200_000, 500_000)
+SEED_P_VALUES = {
+    "tabular_vs_random": (0.0189, 0.00043, 0.00029, 0.000075, "< 0.00001"),
+    "ifdd_vs_random": (0.0785, 0.0111, 0.0098, 0.00046, 0.0055),
+    "ifdd_vs_tabular": (0.278, 0.159, 0.082, 0.061, 0.029),
+}
+SEED_DISTANCE_500K = {"random": 0.0053, "tabular": 0.0050, "ifdd": 0.01}
+SEED_COMPUTE_MS = {"tabular": "< 1", "ifdd": "2-3"}
+
+
+class QLearningExperiment(BaseModel):
+    """What ``seasnake experiment qlearning`` runs (``quick()``: the few-minutes version)."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    trials_per_policy: int = Field(default=6, ge=2)
+    budgets: tuple[int, ...] = SEED_BUDGETS
+    two_joint_iterations: int = Field(default=100_000, ge=0, description="0: no 2-joint trials")
+    processes: int = Field(default=2, ge=1, le=64)
+    first_seed: int = 0
+    learner: QLearningSettings = Field(default_factory=QLearningSettings)
+    replay: bool = Field(default=False, description="also run a replay server, stream to it")
+    time_limit_s: float | None = Field(default=None, gt=0)
+    checkpoint_every: int = Field(default=25_000, ge=1)
+
+    @classmethod
+    def quick(cls) -> QLearningExperiment:
+        return cls(budgets=(1000, 2000, 4000), two_joint_iterations=4000, replay=True,
+                   checkpoint_every=1000)  # fmt: skip
+
+    def trial_args(self) -> list[str]:
+        """Every trial as ``POLICY:SEED:ITERATIONS:JOINTS``, 3-joint ones first."""
+        longest = max(self.budgets)
+        out = []
+        for joints, iterations in ((3, longest), (2, self.two_joint_iterations)):
+            if iterations <= 0:
+                continue
+            for k in range(self.trials_per_policy):
+                for policy in POLICIES:
+                    out.append(f"{policy}:{self.first_seed + k}:{iterations}:{joints}")
+        return out
+
+
+def _free_port() -> int:
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]
+
+
+def run_experiment(config: QLearningExperiment, out_dir: Path) -> dict[str, Any]:
+    """Run the trials as actors of the service, then analyse; returns what results.json holds."""
+    from seasnake.common.bus import start_router
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    trials_dir = out_dir / "trials"
+    for old in trials_dir.glob("*.npz"):
+        old.unlink()  # records of a previous run must not mix into this one
+    endpoint = f"tcp/127.0.0.1:{_free_port()}"
+    namespace = f"qlearning-{uuid.uuid4().hex[:8]}"
+    env = dict(os.environ, SEASNAKE_ZENOH_CONNECT=endpoint, SEASNAKE_NAMESPACE=namespace)
+    started = time.monotonic()
+    router = start_router([endpoint])
+    replay = None
+    procs: list[subprocess.Popen] = []
+    stopped_early = False
+    try:
+        if config.replay:
+            replay = subprocess.Popen(
+                [sys.executable, "-m", "seasnake.services.replay", "--data-dir",
+                 str(out_dir / "replay")],
+                env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                start_new_session=True,
+            )  # fmt: skip
+            _wait_for_replay(endpoint, namespace, replay)
+        trials = config.trial_args()
+        for i in range(config.processes):
+            mine = trials[i :: config.processes]
+            if not mine:
+                continue
+            args = [sys.executable, "-m", "seasnake.services.actors", "qlearning",
+                    "--out", str(trials_dir), "--actor-id", f"qlearning-{i}",
+                    "--learning-rate", str(config.learner.learning_rate),
+                    "--threshold", str(config.learner.discovery_threshold),
+                    "--checkpoint-every", str(config.checkpoint_every),
+                    "--stream" if config.replay else "--no-stream"]  # fmt: skip
+            for t in mine:
+                args += ["--trial", t]
+            log_file = open(out_dir / f"actor-{i}.log", "w")  # noqa: SIM115 - closed with proc
+            procs.append(
+                subprocess.Popen(
+                    args,
+                    env=env,
+                    stdout=log_file,
+                    stderr=subprocess.STDOUT,
+                    start_new_session=True,
+                )
+            )
+        while any(p.poll() is None for p in procs):
+            if config.time_limit_s and time.monotonic() - started > config.time_limit_s:
+                stopped_early = True
+                for p in procs:
+                    if p.poll() is None:
+                        os.killpg(p.pid, signal.SIGTERM)
+                for p in procs:
+                    p.wait(timeout=120)
+                break
+            time.sleep(1.0)
+        failed = [i for i, p in enumerate(procs) if p.returncode not in (0, None)]
+        if failed and not stopped_early:
+            raise RuntimeError(f"actor(s) {failed} failed; see {out_dir}/actor-<i>.log")
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                os.killpg(p.pid, signal.SIGKILL)
+                p.wait()
+        if replay is not None:
+            os.killpg(replay.pid, signal.SIGTERM)
+            try:
+                replay.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                os.killpg(replay.pid, signal.SIGKILL)
+                replay.wait()
+        router.close()
+    wall_s = time.monotonic() - started
+    records = [load_record(p) for p in sorted(trials_dir.glob("*.npz"))]
+    results = analyse(records, config)
+    results["wall_clock_s"] = round(wall_s, 1)
+    results["stopped_early"] = stopped_early
+    results["replay_streamed"] = config.replay
+    results["config"] = json.loads(config.model_dump_json())
+    (out_dir / "results.json").write_text(json.dumps(results, indent=2))
+    plot(records, results, out_dir)
+    return results
+
+
+def _wait_for_replay(endpoint: str, namespace: str, proc: subprocess.Popen) -> None:
+    """Block until the replay server answers its status (so no transition is streamed to
+    nobody), or fail if it exits or stays silent for 60 s."""
+    from seasnake.common.bus import session_scope
+    from seasnake.common.bus_settings import BusSettings
+    from seasnake.common.keys import Keys
+    from seasnake.services.replay.client import ReplayClient
+
+    with session_scope(BusSettings(zenoh_connect=[endpoint], namespace=namespace)) as session:
+        client = ReplayClient(session, Keys(namespace), timeout=2.0)
+        end = time.monotonic() + 60.0
+        while client.status() is None:
+            if proc.poll() is not None or time.monotonic() > end:
+                raise RuntimeError("the replay server did not come up (exit or 60 s silence)")
+            time.sleep(0.5)
+
+
+# -- analysis -----------------------------------------------------------------------------------
+
+
+def _ttest_greater(a: list[float], b: list[float]) -> float:
+    """One-tailed p that mean(a) > mean(b) (two-sample Student's t-test)."""
+    from scipy import stats
+
+    return float(stats.ttest_ind(a, b, alternative="greater").pvalue)
+
+
+def _by(records: list[TrialRecord], policy: str, joints: int) -> list[TrialRecord]:
+    return sorted(
+        (r for r in records if r.policy == policy and r.n_joints == joints), key=lambda r: r.seed
+    )
+
+
+def distance_table(records: list[TrialRecord], joints: int, budgets: tuple[int, ...]) -> dict:
+    """Per budget reached by every trial: each policy's distances per iteration and tests."""
+    table: dict[str, Any] = {}
+    for budget in budgets:
+        groups = {p: _by(records, p, joints) for p in POLICIES}
+        if not all(groups.values()) or any(
+            r.completed < budget for g in groups.values() for r in g
+        ):
+            continue
+        dist = {p: [r.distance_per_iteration(budget) for r in g] for p, g in groups.items()}
+        table[str(budget)] = {
+            "distance_per_iteration": dist,
+            "mean": {p: float(np.mean(d)) for p, d in dist.items()},
+            "std": {p: float(np.std(d, ddof=1)) for p, d in dist.items()},
+            "p_tabular_vs_random": _ttest_greater(dist["tabular"], dist["random"]),
+            "p_ifdd_vs_random": _ttest_greater(dist["ifdd"], dist["random"]),
+            "p_ifdd_vs_tabular": _ttest_greater(dist["ifdd"], dist["tabular"]),
+        }
+    return table
+
+
+def compute_times(records: list[TrialRecord], joints: int) -> dict[str, dict[str, float]]:
+    """The learner's compute per iteration (act + update, not the physics), ms."""
+    out = {}
+    for policy in POLICIES:
+        group = _by(records, policy, joints)
+        if not group:
+            continue
+        ms = np.concatenate([r.compute_s for r in group]).astype(np.float64) * 1e3
+        out[policy] = {
+            "mean_ms": float(ms.mean()),
+            "p50_ms": float(np.quantile(ms, 0.5)),
+            "p99_ms": float(np.quantile(ms, 0.99)),
+            "max_ms": float(ms.max()),
+            "iterations": int(ms.size),
+        }
+    return out
+
+
+def analyse(records: list[TrialRecord], config: QLearningExperiment) -> dict[str, Any]:
+    results: dict[str, Any] = {
+        "trials": {
+            f"{r.policy}-{r.n_joints}j-seed{r.seed}": {
+                "completed": r.completed,
+                "wall_s": round(r.wall_s, 1),
+            }
+            for r in records
+        },
+        "three_joint": distance_table(records, 3, _reached(records, config.budgets)),
+        "compute_time_3j": compute_times(records, 3),
+        "ifdd_features_3j": {f"seed{r.seed}": r.feature_counts for r in _by(records, "ifdd", 3)},
+        "path_length_per_iteration_3j": {
+            p: float(np.mean([_path_proxy(r) for r in _by(records, p, 3)]))
+            for p in POLICIES
+            if _by(records, p, 3)
+        },
+        "seed": {
+            "budgets": SEED_BUDGETS,
+            "p_values": SEED_P_VALUES,
+            "distance_500k": SEED_DISTANCE_500K,
+            "compute_ms": SEED_COMPUTE_MS,
+        },
+    }
+    two = [r for r in records if r.n_joints == 2]
+    if two:
+        n2 = min(r.completed for r in two)
+        n3 = min((r.completed for r in records if r.n_joints == 3), default=0)
+        budget = min(n2, n3, config.two_joint_iterations)
+        results["two_vs_three_joint"] = {
+            "iterations": budget,
+            "three_joint": distance_table(records, 3, (budget,)).get(str(budget)),
+            "two_joint": distance_table(records, 2, (budget,)).get(str(budget)),
+            "compute_time_2j": compute_times(records, 2),
+        }
+    return results
+
+
+def _reached(records: list[TrialRecord], budgets: tuple[int, ...]) -> tuple[int, ...]:
+    """The budgets, plus the iterations every 3-joint trial reached if a stop cut them short."""
+    done = min((r.completed for r in records if r.n_joints == 3), default=0)
+    if 0 < done < max(budgets) and done not in budgets:
+        return tuple(sorted((*budgets, done)))
+    return budgets
+
+
+def _path_proxy(record: TrialRecord) -> float:
+    """Mean |reward| per iteration: how much the body moves along the axis either way."""
+    return float(np.mean(np.abs(record.rewards), dtype=np.float64))
+
+
+# -- figures ------------------------------------------------------------------------------------
+
+
+def plot(records: list[TrialRecord], results: dict[str, Any], out_dir: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    colours = {"random": "tab:gray", "tabular": "tab:blue", "ifdd": "tab:red"}
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
+    ax = axes[0]
+    table = results["three_joint"]
+    budgets = [int(b) for b in table]
+    for policy in POLICIES:
+        if budgets:
+            means = [table[str(b)]["mean"][policy] for b in budgets]
+            stds = [table[str(b)]["std"][policy] for b in budgets]
+            ax.errorbar(budgets, means, yerr=stds, label=policy, color=colours[policy],
+                        marker="o", capsize=3)  # fmt: skip
+    ax.set_xscale("log")
+    ax.set_xlabel("iterations (trial budget)")
+    ax.set_ylabel("distance per iteration, m")
+    ax.set_title("3-joint snake: 6 trials per policy (mean, sd)")
+    ax.axhline(0, color="k", lw=0.5)
+    ax.legend()
+
+    ax = axes[1]
+    for policy in POLICIES:
+        for r in _by(records, policy, 3):
+            if r.completed == 0:
+                continue
+            x = np.arange(1, r.completed + 1)
+            ax.plot(x[::100], (np.cumsum(r.rewards, dtype=np.float64) / x)[::100],
+                    color=colours[policy], lw=0.8, alpha=0.7)  # fmt: skip
+    ax.set_xlabel("iteration")
+    ax.set_ylabel("distance so far / iterations, m")
+    ax.set_title("running distance per iteration (each trial)")
+    ax.axhline(0, color="k", lw=0.5)
+
+    ax = axes[2]
+    for r in _by(records, "ifdd", 3):
+        if r.feature_counts:
+            it, n = zip(*r.feature_counts, strict=True)
+            ax.plot(it, n, color=colours["ifdd"], lw=0.8)
+    ax.set_xlabel("iteration")
+    ax.set_ylabel("iFDD features")
+    ax.set_title("iFDD features over time (51 initial)")
+    fig.tight_layout()
+    fig.savefig(out_dir / "qlearning.png", dpi=80)
+    plt.close(fig)
