@@ -26,6 +26,7 @@ import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 import uuid
 from pathlib import Path
@@ -101,6 +102,12 @@ def run_experiment(config: QLearningExperiment, out_dir: Path) -> dict[str, Any]
     namespace = f"qlearning-{uuid.uuid4().hex[:8]}"
     env = dict(os.environ, SEASNAKE_ZENOH_CONNECT=endpoint, SEASNAKE_NAMESPACE=namespace)
     started = time.monotonic()
+
+    def _on_signal(signum: int, _frame: object) -> None:
+        raise KeyboardInterrupt(f"signal {signum}")  # so the finally below stops the children
+
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGTERM, _on_signal)
     router = start_router([endpoint])
     replay = None
     procs: list[subprocess.Popen] = []
