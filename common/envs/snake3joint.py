@@ -117,7 +117,7 @@ class CubeSnakeEnv(gym.Env):
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         if self._sim is None:
             raise RuntimeError("call reset() before step()")
-        if not self.action_space.contains(action):
+        if not (isinstance(action, int | np.integer) and 0 <= action < self.action_space.n):
             raise ValueError(f"action {action!r} is not in {self.action_space}")
         before = self._position
         self._sim.step(action_moves(int(action), self.n_joints))

@@ -51,7 +51,7 @@ class CubeSnakeSpec(BaseModel):
     substeps: int = Field(
         default=10, ge=1, le=400, description="fixed physics steps per 0.2 s iteration (20 ms)"
     )
-    solver_iterations: int = Field(default=20, ge=1, le=500)
+    solver_iterations: int = Field(default=10, ge=1, le=500)
 
     @property
     def physics_dt(self) -> float:
@@ -159,7 +159,8 @@ class CubeSnake:
         """One iteration: targets += moves (each -1, 0, +1 times 36 degrees), clipped; 0.2 s."""
         limit = math.radians(JOINT_LIMIT_DEG)
         step = math.radians(TARGET_STEP_DEG)
-        self.targets = np.clip(self.targets + step * np.asarray(moves, dtype=float), -limit, limit)
+        moved = zip(self.targets, moves, strict=True)
+        self.targets = np.array([min(max(t + step * float(m), -limit), limit) for t, m in moved])
         self._drive()
         pb.stepSimulation(physicsClientId=self.client)
 
