@@ -178,6 +178,7 @@ def run_experiment(config: QLearningExperiment, out_dir: Path) -> dict[str, Any]
     results["replay_streamed"] = config.replay
     results["config"] = json.loads(config.model_dump_json())
     (out_dir / "results.json").write_text(json.dumps(results, indent=2))
+    (out_dir / "results.md").write_text(markdown(results))
     plot(records, results, out_dir)
     return results
 
@@ -356,3 +357,70 @@ def plot(records: list[TrialRecord], results: dict[str, Any], out_dir: Path) -> 
     fig.tight_layout()
     fig.savefig(out_dir / "qlearning.png", dpi=80)
     plt.close(fig)
+
+
+# -- report -------------------------------------------------------------------------------------
+
+
+def _p(value: float) -> str:
+    return "< 0.00001" if value < 1e-5 else f"{value:.3g}"
+
+
+def markdown(results: dict[str, Any]) -> str:
+    """The tables of docs/results.md, from results.json (written as ``OUT/results.md``)."""
+    lines: list[str] = []
+    table = results["three_joint"]
+    lines += [
+        "| iterations | random | tabular | iFDD |",
+        "|---|---|---|---|",
+    ]
+    for budget, row in table.items():
+        cells = [f"{row['mean'][p]:+.5f} ± {row['std'][p]:.5f}" for p in POLICIES]
+        lines.append(f"| {int(budget):,} | " + " | ".join(cells) + " |")
+    seed_index = {b: i for i, b in enumerate(SEED_BUDGETS)}
+    lines += [
+        "",
+        "| iterations | tabular vs random (seed's) | iFDD vs random (seed's)"
+        " | iFDD vs tabular (seed's) |",
+        "|---|---|---|---|",
+    ]
+    for budget, row in table.items():
+        i = seed_index.get(int(budget))
+        cells = []
+        for key in ("tabular_vs_random", "ifdd_vs_random", "ifdd_vs_tabular"):
+            seed = SEED_P_VALUES[key][i] if i is not None else None
+            seed_text = (
+                (seed if isinstance(seed, str) else f"{seed:g}") if seed is not None else "-"
+            )
+            cells.append(f"{_p(row['p_' + key])} ({seed_text})")
+        lines.append(f"| {int(budget):,} | " + " | ".join(cells) + " |")
+    lines += [
+        "",
+        "| policy | learner CPU per iteration: mean / p50 / p99 / max, ms | iterations |",
+        "|---|---|---|",
+    ]
+    for policy, c in results["compute_time_3j"].items():
+        lines.append(
+            f"| {policy} | {c['mean_ms']:.3f} / {c['p50_ms']:.3f} / {c['p99_ms']:.3f} /"
+            f" {c['max_ms']:.2f} | {c['iterations']:,} |"
+        )
+    features = results["ifdd_features_3j"]
+    if features:
+        finals = [counts[-1][1] for counts in features.values() if counts]
+        if finals:
+            lines += ["", f"iFDD features at the end: {min(finals)}-{max(finals)} (51 initial)."]
+    two = results.get("two_vs_three_joint")
+    if two and two.get("two_joint") and two.get("three_joint"):
+        lines += [
+            "",
+            f"| {two['iterations']:,} iterations | random | tabular | iFDD |"
+            " tabular vs random p | iFDD vs random p | iFDD vs tabular p |",
+            "|---|---|---|---|---|---|---|",
+        ]
+        for name, key in (("2-joint", "two_joint"), ("3-joint", "three_joint")):
+            row = two[key]
+            cells = [f"{row['mean'][p]:+.5f} ± {row['std'][p]:.5f}" for p in POLICIES]
+            tests = [_p(row[k]) for k in ("p_tabular_vs_random", "p_ifdd_vs_random",
+                                           "p_ifdd_vs_tabular")]  # fmt: skip
+            lines.append(f"| {name} | " + " | ".join(cells + tests) + " |")
+    return "\n".join(lines) + "\n"
