@@ -58,7 +58,7 @@ class QLearningExperiment(BaseModel):
 
     trials_per_policy: int = Field(default=6, ge=2)
     budgets: tuple[int, ...] = SEED_BUDGETS
-    two_joint_iterations: int = Field(default=100_000, ge=0, description="0: no 2-joint trials")
+    two_joint_iterations: int = Field(default=25_000, ge=0, description="0: no 2-joint trials")
     processes: int = Field(default=2, ge=1, le=64)
     first_seed: int = 0
     learner: QLearningSettings = Field(default_factory=QLearningSettings)
