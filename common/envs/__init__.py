@@ -1,34 +1,26 @@
-"""Gymnasium environments of seasnake, registered on import (``import seasnake.common.envs``).
+"""Gymnasium environments of seasnake.
 
 - ``seasnake/SnakeWindows-v0``: the paper's decentralized window MDP on the simulated snake
   (:class:`seasnake.common.envs.snake_windows.SnakeWindowsEnv`); ``gymnasium.make`` kwargs:
   ``peg_density``, ``seed``, ``episode_seconds``, ``render_mode``, ``squared_reward``.
 - ``seasnake/Snake3Joint-v0`` / ``seasnake/Snake2Joint-v0``: the online Q-learning seed's cube
   snake (:class:`seasnake.common.envs.snake3joint.CubeSnakeEnv`); kwargs ``horizon``, ``axis``.
+
+An installed seasnake registers these ids whenever gymnasium is imported, with no project import
+(:mod:`seasnake.common.gym_registration`: a post-import hook installed by a ``.pth`` file, and the
+``gymnasium.envs`` entry point for gymnasium versions that load plugins). Importing this package
+registers them too (a source checkout run without installing).
 """
 
 from __future__ import annotations
 
-from gymnasium.envs.registration import register, registry
+from seasnake.common.gym_registration import register_envs
 
 SNAKE_WINDOWS_ID = "seasnake/SnakeWindows-v0"
 
-if SNAKE_WINDOWS_ID not in registry:
-    register(
-        id=SNAKE_WINDOWS_ID,
-        entry_point="seasnake.common.envs.snake_windows:SnakeWindowsEnv",
-        disable_env_checker=False,
-    )
+register_envs()
 
-for _joints in (3, 2):
-    if f"seasnake/Snake{_joints}Joint-v0" not in registry:
-        register(
-            id=f"seasnake/Snake{_joints}Joint-v0",
-            entry_point="seasnake.common.envs.snake3joint:CubeSnakeEnv",
-            kwargs={"n_joints": _joints},
-            disable_env_checker=False,
-        )
 SNAKE3_ID = "seasnake/Snake3Joint-v0"
 SNAKE2_ID = "seasnake/Snake2Joint-v0"
 
-__all__ = ["SNAKE2_ID", "SNAKE3_ID", "SNAKE_WINDOWS_ID"]
+__all__ = ["SNAKE2_ID", "SNAKE3_ID", "SNAKE_WINDOWS_ID", "register_envs"]
