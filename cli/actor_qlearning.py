@@ -46,9 +46,9 @@ def qlearning_command(
 ) -> None:
     """Online Q-learning (tabular / iFDD) or random trials, transitions streamed to replay."""
     from seasnake.cli.actor import _bus
+    from seasnake.services.actors.qlearning.settings import QLearningSettings
     from seasnake.services.actors.qlearning_actor import TrialSpec, run_qlearning_actor
     from seasnake.services.actors.runtime import actor_runtime, setup_logging
-    from seasnake.services.learner.qlearning.settings import QLearningSettings
 
     setup_logging()
     try:

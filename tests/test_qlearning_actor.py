@@ -12,12 +12,12 @@ import numpy as np
 import processes
 from replay_helpers import client, running_server, wait_status
 
+from seasnake.services.actors.qlearning.trial import TrialRecord, load_record
 from seasnake.services.experiments.qlearning import (
     QLearningExperiment,
     analyse,
     run_experiment,
 )
-from seasnake.services.learner.qlearning.trial import TrialRecord, load_record
 
 
 def test_actor_learns_on_board_and_streams_every_transition_to_replay(
@@ -36,7 +36,10 @@ def test_actor_learns_on_board_and_streams_every_transition_to_replay(
         counters = json.loads(out.decode().strip().splitlines()[-1])
         assert counters["trials"] == {"tabular-3j-seed0": 300, "ifdd-2j-seed1": 200}
         assert counters["sent_transitions"] == 500 and counters["dropped_batches"] == 0
-        wait_status(replay, lambda s: s["transitions_stored"] == 500, "500 transitions stored")
+        status = wait_status(
+            replay, lambda s: s["transitions_stored"] == 500, "500 transitions stored"
+        )
+        assert status["duplicates"] == 0 and not status["rejected"]
     tabular = load_record(tmp_path / "trials" / "tabular-3j-seed0.npz")
     assert tabular.completed == 300 and tabular.n_joints == 3
 

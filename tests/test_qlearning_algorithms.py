@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from seasnake.services.learner.qlearning import (
+from seasnake.services.actors.qlearning import (
     IFDDQLearning,
     QLearningSettings,
     RandomPolicy,

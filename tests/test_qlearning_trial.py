@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from seasnake.services.learner.qlearning.trial import (
+from seasnake.services.actors.qlearning.trial import (
     OnlineTrial,
     load_record,
     run_in_lockstep,

@@ -20,10 +20,15 @@ import logging
 from dataclasses import dataclass
 from pathlib import Path
 
+from seasnake.services.actors.qlearning.settings import POLICIES, Policy, QLearningSettings
+from seasnake.services.actors.qlearning.trial import (
+    OnlineTrial,
+    run_in_lockstep,
+    save_record,
+    trial_name,
+)
 from seasnake.services.actors.replay_adder import ReplayAdder
 from seasnake.services.actors.runtime import ActorContext
-from seasnake.services.learner.qlearning.settings import POLICIES, Policy, QLearningSettings
-from seasnake.services.learner.qlearning.trial import OnlineTrial, run_in_lockstep, save_record
 
 log = logging.getLogger("seasnake.actors.qlearning")
 
@@ -69,11 +74,14 @@ def run_qlearning_actor(
     adders: list[ReplayAdder] = []
 
     def sink_for(spec: TrialSpec):  # type: ignore[no-untyped-def]
-        """One adder per trial: its own sequence numbers and env id, batches of one shape."""
+        """One adder per trial, under its own stream id ``<actor_id>.<trial>``: replay
+        deduplicates on ``(actor_id, seq)``, and adders sharing the actor's id would number
+        their batches from nearly the same clock reading, so their seqs would collide."""
         if not stream:
             return None
         adder = ReplayAdder(
-            ctx.session, ctx.keys, ctx.actor_id, ctx.kind,
+            ctx.session, ctx.keys,
+            f"{ctx.actor_id}.{trial_name(spec.policy, spec.n_joints, spec.seed)}", ctx.kind,
             env_id=f"seasnake/Snake{spec.n_joints}Joint-v0",
         )  # fmt: skip
         adders.append(adder)

@@ -35,8 +35,8 @@ from typing import Any
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from seasnake.services.learner.qlearning.settings import POLICIES, QLearningSettings
-from seasnake.services.learner.qlearning.trial import TrialRecord, load_record
+from seasnake.services.actors.qlearning.settings import POLICIES, QLearningSettings
+from seasnake.services.actors.qlearning.trial import TrialRecord, load_record
 
 log = logging.getLogger("seasnake.experiments.qlearning")
 

@@ -29,8 +29,8 @@ from itertools import combinations
 
 import numpy as np
 
-from seasnake.services.learner.qlearning.agent import argmax_random_tie
-from seasnake.services.learner.qlearning.settings import QLearningSettings
+from seasnake.services.actors.qlearning.agent import argmax_random_tie
+from seasnake.services.actors.qlearning.settings import QLearningSettings
 
 
 class IFDDQLearning:

@@ -24,8 +24,8 @@ from pathlib import Path
 import numpy as np
 
 from seasnake.common.envs.snake3joint import CubeSnakeEnv
-from seasnake.services.learner.qlearning.agent import make_agent
-from seasnake.services.learner.qlearning.settings import Policy, QLearningSettings
+from seasnake.services.actors.qlearning.agent import make_agent
+from seasnake.services.actors.qlearning.settings import Policy, QLearningSettings
 
 #: (obs, action, reward, next_obs) -> None; e.g. the replay adder.
 TransitionSink = Callable[[np.ndarray, int, float, np.ndarray], None]

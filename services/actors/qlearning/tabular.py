@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from seasnake.services.learner.qlearning.agent import argmax_random_tie
-from seasnake.services.learner.qlearning.settings import QLearningSettings
+from seasnake.services.actors.qlearning.agent import argmax_random_tie
+from seasnake.services.actors.qlearning.settings import QLearningSettings
 
 
 class TabularQLearning:

@@ -6,7 +6,7 @@ from typing import Protocol
 
 import numpy as np
 
-from seasnake.services.learner.qlearning.settings import Policy, QLearningSettings
+from seasnake.services.actors.qlearning.settings import Policy, QLearningSettings
 
 
 class OnlineAgent(Protocol):
@@ -38,9 +38,9 @@ def make_agent(
     seed: int = 0,
 ) -> OnlineAgent:
     """The named policy for a ``MultiDiscrete(nvec)`` state and ``Discrete(n_actions)`` action."""
-    from seasnake.services.learner.qlearning.ifdd import IFDDQLearning
-    from seasnake.services.learner.qlearning.random_policy import RandomPolicy
-    from seasnake.services.learner.qlearning.tabular import TabularQLearning
+    from seasnake.services.actors.qlearning.ifdd import IFDDQLearning
+    from seasnake.services.actors.qlearning.random_policy import RandomPolicy
+    from seasnake.services.actors.qlearning.tabular import TabularQLearning
 
     settings = settings if settings is not None else QLearningSettings()
     rng = np.random.default_rng(seed)
