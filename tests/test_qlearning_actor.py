@@ -37,7 +37,7 @@ def test_actor_learns_on_board_and_streams_every_transition_to_replay(
         assert counters["trials"] == {"tabular-3j-seed0": 300, "ifdd-2j-seed1": 200}
         assert counters["sent_transitions"] == 500 and counters["dropped_batches"] == 0
         status = wait_status(
-            replay, lambda s: s["transitions_stored"] == 500, "500 transitions stored"
+            replay, lambda s: s["transitions_stored"] == 500, "500 transitions stored", 120
         )
         assert status["duplicates"] == 0 and not status["rejected"]
     tabular = load_record(tmp_path / "trials" / "tabular-3j-seed0.npz")

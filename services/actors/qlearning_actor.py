@@ -29,6 +29,7 @@ from seasnake.services.actors.qlearning.trial import (
 )
 from seasnake.services.actors.replay_adder import ReplayAdder
 from seasnake.services.actors.runtime import ActorContext
+from seasnake.services.replay.client import ReplayClient
 
 log = logging.getLogger("seasnake.actors.qlearning")
 
@@ -60,6 +61,16 @@ class TrialSpec:
         if its < 1 or joints not in (2, 3):
             raise ValueError(f"trial {text!r}: iterations >= 1 and 2 or 3 joints")
         return cls(policy=parts[0], seed=seed, iterations=its, n_joints=joints)  # type: ignore[arg-type]
+
+
+def _drain(ctx: ActorContext) -> None:
+    """Ask replay for its status once before the session closes: the query travels behind the
+    last batches on the same link, so its answer means they arrived (closing the session right
+    after the final puts lost them on a loaded machine)."""
+    try:
+        ReplayClient(ctx.session, ctx.keys, timeout=5.0).status()
+    except Exception as exc:  # replay away or slow: the stream is fire and forget anyway
+        log.info("%s: replay did not answer the drain query (%s)", ctx.actor_id, exc)
 
 
 def run_qlearning_actor(
@@ -110,6 +121,8 @@ def run_qlearning_actor(
             trial.close()
         for adder in adders:
             adder.close()
+        if adders:
+            _drain(ctx)
     return {
         "actor_id": ctx.actor_id,
         "trials": {t.name: t.record.completed for t in online},
