@@ -28,11 +28,14 @@ from seasnake.services.actors.settings import (
 
 S = TypeVar("S", bound=ProcessSettings)
 
+from seasnake.cli import actor_qlearning
+
 actor_app = typer.Typer(
     help="Start an actor: env copy, body + window workers, offline worker, recorder.",
     no_args_is_help=True,
     pretty_exceptions_enable=False,
 )
+actor_qlearning.register(actor_app)
 
 Connect = Annotated[
     str | None,

@@ -30,6 +30,16 @@ ENVS: dict[str, dict[str, object]] = {
         "entry_point": "seasnake.common.envs.snake_windows:SnakeWindowsEnv",
         "disable_env_checker": False,
     },
+    "seasnake/Snake3Joint-v0": {
+        "entry_point": "seasnake.common.envs.snake3joint:CubeSnakeEnv",
+        "kwargs": {"n_joints": 3},
+        "disable_env_checker": False,
+    },
+    "seasnake/Snake2Joint-v0": {
+        "entry_point": "seasnake.common.envs.snake3joint:CubeSnakeEnv",
+        "kwargs": {"n_joints": 2},
+        "disable_env_checker": False,
+    },
 }
 
 TARGET = "gymnasium.envs.registration"

@@ -3,6 +3,8 @@
 - ``seasnake/SnakeWindows-v0``: the paper's decentralized window MDP on the simulated snake
   (:class:`seasnake.common.envs.snake_windows.SnakeWindowsEnv`); ``gymnasium.make`` kwargs:
   ``peg_density``, ``seed``, ``episode_seconds``, ``render_mode``, ``squared_reward``.
+- ``seasnake/Snake3Joint-v0`` / ``seasnake/Snake2Joint-v0``: the online Q-learning seed's cube
+  snake (:class:`seasnake.common.envs.snake3joint.CubeSnakeEnv`); kwargs ``horizon``, ``axis``.
 
 An installed seasnake registers these ids whenever gymnasium is imported, with no project import
 (:mod:`seasnake.common.gym_registration`: a post-import hook installed by a ``.pth`` file, and the
@@ -18,4 +20,7 @@ SNAKE_WINDOWS_ID = "seasnake/SnakeWindows-v0"
 
 register_envs()
 
-__all__ = ["SNAKE_WINDOWS_ID", "register_envs"]
+SNAKE3_ID = "seasnake/Snake3Joint-v0"
+SNAKE2_ID = "seasnake/Snake2Joint-v0"
+
+__all__ = ["SNAKE2_ID", "SNAKE3_ID", "SNAKE_WINDOWS_ID", "register_envs"]
