@@ -1,0 +1,438 @@
+"""DDPG and TD3 from a batch of transitions: the replay learner's algorithm, top to bottom.
+
+DDPG (Lillicrap et al. 2016): a deterministic actor ``mu(s)`` and a critic ``Q(s, a)``, trained
+from uniformly sampled transitions::
+
+    y        = r + gamma (1 - terminated) Q'(s', mu'(s'))          (target networks ', no grad)
+    L_critic = mean (Q(s, a) - y)^2
+    L_actor  = - mean Q(s, mu(s))
+    theta'  <- tau theta + (1 - tau) theta'                         (soft target updates)
+
+TD3 (Fujimoto et al. 2018) changes three things: twin critics and the smaller of their targets
+(``min(Q1', Q2')``), target policy smoothing (``mu'(s') + clip(N(0, sigma), -c, c)``), and
+delayed actor and target updates (every ``policy_delay`` critic updates).
+
+This module knows nothing of the bus: :class:`DDPGAgent` takes a :class:`Batch` and returns its
+losses, so the same loop runs in-process (``bench/bench_replay_learner.py``, the tests) and
+behind the replay learner service. The defaults are the TD3 paper's (and CleanRL's): Adam 3e-4
+for both networks, tau 0.005, batch 256, target noise 0.2 clipped at 0.5, policy delay 2 for
+TD3 and 1 for DDPG; networks of two hidden ReLU layers (256 each; the seed's snake preset: 64).
+Only ``terminated`` stops bootstrapping: a time-limit truncation is not the end of the MDP.
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import numpy as np
+import torch
+from pydantic import BaseModel, Field
+from torch import nn
+from torch.nn import functional as F
+
+
+class DDPGSettings(BaseModel):
+    """Every hyperparameter of the DDPG/TD3 update, with the TD3 paper's values as defaults."""
+
+    algorithm: Literal["ddpg", "td3"] = Field(
+        default="ddpg", description="ddpg: one critic; td3: twin critics, smoothing, delay"
+    )
+    actor_hidden: tuple[int, ...] = Field(default=(256, 256), description="actor ReLU widths")
+    critic_hidden: tuple[int, ...] = Field(default=(256, 256), description="critic ReLU widths")
+    gamma: float = Field(default=0.99, gt=0, le=1, description="discount factor")
+    tau: float = Field(default=0.005, gt=0, le=1, description="soft target update rate")
+    actor_lr: float = Field(default=3e-4, gt=0, description="Adam learning rate of the actor")
+    critic_lr: float = Field(default=3e-4, gt=0, description="Adam learning rate of the critic")
+    batch_size: int = Field(default=256, ge=1, le=65_536, description="transitions per update")
+    reward_scale: float = Field(default=1.0, gt=0, description="rewards are multiplied by this")
+    policy_delay: int | None = Field(
+        default=None, ge=1, description="critic updates per actor update (None: ddpg 1, td3 2)"
+    )
+    target_noise: float = Field(
+        default=0.2, ge=0, description="td3: std of the target action noise (x action half-range)"
+    )
+    noise_clip: float = Field(
+        default=0.5, ge=0, description="td3: clip of the target action noise (x half-range)"
+    )
+    max_grad_norm: float | None = Field(
+        default=None, gt=0, description="clip each network's gradient norm (None: off)"
+    )
+
+    @property
+    def twin(self) -> bool:
+        return self.algorithm == "td3"
+
+    @property
+    def actor_every(self) -> int:
+        if self.policy_delay is not None:
+            return self.policy_delay
+        return 2 if self.algorithm == "td3" else 1
+
+
+def mlp(sizes: list[int]) -> nn.Sequential:
+    """Linear layers with ReLU between them (none after the last)."""
+    layers: list[nn.Module] = []
+    for i in range(len(sizes) - 1):
+        layers.append(nn.Linear(sizes[i], sizes[i + 1]))
+        if i < len(sizes) - 2:
+            layers.append(nn.ReLU())
+    return nn.Sequential(*layers)
+
+
+class DeterministicActor(nn.Module):
+    """``mu(s)``: an MLP whose tanh output is scaled to the action box ``[low, high]``."""
+
+    def __init__(
+        self, obs_dim: int, low: np.ndarray, high: np.ndarray, hidden: tuple[int, ...]
+    ) -> None:
+        super().__init__()
+        low_t = torch.as_tensor(np.asarray(low, dtype=np.float32))
+        high_t = torch.as_tensor(np.asarray(high, dtype=np.float32))
+        self.net = mlp([obs_dim, *hidden, low_t.numel()])
+        self.register_buffer("scale", (high_t - low_t) / 2)
+        self.register_buffer("bias", (high_t + low_t) / 2)
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return torch.tanh(self.net(obs)) * self.scale + self.bias
+
+    @torch.no_grad()
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        """The deterministic action for one observation, float32 ``(action_dim,)``."""
+        x = torch.as_tensor(np.asarray(obs, dtype=np.float32).reshape(1, -1))
+        return self(x)[0].numpy()
+
+    # flat views for the wire (the parameters only: the scale buffers follow from the spec)
+    def num_params(self) -> int:
+        return sum(p.numel() for p in self.parameters())
+
+    def flat_params(self) -> np.ndarray:
+        return nn.utils.parameters_to_vector(self.parameters()).detach().numpy().astype(np.float32)
+
+    def load_flat_params(self, flat: np.ndarray) -> None:
+        vector = torch.as_tensor(np.asarray(flat, dtype=np.float32))
+        if vector.numel() != self.num_params():
+            raise ValueError(f"expected {self.num_params()} parameters, got {vector.numel()}")
+        with torch.no_grad():
+            nn.utils.vector_to_parameters(vector, self.parameters())
+
+
+class Critic(nn.Module):
+    """``Q(s, a)``: an MLP on the concatenated observation and action."""
+
+    def __init__(self, obs_dim: int, action_dim: int, hidden: tuple[int, ...]) -> None:
+        super().__init__()
+        self.net = mlp([obs_dim + action_dim, *hidden, 1])
+
+    def forward(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        return self.net(torch.cat([obs, action], dim=-1)).squeeze(-1)
+
+
+@dataclass
+class Batch:
+    """Transitions as float32 tensors: obs (B, O), action (B, A), reward, terminated (B,)."""
+
+    obs: torch.Tensor
+    action: torch.Tensor
+    reward: torch.Tensor
+    next_obs: torch.Tensor
+    terminated: torch.Tensor
+
+    def __len__(self) -> int:
+        return int(self.reward.shape[0])
+
+
+class BadBatch(ValueError):
+    """A batch the update must not see; ``reason`` is the counter it is rejected under."""
+
+    def __init__(self, reason: str, detail: str) -> None:
+        super().__init__(f"{reason}: {detail}")
+        self.reason = reason
+        self.detail = detail
+
+
+def check_batch(
+    arrays: dict[str, np.ndarray],
+    obs_dim: int,
+    low: np.ndarray,
+    high: np.ndarray,
+    slack: float = 1e-3,
+) -> Batch:
+    """Turn sampled arrays into a :class:`Batch`, or raise :class:`BadBatch` (``missing``,
+    ``wrong_shape``, ``not_finite``, ``action_out_of_bounds``)."""
+    needed = ("obs", "action", "reward", "next_obs", "terminated")
+    missing = [k for k in needed if k not in arrays]
+    if missing:
+        raise BadBatch("missing", f"no {', '.join(missing)} in the batch")
+    action_dim = int(np.asarray(low).size)
+    n = int(np.asarray(arrays["reward"]).shape[0]) if np.asarray(arrays["reward"]).ndim else -1
+    want = {
+        "obs": (n, obs_dim),
+        "action": (n, action_dim),
+        "reward": (n,),
+        "next_obs": (n, obs_dim),
+        "terminated": (n,),
+    }
+    out: dict[str, np.ndarray] = {}
+    for key, shape in want.items():
+        value = np.asarray(arrays[key])
+        if key in ("obs", "next_obs", "action") and value.ndim > 2 and n >= 0:
+            value = value.reshape(value.shape[0], -1)  # image-free multi-dim boxes flatten
+        if n <= 0 or value.shape != shape:
+            raise BadBatch("wrong_shape", f"{key} has shape {value.shape}, expected {shape}")
+        if value.dtype.kind not in "fiub":
+            raise BadBatch("wrong_shape", f"{key} has dtype {value.dtype}")
+        value = value.astype(np.float32)
+        if not np.isfinite(value).all():
+            raise BadBatch("not_finite", f"{key} holds NaN or infinite values")
+        out[key] = value
+    if (out["action"] < low - slack).any() or (out["action"] > high + slack).any():
+        raise BadBatch("action_out_of_bounds", "an action lies outside the action space")
+    return Batch(**{k: torch.from_numpy(v) for k, v in out.items()})
+
+
+def soft_update(target: nn.Module, source: nn.Module, tau: float) -> None:
+    """``target <- tau source + (1 - tau) target``, parameter by parameter."""
+    with torch.no_grad():
+        for t, s in zip(target.parameters(), source.parameters(), strict=True):
+            t.mul_(1 - tau).add_(s, alpha=tau)
+
+
+class DDPGAgent:
+    """The networks, their targets and optimizers, and one update from a batch.
+
+    Usage::
+
+        agent = DDPGAgent(obs_dim, env.action_space.low, env.action_space.high, DDPGSettings())
+        losses = agent.update(check_batch(arrays, obs_dim, low, high))
+        params = agent.actor.flat_params()          # what the actors run
+    """
+
+    def __init__(
+        self,
+        obs_dim: int,
+        low: np.ndarray,
+        high: np.ndarray,
+        settings: DDPGSettings | None = None,
+        seed: int = 0,
+    ) -> None:
+        self.settings = s = settings or DDPGSettings()
+        self.obs_dim = int(obs_dim)
+        self.low = np.asarray(low, dtype=np.float32).ravel()
+        self.high = np.asarray(high, dtype=np.float32).ravel()
+        if self.low.shape != self.high.shape or not (self.high > self.low).all():
+            raise ValueError("the action box needs finite low < high in every dimension")
+        self.action_dim = int(self.low.size)
+        torch.manual_seed(seed)
+        self.actor = DeterministicActor(obs_dim, self.low, self.high, s.actor_hidden)
+        self.critics = nn.ModuleList(
+            [Critic(obs_dim, self.action_dim, s.critic_hidden) for _ in range(2 if s.twin else 1)]
+        )
+        self.actor_target = copy.deepcopy(self.actor)
+        self.critics_target = copy.deepcopy(self.critics)
+        for p in (*self.actor_target.parameters(), *self.critics_target.parameters()):
+            p.requires_grad_(False)
+        self.actor_optimizer = torch.optim.Adam(self.actor.parameters(), lr=s.actor_lr)
+        self.critic_optimizer = torch.optim.Adam(self.critics.parameters(), lr=s.critic_lr)
+        self.half_range = torch.as_tensor((self.high - self.low) / 2)
+        self.updates = 0  # critic updates done
+        self.actor_updates = 0
+        self.last_losses: dict[str, float] = {"critic": float("nan"), "actor": float("nan")}
+
+    # the update ------------------------------------------------------------------------------
+    def target(self, batch: Batch) -> torch.Tensor:
+        """``y = scale r + gamma (1 - terminated) min_i Q_i'(s', mu'(s') [+ clipped noise])``."""
+        s = self.settings
+        with torch.no_grad():
+            next_action = self.actor_target(batch.next_obs)
+            if s.twin:
+                noise = torch.randn_like(next_action) * s.target_noise
+                noise = noise.clamp(-s.noise_clip, s.noise_clip) * self.half_range
+                low, high = self.actor.bias - self.actor.scale, self.actor.bias + self.actor.scale
+                next_action = torch.max(torch.min(next_action + noise, high), low)
+            q_next = torch.stack([q(batch.next_obs, next_action) for q in self.critics_target])
+            q_next = q_next.min(dim=0).values
+            return s.reward_scale * batch.reward + s.gamma * (1 - batch.terminated) * q_next
+
+    def update(self, batch: Batch) -> dict[str, float]:
+        """One critic step, and (every ``actor_every``) one actor step and target update."""
+        s = self.settings
+        y = self.target(batch)
+        q_values = [q(batch.obs, batch.action) for q in self.critics]
+        critic_loss = sum(F.mse_loss(q, y) for q in q_values)
+        self.critic_optimizer.zero_grad(set_to_none=True)
+        critic_loss.backward()
+        if s.max_grad_norm is not None:
+            nn.utils.clip_grad_norm_(self.critics.parameters(), s.max_grad_norm)
+        self.critic_optimizer.step()
+        self.updates += 1
+        losses = {"critic": float(critic_loss.detach()), "q": float(q_values[0].detach().mean())}
+        if self.updates % s.actor_every == 0:
+            actor_loss = -self.critics[0](batch.obs, self.actor(batch.obs)).mean()
+            self.actor_optimizer.zero_grad(set_to_none=True)
+            actor_loss.backward()
+            if s.max_grad_norm is not None:
+                nn.utils.clip_grad_norm_(self.actor.parameters(), s.max_grad_norm)
+            self.actor_optimizer.step()
+            self.actor_updates += 1
+            soft_update(self.actor_target, self.actor, s.tau)
+            soft_update(self.critics_target, self.critics, s.tau)
+            losses["actor"] = float(actor_loss.detach())
+        else:
+            losses["actor"] = self.last_losses.get("actor", float("nan"))
+        self.last_losses = losses
+        return losses
+
+    # persistence -----------------------------------------------------------------------------
+    def state_dict(self) -> dict[str, Any]:
+        """Everything a resumed learner needs: networks, targets, optimizers, counters (plain
+        tensors and numbers, loadable with ``torch.load(weights_only=True)``)."""
+
+        def copy_state(module: nn.Module) -> dict[str, torch.Tensor]:
+            return {k: v.detach().clone() for k, v in module.state_dict().items()}
+
+        return {
+            "settings": self.settings.model_dump(mode="json"),
+            "obs_dim": self.obs_dim,
+            "low": self.low.tolist(),
+            "high": self.high.tolist(),
+            "actor": copy_state(self.actor),
+            "critics": copy_state(self.critics),
+            "actor_target": copy_state(self.actor_target),
+            "critics_target": copy_state(self.critics_target),
+            "actor_optimizer": self.actor_optimizer.state_dict(),
+            "critic_optimizer": self.critic_optimizer.state_dict(),
+            "updates": self.updates,
+            "actor_updates": self.actor_updates,
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore :meth:`state_dict`; ``ValueError`` if it is another network's."""
+        mine = self.settings.model_dump(mode="json")
+        theirs = state.get("settings", {})
+        for key in ("algorithm", "actor_hidden", "critic_hidden"):
+            if list(np.atleast_1d(mine[key])) != list(np.atleast_1d(theirs.get(key))):
+                raise ValueError(f"checkpoint {key} {theirs.get(key)!r}, learner {mine[key]!r}")
+        if state.get("obs_dim") != self.obs_dim or state.get("low") != self.low.tolist():
+            raise ValueError("checkpoint of another observation or action space")
+        self.actor.load_state_dict(state["actor"])
+        self.critics.load_state_dict(state["critics"])
+        self.actor_target.load_state_dict(state["actor_target"])
+        self.critics_target.load_state_dict(state["critics_target"])
+        self.actor_optimizer.load_state_dict(state["actor_optimizer"])
+        self.critic_optimizer.load_state_dict(state["critic_optimizer"])
+        self.updates = int(state["updates"])
+        self.actor_updates = int(state["actor_updates"])
+
+
+# exploration (the actors' side) ----------------------------------------------------------------
+class ExplorationSettings(BaseModel):
+    """How an exploring actor perturbs the deterministic policy (TD3's defaults)."""
+
+    noise: Literal["gaussian", "ou"] = Field(
+        default="gaussian", description="gaussian (TD3) or ou (Ornstein-Uhlenbeck, DDPG paper)"
+    )
+    sigma: float = Field(
+        default=0.1, ge=0, description="noise std, as a fraction of the action half-range"
+    )
+    ou_theta: float = Field(default=0.15, ge=0, description="ou: mean reversion rate")
+    random_steps: int = Field(
+        default=1000, ge=0, description="uniformly random actions for an actor's first steps"
+    )
+
+    def make_noise(
+        self, action_dim: int, rng: np.random.Generator
+    ) -> GaussianNoise | OrnsteinUhlenbeckNoise:
+        if self.noise == "ou":
+            return OrnsteinUhlenbeckNoise(action_dim, self.sigma, rng, theta=self.ou_theta)
+        return GaussianNoise(action_dim, self.sigma, rng)
+
+
+class GaussianNoise:
+    """Independent ``N(0, sigma^2)`` per step and dimension (TD3's exploration)."""
+
+    def __init__(self, action_dim: int, sigma: float, rng: np.random.Generator) -> None:
+        self.action_dim, self.sigma, self.rng = action_dim, sigma, rng
+
+    def reset(self) -> None:
+        """Nothing to forget between episodes."""
+
+    def __call__(self) -> np.ndarray:
+        return self.rng.normal(0.0, self.sigma, self.action_dim).astype(np.float32)
+
+
+class OrnsteinUhlenbeckNoise:
+    """Temporally correlated noise ``x += theta (mu - x) dt + sigma sqrt(dt) N(0, 1)`` (the DDPG
+    paper's, theta 0.15, sigma 0.2), reset to ``mu`` at each episode's start."""
+
+    def __init__(
+        self,
+        action_dim: int,
+        sigma: float,
+        rng: np.random.Generator,
+        theta: float = 0.15,
+        dt: float = 1.0,
+        mu: float = 0.0,
+    ) -> None:
+        self.action_dim, self.sigma, self.rng = action_dim, sigma, rng
+        self.theta, self.dt, self.mu = theta, dt, mu
+        self.state = np.full(action_dim, mu, dtype=np.float64)
+
+    def reset(self) -> None:
+        self.state[:] = self.mu
+
+    def __call__(self) -> np.ndarray:
+        drift = self.theta * (self.mu - self.state) * self.dt
+        shock = self.sigma * np.sqrt(self.dt) * self.rng.normal(size=self.action_dim)
+        self.state = self.state + drift + shock
+        return self.state.astype(np.float32)
+
+
+def exploring_action(
+    actor: DeterministicActor,
+    obs: np.ndarray,
+    noise: GaussianNoise | OrnsteinUhlenbeckNoise,
+    low: np.ndarray,
+    high: np.ndarray,
+) -> np.ndarray:
+    """``clip(mu(s) + noise * half-range, low, high)``: the exploring actors' behaviour."""
+    half = (np.asarray(high) - np.asarray(low)) / 2
+    action = actor.act(obs) + noise() * half
+    return np.clip(action, low, high).astype(np.float32)
+
+
+# an in-process replay buffer (the baseline the replay learner is benchmarked against) ------------
+class ReplayBuffer:
+    """A fixed-size ring of transitions sampled uniformly (for in-process training and the
+    benchmark baseline; the service samples the replay server instead)."""
+
+    def __init__(self, obs_dim: int, action_dim: int, capacity: int, seed: int = 0) -> None:
+        self.capacity = int(capacity)
+        self.obs = np.zeros((capacity, obs_dim), np.float32)
+        self.next_obs = np.zeros((capacity, obs_dim), np.float32)
+        self.action = np.zeros((capacity, action_dim), np.float32)
+        self.reward = np.zeros(capacity, np.float32)
+        self.terminated = np.zeros(capacity, np.float32)
+        self.size = 0
+        self._next = 0
+        self.rng = np.random.default_rng(seed)
+
+    def add(
+        self, obs: np.ndarray, action: np.ndarray, reward: float, next_obs: np.ndarray, term: bool
+    ) -> None:
+        i = self._next
+        self.obs[i], self.action[i], self.reward[i] = np.ravel(obs), np.ravel(action), reward
+        self.next_obs[i], self.terminated[i] = np.ravel(next_obs), float(term)
+        self._next = (i + 1) % self.capacity
+        self.size = min(self.size + 1, self.capacity)
+
+    def sample_arrays(self, count: int) -> dict[str, np.ndarray]:
+        idx = self.rng.integers(0, self.size, size=count)
+        return {
+            "obs": self.obs[idx],
+            "action": self.action[idx],
+            "reward": self.reward[idx],
+            "next_obs": self.next_obs[idx],
+            "terminated": self.terminated[idx],
+        }
