@@ -305,6 +305,7 @@ class DDPGAgent:
             "critic_optimizer": self.critic_optimizer.state_dict(),
             "updates": self.updates,
             "actor_updates": self.actor_updates,
+            "last_losses": dict(self.last_losses),
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
@@ -324,6 +325,7 @@ class DDPGAgent:
         self.critic_optimizer.load_state_dict(state["critic_optimizer"])
         self.updates = int(state["updates"])
         self.actor_updates = int(state["actor_updates"])
+        self.last_losses = {k: float(v) for k, v in state.get("last_losses", {}).items()}
 
 
 # exploration (the actors' side) ----------------------------------------------------------------
