@@ -90,23 +90,58 @@ def env_command(
     gamma: Gamma = 0.995,
     entropy_coef: Entropy = 0.01,
     max_steps: Annotated[int | None, typer.Option(help="stop after this many env steps")] = None,
+    explore: Annotated[
+        bool,
+        typer.Option(
+            "--explore/--no-explore",
+            envvar="SEASNAKE_ACTOR_EXPLORE",
+            help="act for the replay learner (--kind ddpg): deterministic policy + noise, "
+            "stream transitions, no gradients",
+        ),
+    ] = False,
+    exploration: Annotated[
+        str,
+        typer.Option(
+            envvar="SEASNAKE_ACTOR_EXPLORATION",
+            help='--explore: ExplorationSettings as JSON, e.g. {"noise": "ou", "sigma": 0.2}',
+        ),
+    ] = "",
     connect: Connect = None,
     namespace: Namespace = None,
     actor_id: ActorId = None,
 ) -> None:
-    """One environment copy (any registered gymnasium id) as an A3C worker."""
+    """One environment copy (any registered gymnasium id) as an A3C worker, or (--explore) an
+    exploring actor for the replay learner."""
     from seasnake.services.actors.env_actor import run_env_actor
     from seasnake.services.actors.runtime import actor_runtime, setup_logging
 
     setup_logging()
     kwargs = _json_kwargs(env_kwargs)
     settings = _settings(n_steps, gamma, entropy_coef)
+    explore_settings = _exploration(exploration) if explore else None
     with actor_runtime("env", _bus(connect, namespace), actor_id) as ctx:
         _report(
             run_env_actor(
-                ctx, env_id, env_kwargs=kwargs, seed=seed, settings=settings, max_steps=max_steps
+                ctx,
+                env_id,
+                env_kwargs=kwargs,
+                seed=seed,
+                settings=settings,
+                max_steps=max_steps,
+                exploration=explore_settings,
             )
         )
+
+
+def _exploration(text: str) -> Any:
+    from pydantic import ValidationError
+
+    from seasnake.common.exploration import ExplorationSettings
+
+    try:
+        return ExplorationSettings(**_json_kwargs(text))
+    except ValidationError as exc:
+        raise typer.BadParameter(f"--exploration: {exc}") from None
 
 
 @actor_app.command("body")
@@ -199,10 +234,15 @@ def offline_command(
     with actor_runtime("offline", _bus(connect, namespace), actor_id) as ctx:
         _report(
             run_offline(
-                ctx, window, episodes_per_gradient=episodes, length=length,
-                source=source, seed=seed, settings=settings,  # type: ignore[arg-type]
+                ctx,
+                window,
+                episodes_per_gradient=episodes,
+                length=length,
+                source=source,
+                seed=seed,
+                settings=settings,  # type: ignore[arg-type]
             )
-        )  # fmt: skip
+        )
 
 
 @actor_app.command("recorder")

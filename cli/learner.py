@@ -33,6 +33,20 @@ def _widths(text: str | None) -> tuple[int, int] | None:
     return int(parts[0]), int(parts[1])
 
 
+def _json_object(text: str | None, flag: str) -> dict | None:
+    if text is None:
+        return None
+    import json
+
+    try:
+        value = json.loads(text)
+    except ValueError as exc:
+        raise typer.BadParameter(f"{flag} is not JSON: {exc}") from None
+    if not isinstance(value, dict):
+        raise typer.BadParameter(f'{flag} must be a JSON object like {{"algorithm": "td3"}}')
+    return value
+
+
 S = LearnerSettings  # every option's default and help come from this class's fields
 
 
@@ -61,6 +75,8 @@ def learner(
     actor_hidden: Annotated[str | None, option(S, "actor_hidden")] = None,
     critic_hidden: Annotated[int | None, option(S, "critic_hidden")] = None,
     seed: Annotated[int | None, option(S, "seed")] = None,
+    ddpg: Annotated[str | None, option(S, "ddpg")] = None,
+    replay_batches: Annotated[int | None, option(S, "replay_batches")] = None,
     connect_timeout: Annotated[
         float | None, option(S, "connect_timeout_s", "--connect-timeout")
     ] = None,
@@ -82,6 +98,7 @@ def learner(
     given = {name: value for name, value in locals().items() if name in FLAG_FIELDS}
     given = {FLAG_FIELDS[name]: value for name, value in given.items()}
     given["actor_hidden"] = _widths(actor_hidden)
+    given["ddpg"] = _json_object(ddpg, "--ddpg")
     bus_given = {"zenoh_connect": connect, "namespace": namespace}
     try:
         settings = LearnerSettings.from_flags(**given)

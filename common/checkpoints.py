@@ -24,6 +24,7 @@ from typing import Any
 
 import torch
 
+from seasnake.common.deterministic_actor import DeterministicActor, build_policy
 from seasnake.common.model import ActorCritic, ModelSpec
 
 FORMAT = "seasnake-learner-checkpoint"
@@ -160,10 +161,11 @@ def prune_checkpoints(directory: str | Path, keep: int) -> list[Path]:
     return doomed
 
 
-def model_from_checkpoint(payload: Mapping[str, Any]) -> ActorCritic:
-    """Rebuild the network stored in a loaded checkpoint."""
+def model_from_checkpoint(payload: Mapping[str, Any]) -> ActorCritic | DeterministicActor:
+    """Rebuild the network stored in a loaded checkpoint (the replay learner's: its
+    deterministic actor)."""
     try:
-        model = ActorCritic(ModelSpec.model_validate(payload["model_spec"]))
+        model = build_policy(ModelSpec.model_validate(payload["model_spec"]))
         model.load_state_dict(payload["model_state"])
     except (ValueError, RuntimeError, KeyError, TypeError) as exc:
         first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
@@ -172,8 +174,9 @@ def model_from_checkpoint(payload: Mapping[str, Any]) -> ActorCritic:
     return model
 
 
-def load_policy(path: str | Path) -> ActorCritic:
-    """The trained network of a checkpoint file (or of the newest one in a directory)."""
+def load_policy(path: str | Path) -> ActorCritic | DeterministicActor:
+    """The trained network of a checkpoint file (or of the newest one in a directory); for a
+    replay-learner (DDPG/TD3) checkpoint, its deterministic actor (``policy.act(obs)``)."""
     path = Path(path)
     if path.is_dir():
         newest = latest_checkpoint(path)

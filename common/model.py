@@ -35,6 +35,11 @@ class ModelSpec(BaseModel):
     value_activation: Literal["relu", "none"] = "relu"
     action_low: list[float] = Field(default_factory=list)
     action_high: list[float] = Field(default_factory=list)
+    policy: Literal["actor_critic", "deterministic"] = Field(
+        default="actor_critic",
+        description="actor_critic: ActorCritic below; deterministic: the replay learner's "
+        "DDPG/TD3 actor (common/deterministic_actor.py), continuous actions only",
+    )
 
     @classmethod
     def from_spaces(

@@ -8,16 +8,18 @@ import numpy as np
 import pytest
 import torch
 
+from seasnake.common.exploration import (
+    ExplorationSettings,
+    GaussianNoise,
+    OrnsteinUhlenbeckNoise,
+    exploring_action,
+)
 from seasnake.services.learner.ddpg import (
     BadBatch,
     DDPGAgent,
     DDPGSettings,
-    ExplorationSettings,
-    GaussianNoise,
-    OrnsteinUhlenbeckNoise,
     ReplayBuffer,
     check_batch,
-    exploring_action,
     soft_update,
 )
 

@@ -6,6 +6,13 @@ it takes the newest weights: ``services/learner/client.py``), compute the rollou
 them and push it. Row environments (``seasnake/SnakeWindows-v0``: obs ``(6, 7)``,
 ``MultiDiscrete([9] * 6)``) apply the one policy to every row, as the paper's windows share one
 network.
+
+With ``exploration`` set (``seasnake actor env --explore``), the actor only acts and streams,
+for the replay learner (``seasnake learner --kind ddpg``): it runs the learner's deterministic
+policy plus exploration noise (:mod:`seasnake.common.exploration`: Gaussian or
+Ornstein-Uhlenbeck), uniformly random actions for its first ``random_steps``, streams every
+transition to replay, takes the newest published weights every ``weights_every`` steps and at
+each episode's end, and never sends a gradient. Any number of them can join.
 """
 
 from __future__ import annotations
@@ -13,11 +20,13 @@ from __future__ import annotations
 import logging
 import time
 from collections import deque
+from collections.abc import Callable
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 
+from seasnake.common.exploration import ExplorationSettings, exploring_action
 from seasnake.common.model import ModelSpec
 from seasnake.services.actors.a3c import RolloutBuilder, compute_gradient
 from seasnake.services.actors.replay_adder import ReplayAdder
@@ -51,15 +60,33 @@ def run_env_actor(
     clients: BusClientSettings | None = None,
     max_steps: int | None = None,
     log_every_s: float = 10.0,
+    exploration: ExplorationSettings | None = None,
 ) -> dict[str, Any]:
     """Run until stopped (or ``max_steps`` env steps); return the actor's counters."""
+    if exploration is not None:
+        return run_exploring_actor(
+            ctx,
+            env_id,
+            exploration,
+            env_kwargs=env_kwargs,
+            seed=seed,
+            learner_settings=learner_settings,
+            clients=clients,
+            max_steps=max_steps,
+            log_every_s=log_every_s,
+        )
     settings = settings or A3CSettings()
     env = make_env(env_id, env_kwargs)
     expected = ModelSpec.from_spaces(env.observation_space, env.action_space)
     learner = LearnerClient(
-        ctx.session, ctx.keys, ctx.actor_id, ctx.kind, same_shape_check(expected),
-        learner_settings, stop=ctx.stop,
-    )  # fmt: skip
+        ctx.session,
+        ctx.keys,
+        ctx.actor_id,
+        ctx.kind,
+        same_shape_check(expected),
+        learner_settings,
+        stop=ctx.stop,
+    )
     adder = ReplayAdder(ctx.session, ctx.keys, ctx.actor_id, ctx.kind, env_id, clients)
     counters: dict[str, Any] = {"env_steps": 0, "episodes": 0, "gradients": 0}
     recent: deque[float] = deque(maxlen=20)
@@ -105,15 +132,120 @@ def run_env_actor(
                 log.info(
                     "%s: steps %d episodes %d mean return %.1f weights v%d pushed %d "
                     "dropped %d transitions sent %d",
-                    ctx.actor_id, counters["env_steps"], counters["episodes"], mean,
-                    learner.version, learner.sent, learner.dropped, adder.sent_transitions,
-                )  # fmt: skip
+                    ctx.actor_id,
+                    counters["env_steps"],
+                    counters["episodes"],
+                    mean,
+                    learner.version,
+                    learner.sent,
+                    learner.dropped,
+                    adder.sent_transitions,
+                )
     finally:
         adder.close()
         learner.close()
         env.close()
     counters.update(
-        pushed=learner.sent, dropped=learner.dropped,
-        transitions=adder.sent_transitions, mean_return=float(np.mean(recent)) if recent else None,
-    )  # fmt: skip
+        pushed=learner.sent,
+        dropped=learner.dropped,
+        transitions=adder.sent_transitions,
+        mean_return=float(np.mean(recent)) if recent else None,
+    )
+    return counters
+
+
+def deterministic_check(expected: ModelSpec) -> Callable[[ModelSpec], str | None]:
+    """The learner must publish a deterministic policy with this env's inputs and outputs."""
+    same = same_shape_check(expected)
+
+    def check(spec: ModelSpec) -> str | None:
+        if spec.policy != "deterministic":
+            return f"policy: learner {spec.policy!r}, an exploring actor needs 'deterministic'"
+        return same(spec)
+
+    return check
+
+
+def run_exploring_actor(
+    ctx: ActorContext,
+    env_id: str,
+    exploration: ExplorationSettings,
+    *,
+    env_kwargs: dict[str, Any] | None = None,
+    seed: int | None = None,
+    learner_settings: LearnerClientSettings | None = None,
+    clients: BusClientSettings | None = None,
+    max_steps: int | None = None,
+    log_every_s: float = 10.0,
+    weights_every: int = 50,
+) -> dict[str, Any]:
+    """Act with ``mu(s) + noise``, stream every transition, send no gradients."""
+    env = make_env(env_id, env_kwargs)
+    space = env.action_space
+    low = np.asarray(space.low, np.float32)
+    high = np.asarray(space.high, np.float32)
+    expected = ModelSpec.from_spaces(env.observation_space, space)
+    learner = LearnerClient(
+        ctx.session,
+        ctx.keys,
+        ctx.actor_id,
+        ctx.kind,
+        deterministic_check(expected),
+        learner_settings,
+        stop=ctx.stop,
+    )
+    adder = ReplayAdder(ctx.session, ctx.keys, ctx.actor_id, ctx.kind, env_id, clients)
+    rng = np.random.default_rng(seed)
+    space.seed(None if seed is None else seed + 1)
+    noise = exploration.make_noise(low.size, rng)
+    counters: dict[str, Any] = {"env_steps": 0, "episodes": 0, "gradients": 0, "successes": 0}
+    recent: deque[float] = deque(maxlen=20)
+    try:
+        if not learner.wait_ready():
+            return counters
+        log.info("%s: exploring %s with weights v%d", ctx.actor_id, env_id, learner.version)
+        obs, _ = env.reset(seed=seed)
+        episode_return, last_log = 0.0, time.monotonic()
+        while not ctx.stop.is_set() and (max_steps is None or counters["env_steps"] < max_steps):
+            if counters["env_steps"] < exploration.random_steps:
+                action = space.sample()
+            else:
+                assert learner.model is not None
+                action = exploring_action(learner.model, obs, noise, low, high)
+            next_obs, reward, terminated, truncated, info = env.step(action)
+            counters["env_steps"] += 1
+            episode_return += float(reward)
+            adder.add(obs, action, float(reward), next_obs, terminated, truncated)
+            obs = next_obs
+            if terminated or truncated:
+                recent.append(episode_return)
+                counters["episodes"] += 1
+                counters["successes"] += int(bool(info.get("is_success", False)))
+                episode_return = 0.0
+                obs, _ = env.reset()
+                noise.reset()
+                learner.update()
+            elif counters["env_steps"] % weights_every == 0:
+                learner.update()
+            if time.monotonic() - last_log > log_every_s:
+                last_log = time.monotonic()
+                mean = float(np.mean(recent)) if recent else float("nan")
+                log.info(
+                    "%s: steps %d episodes %d mean return %.2f weights v%d transitions sent %d",
+                    ctx.actor_id,
+                    counters["env_steps"],
+                    counters["episodes"],
+                    mean,
+                    learner.version,
+                    adder.sent_transitions,
+                )
+    finally:
+        adder.close()
+        learner.close()
+        env.close()
+    counters.update(
+        transitions=adder.sent_transitions,
+        weights_version=learner.version,
+        mean_return=float(np.mean(recent)) if recent else None,
+    )
     return counters

@@ -52,6 +52,7 @@ from pydantic import BaseModel, Field
 
 from seasnake.common.buffered_publisher import BufferedPublisher
 from seasnake.common.codec import FrameError, decode, encode, require
+from seasnake.common.deterministic_actor import DeterministicActor, build_policy
 from seasnake.common.keys import Keys
 from seasnake.common.messages import sequence_start
 from seasnake.common.messages.learner import GradientPacket, WeightsMessage
@@ -127,7 +128,7 @@ def model_size(spec: ModelSpec) -> int:
     can be built from (negative or overflowing layer sizes) is a ``bad_model`` FrameError."""
     try:
         with torch.device("meta"):
-            return ActorCritic(spec).num_params()
+            return build_policy(spec).num_params()
     except RuntimeError as exc:
         raise FrameError("bad_model", str(exc).splitlines()[0]) from None
 
@@ -245,7 +246,7 @@ class LearnerClient:
             session, keys.learner_gradients, self.settings.max_pending_gradients
         )
         self.seq = sequence_start()
-        self.model: ActorCritic | None = None
+        self.model: ActorCritic | DeterministicActor | None = None
         self.version = -1  # the version ``model`` holds: what pushed gradients are stamped with
         self.errors: Counter[str] = Counter()  # weights that arrived but do not fit this actor
         self._generation = 0  # the weights' generation the copy holds
@@ -300,7 +301,7 @@ class LearnerClient:
                 self._bad_version = version
             return False
         if self.model is None or self.model.spec != spec:
-            self.model = ActorCritic(spec)
+            self.model = build_policy(spec)
             self._params = list(self.model.parameters())
             self._sizes = [p.numel() for p in self._params]
         try:

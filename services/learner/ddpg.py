@@ -32,6 +32,9 @@ from pydantic import BaseModel, Field
 from torch import nn
 from torch.nn import functional as F
 
+from seasnake.common.deterministic_actor import DeterministicActor, mlp
+from seasnake.common.model import ModelSpec
+
 
 class DDPGSettings(BaseModel):
     """Every hyperparameter of the DDPG/TD3 update, with the TD3 paper's values as defaults."""
@@ -39,8 +42,8 @@ class DDPGSettings(BaseModel):
     algorithm: Literal["ddpg", "td3"] = Field(
         default="ddpg", description="ddpg: one critic; td3: twin critics, smoothing, delay"
     )
-    actor_hidden: tuple[int, ...] = Field(default=(256, 256), description="actor ReLU widths")
-    critic_hidden: tuple[int, ...] = Field(default=(256, 256), description="critic ReLU widths")
+    actor_hidden: tuple[int, int] = Field(default=(256, 256), description="actor ReLU widths")
+    critic_hidden: tuple[int, int] = Field(default=(256, 256), description="critic ReLU widths")
     gamma: float = Field(default=0.99, gt=0, le=1, description="discount factor")
     tau: float = Field(default=0.005, gt=0, le=1, description="soft target update rate")
     actor_lr: float = Field(default=3e-4, gt=0, description="Adam learning rate of the actor")
@@ -71,57 +74,10 @@ class DDPGSettings(BaseModel):
         return 2 if self.algorithm == "td3" else 1
 
 
-def mlp(sizes: list[int]) -> nn.Sequential:
-    """Linear layers with ReLU between them (none after the last)."""
-    layers: list[nn.Module] = []
-    for i in range(len(sizes) - 1):
-        layers.append(nn.Linear(sizes[i], sizes[i + 1]))
-        if i < len(sizes) - 2:
-            layers.append(nn.ReLU())
-    return nn.Sequential(*layers)
-
-
-class DeterministicActor(nn.Module):
-    """``mu(s)``: an MLP whose tanh output is scaled to the action box ``[low, high]``."""
-
-    def __init__(
-        self, obs_dim: int, low: np.ndarray, high: np.ndarray, hidden: tuple[int, ...]
-    ) -> None:
-        super().__init__()
-        low_t = torch.as_tensor(np.asarray(low, dtype=np.float32))
-        high_t = torch.as_tensor(np.asarray(high, dtype=np.float32))
-        self.net = mlp([obs_dim, *hidden, low_t.numel()])
-        self.register_buffer("scale", (high_t - low_t) / 2)
-        self.register_buffer("bias", (high_t + low_t) / 2)
-
-    def forward(self, obs: torch.Tensor) -> torch.Tensor:
-        return torch.tanh(self.net(obs)) * self.scale + self.bias
-
-    @torch.no_grad()
-    def act(self, obs: np.ndarray) -> np.ndarray:
-        """The deterministic action for one observation, float32 ``(action_dim,)``."""
-        x = torch.as_tensor(np.asarray(obs, dtype=np.float32).reshape(1, -1))
-        return self(x)[0].numpy()
-
-    # flat views for the wire (the parameters only: the scale buffers follow from the spec)
-    def num_params(self) -> int:
-        return sum(p.numel() for p in self.parameters())
-
-    def flat_params(self) -> np.ndarray:
-        return nn.utils.parameters_to_vector(self.parameters()).detach().numpy().astype(np.float32)
-
-    def load_flat_params(self, flat: np.ndarray) -> None:
-        vector = torch.as_tensor(np.asarray(flat, dtype=np.float32))
-        if vector.numel() != self.num_params():
-            raise ValueError(f"expected {self.num_params()} parameters, got {vector.numel()}")
-        with torch.no_grad():
-            nn.utils.vector_to_parameters(vector, self.parameters())
-
-
 class Critic(nn.Module):
     """``Q(s, a)``: an MLP on the concatenated observation and action."""
 
-    def __init__(self, obs_dim: int, action_dim: int, hidden: tuple[int, ...]) -> None:
+    def __init__(self, obs_dim: int, action_dim: int, hidden: tuple[int, int]) -> None:
         super().__init__()
         self.net = mlp([obs_dim + action_dim, *hidden, 1])
 
@@ -225,7 +181,16 @@ class DDPGAgent:
             raise ValueError("the action box needs finite low < high in every dimension")
         self.action_dim = int(self.low.size)
         torch.manual_seed(seed)
-        self.actor = DeterministicActor(obs_dim, self.low, self.high, s.actor_hidden)
+        self.spec = ModelSpec(
+            obs_dim=self.obs_dim,
+            action_kind="continuous",
+            action_dim=self.action_dim,
+            action_low=self.low.tolist(),
+            action_high=self.high.tolist(),
+            actor_hidden=s.actor_hidden,
+            policy="deterministic",
+        )
+        self.actor = DeterministicActor(self.spec)
         self.critics = nn.ModuleList(
             [Critic(obs_dim, self.action_dim, s.critic_hidden) for _ in range(2 if s.twin else 1)]
         )
@@ -326,82 +291,6 @@ class DDPGAgent:
         self.updates = int(state["updates"])
         self.actor_updates = int(state["actor_updates"])
         self.last_losses = {k: float(v) for k, v in state.get("last_losses", {}).items()}
-
-
-# exploration (the actors' side) ----------------------------------------------------------------
-class ExplorationSettings(BaseModel):
-    """How an exploring actor perturbs the deterministic policy (TD3's defaults)."""
-
-    noise: Literal["gaussian", "ou"] = Field(
-        default="gaussian", description="gaussian (TD3) or ou (Ornstein-Uhlenbeck, DDPG paper)"
-    )
-    sigma: float = Field(
-        default=0.1, ge=0, description="noise std, as a fraction of the action half-range"
-    )
-    ou_theta: float = Field(default=0.15, ge=0, description="ou: mean reversion rate")
-    random_steps: int = Field(
-        default=1000, ge=0, description="uniformly random actions for an actor's first steps"
-    )
-
-    def make_noise(
-        self, action_dim: int, rng: np.random.Generator
-    ) -> GaussianNoise | OrnsteinUhlenbeckNoise:
-        if self.noise == "ou":
-            return OrnsteinUhlenbeckNoise(action_dim, self.sigma, rng, theta=self.ou_theta)
-        return GaussianNoise(action_dim, self.sigma, rng)
-
-
-class GaussianNoise:
-    """Independent ``N(0, sigma^2)`` per step and dimension (TD3's exploration)."""
-
-    def __init__(self, action_dim: int, sigma: float, rng: np.random.Generator) -> None:
-        self.action_dim, self.sigma, self.rng = action_dim, sigma, rng
-
-    def reset(self) -> None:
-        """Nothing to forget between episodes."""
-
-    def __call__(self) -> np.ndarray:
-        return self.rng.normal(0.0, self.sigma, self.action_dim).astype(np.float32)
-
-
-class OrnsteinUhlenbeckNoise:
-    """Temporally correlated noise ``x += theta (mu - x) dt + sigma sqrt(dt) N(0, 1)`` (the DDPG
-    paper's, theta 0.15, sigma 0.2), reset to ``mu`` at each episode's start."""
-
-    def __init__(
-        self,
-        action_dim: int,
-        sigma: float,
-        rng: np.random.Generator,
-        theta: float = 0.15,
-        dt: float = 1.0,
-        mu: float = 0.0,
-    ) -> None:
-        self.action_dim, self.sigma, self.rng = action_dim, sigma, rng
-        self.theta, self.dt, self.mu = theta, dt, mu
-        self.state = np.full(action_dim, mu, dtype=np.float64)
-
-    def reset(self) -> None:
-        self.state[:] = self.mu
-
-    def __call__(self) -> np.ndarray:
-        drift = self.theta * (self.mu - self.state) * self.dt
-        shock = self.sigma * np.sqrt(self.dt) * self.rng.normal(size=self.action_dim)
-        self.state = self.state + drift + shock
-        return self.state.astype(np.float32)
-
-
-def exploring_action(
-    actor: DeterministicActor,
-    obs: np.ndarray,
-    noise: GaussianNoise | OrnsteinUhlenbeckNoise,
-    low: np.ndarray,
-    high: np.ndarray,
-) -> np.ndarray:
-    """``clip(mu(s) + noise * half-range, low, high)``: the exploring actors' behaviour."""
-    half = (np.asarray(high) - np.asarray(low)) / 2
-    action = actor.act(obs) + noise() * half
-    return np.clip(action, low, high).astype(np.float32)
 
 
 # an in-process replay buffer (the baseline the replay learner is benchmarked against) ------------

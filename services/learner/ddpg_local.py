@@ -16,13 +16,12 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from seasnake.common.exploration import ExplorationSettings, exploring_action
 from seasnake.services.learner.ddpg import (
     DDPGAgent,
     DDPGSettings,
-    ExplorationSettings,
     ReplayBuffer,
     check_batch,
-    exploring_action,
 )
 
 Policy = Callable[[np.ndarray], np.ndarray]

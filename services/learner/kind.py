@@ -126,6 +126,7 @@ class LearnerKind(abc.ABC):
 #: Built-in kinds: name -> "module:Class", imported on use (adding a kind is one line here).
 KINDS: dict[str, str] = {
     "a3c": "seasnake.services.learner.a3c_learner:A3CGradientLearner",
+    "ddpg": "seasnake.services.learner.replay_learner:ReplayDDPGLearner",
 }
 _registered: dict[str, type[LearnerKind]] = {}
 

@@ -19,20 +19,35 @@ from pydantic_settings import SettingsConfigDict
 
 from seasnake.common.model import ModelSpec, window_policy_spec
 from seasnake.common.settings import ProcessSettings
+from seasnake.services.learner.ddpg import DDPGSettings
 
 
 class LearnerSettings(ProcessSettings):
     """Configuration of one learner process (``seasnake learner`` derives its flags from it)."""
 
     model_config = SettingsConfigDict(
-        env_prefix="SEASNAKE_LEARNER_", extra="ignore", validate_default=True
+        env_prefix="SEASNAKE_LEARNER_",
+        extra="ignore",
+        validate_default=True,
+        env_nested_delimiter="__",
     )
 
     # algorithm -----------------------------------------------------------------------------
     kind: str = Field(
         default="a3c",
         description="learning algorithm (services/learner/kind.py KINDS): a3c = apply actors' "
-        "A3C gradients with Adam",
+        "A3C gradients with Adam; ddpg = DDPG/TD3 on batches sampled from replay (needs --env)",
+    )
+    ddpg: DDPGSettings = Field(
+        default_factory=DDPGSettings,
+        description="kind ddpg: the DDPG/TD3 hyperparameters (JSON, or "
+        "SEASNAKE_LEARNER_DDPG__<FIELD>)",
+    )
+    replay_batches: int = Field(
+        default=4,
+        ge=1,
+        le=256,
+        description="kind ddpg: batches fetched per replay sample request (one update each)",
     )
 
     # model ---------------------------------------------------------------------------------
@@ -112,6 +127,25 @@ class LearnerSettings(ProcessSettings):
         if self.env is None:
             return window_policy_spec(**widths)
         return spec_from_env(self.env, **widths)
+
+
+def env_spaces(env_id: str) -> tuple[object, object]:
+    """An environment's observation and action spaces (built once, then closed)."""
+    import importlib.util
+
+    import gymnasium
+
+    if importlib.util.find_spec("seasnake.common.envs") is not None:
+        import seasnake.common.envs  # noqa: F401 - registers seasnake/* ids
+
+    try:
+        env = gymnasium.make(env_id)
+    except gymnasium.error.Error as exc:
+        raise ValueError(f"cannot build environment {env_id!r}: {exc}") from None
+    try:
+        return env.observation_space, env.action_space
+    finally:
+        env.close()
 
 
 def spec_from_env(env_id: str, **widths: object) -> ModelSpec:

@@ -1,0 +1,98 @@
+"""The deterministic policy ``mu(s)`` of DDPG/TD3, and the one place that builds any published
+network from its :class:`~seasnake.common.model.ModelSpec`.
+
+The replay learner (``services/learner/ddpg.py``) trains this actor and publishes its flat
+parameters with a spec whose ``policy`` is ``"deterministic"``; exploring actors rebuild it
+from that spec with :func:`build_policy` (which builds an ``ActorCritic`` for every other spec),
+so the wire, the learner client and the checkpoints stay the same for both kinds of network.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import torch
+from gymnasium import spaces
+from torch import nn
+
+from seasnake.common.model import ActorCritic, ModelSpec
+
+
+def mlp(sizes: list[int]) -> nn.Sequential:
+    """Linear layers with ReLU between them (none after the last)."""
+    layers: list[nn.Module] = []
+    for i in range(len(sizes) - 1):
+        layers.append(nn.Linear(sizes[i], sizes[i + 1]))
+        if i < len(sizes) - 2:
+            layers.append(nn.ReLU())
+    return nn.Sequential(*layers)
+
+
+def deterministic_spec(
+    observation_space: spaces.Space, action_space: spaces.Space, hidden: tuple[int, int]
+) -> ModelSpec:
+    """The spec of a deterministic actor for a ``Box`` observation and a bounded ``Box`` action."""
+    if not isinstance(observation_space, spaces.Box):
+        raise ValueError(f"the replay learner needs a Box observation, got {observation_space}")
+    if not isinstance(action_space, spaces.Box):
+        raise ValueError(f"the replay learner needs Box actions, got {action_space}")
+    low = np.asarray(action_space.low, dtype=float).ravel()
+    high = np.asarray(action_space.high, dtype=float).ravel()
+    if not (np.isfinite(low).all() and np.isfinite(high).all() and (high > low).all()):
+        raise ValueError("the replay learner needs finite action bounds with low < high")
+    return ModelSpec(
+        obs_dim=math.prod(observation_space.shape),
+        action_kind="continuous",
+        action_dim=low.size,
+        action_low=low.tolist(),
+        action_high=high.tolist(),
+        actor_hidden=hidden,
+        policy="deterministic",
+    )
+
+
+class DeterministicActor(nn.Module):
+    """``mu(s)``: an MLP whose tanh output is scaled to the action box ``[low, high]``."""
+
+    def __init__(self, spec: ModelSpec) -> None:
+        super().__init__()
+        if spec.policy != "deterministic" or spec.action_kind != "continuous":
+            raise ValueError("a DeterministicActor needs a deterministic, continuous spec")
+        self.spec = spec
+        low = torch.tensor(spec.action_low, dtype=torch.float32)
+        high = torch.tensor(spec.action_high, dtype=torch.float32)
+        self.net = mlp([spec.obs_dim, *spec.actor_hidden, spec.action_dim])
+        self.register_buffer("scale", (high - low) / 2)
+        self.register_buffer("bias", (high + low) / 2)
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return torch.tanh(self.net(obs)) * self.scale + self.bias
+
+    @torch.no_grad()
+    def act(self, obs: np.ndarray, greedy: bool = True) -> np.ndarray:
+        """The action for one observation, float32 ``(action_dim,)`` (always greedy: the
+        exploring actors add their noise outside)."""
+        x = torch.as_tensor(np.asarray(obs, dtype=np.float32).reshape(1, -1))
+        return self(x)[0].numpy()
+
+    # flat views for the wire (parameters only: the scale buffers follow from the spec)
+    def num_params(self) -> int:
+        return sum(p.numel() for p in self.parameters())
+
+    def flat_params(self) -> np.ndarray:
+        return nn.utils.parameters_to_vector(self.parameters()).detach().numpy().astype(np.float32)
+
+    def load_flat_params(self, flat: np.ndarray) -> None:
+        vector = torch.as_tensor(np.asarray(flat, dtype=np.float32))
+        if vector.numel() != self.num_params():
+            raise ValueError(f"expected {self.num_params()} parameters, got {vector.numel()}")
+        with torch.no_grad():
+            nn.utils.vector_to_parameters(vector, self.parameters())
+
+
+def build_policy(spec: ModelSpec) -> ActorCritic | DeterministicActor:
+    """The network a spec describes (what actors run and checkpoints hold)."""
+    if spec.policy == "deterministic":
+        return DeterministicActor(spec)
+    return ActorCritic(spec)

@@ -1,0 +1,27 @@
+# The joint-level snake of "Locomotion Control Framework for Snake-like Robot using Deep
+# Reinforcement Learning": seasnake/SnakeTarget-v0 (10 links, 9 joints, anisotropic friction,
+# target 2 m ahead) learned with DDPG from replay, the seed's settings: MLP 2 x 64 ReLU for
+# actor and critic, gamma 0.99. Two exploring env actors (Ornstein-Uhlenbeck noise, as in the
+# DDPG paper) stream transitions; the replay table bounds sampling to 256 transitions per insert.
+description: DDPG on seasnake/SnakeTarget-v0 from replay (2 exploring actors, ddpg learner), 600 s
+duration: 600
+services: [learner, replay, actor]
+overrides:
+  learner:
+    args: ["--kind", "ddpg", "--env", "seasnake/SnakeTarget-v0",
+           "--checkpoint-every-updates", "2000",
+           "--ddpg", '{"actor_hidden": [64, 64], "critic_hidden": [64, 64], "gamma": 0.99}']
+  replay:
+    environment:
+      SEASNAKE_REPLAY_TABLES: '[{"name": "seasnake/SnakeTarget-v0", "max_size": 500000, "min_size_to_sample": 2000, "samples_per_insert": 256, "error_buffer": 2048}]'
+      SEASNAKE_REPLAY_SAMPLE_TIMEOUT_S: "0.2"
+  actor:
+    replicas: 2
+    environment:
+      SEASNAKE_ENV_ID: seasnake/SnakeTarget-v0
+      SEASNAKE_ACTOR_EXPLORE: "true"
+      SEASNAKE_ACTOR_EXPLORATION: '{"noise": "ou", "sigma": 0.2, "random_steps": 1000}'
+evaluation:
+  kind: gym
+  env: seasnake/SnakeTarget-v0
+  episodes: 5
