@@ -28,6 +28,13 @@ class ExplorationSettings(BaseModel):
     random_steps: int = Field(
         default=1000, ge=0, description="uniformly random actions for an actor's first steps"
     )
+    max_steps_per_update: float | None = Field(
+        default=None,
+        gt=0,
+        description="pace: an actor past random_steps + this x the learner's version waits for "
+        "newer weights (None: never waits). 1 actor: 1.0 keeps one update per env step; "
+        "N actors: 1/N each",
+    )
 
     def make_noise(
         self, action_dim: int, rng: np.random.Generator

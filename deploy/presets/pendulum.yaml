@@ -3,12 +3,12 @@
 # Gaussian noise, 1000 random steps first) streams transitions; the replay table lets the
 # learner sample at most 256 transitions per inserted one (one batch-256 update per env step,
 # CleanRL's ratio) once it holds 1000; the ddpg learner publishes the actor's weights.
-description: DDPG on Pendulum-v1 from replay (exploring env actor, ddpg learner, replay), 300 s
-duration: 300
+description: DDPG on Pendulum-v1 from replay (exploring env actor, ddpg learner, replay), 420 s
+duration: 420
 services: [learner, replay, actor]
 overrides:
   learner:
-    args: ["--kind", "ddpg", "--env", "Pendulum-v1", "--checkpoint-every-updates", "2000",
+    args: ["--kind", "ddpg", "--env", "Pendulum-v1", "--checkpoint-every-updates", "1000", "--keep-checkpoints", "100",
            "--ddpg", '{"actor_hidden": [64, 64], "critic_hidden": [64, 64]}']
   replay:
     environment:
@@ -19,7 +19,7 @@ overrides:
     environment:
       SEASNAKE_ENV_ID: Pendulum-v1
       SEASNAKE_ACTOR_EXPLORE: "true"
-      SEASNAKE_ACTOR_EXPLORATION: '{"noise": "gaussian", "sigma": 0.1, "random_steps": 1000}'
+      SEASNAKE_ACTOR_EXPLORATION: '{"noise": "gaussian", "sigma": 0.1, "random_steps": 1000, "max_steps_per_update": 1.0}'
 evaluation:
   kind: gym
   env: Pendulum-v1

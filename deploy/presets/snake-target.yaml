@@ -9,7 +9,7 @@ services: [learner, replay, actor]
 overrides:
   learner:
     args: ["--kind", "ddpg", "--env", "seasnake/SnakeTarget-v0",
-           "--checkpoint-every-updates", "2000",
+           "--checkpoint-every-updates", "1000", "--keep-checkpoints", "100",
            "--ddpg", '{"actor_hidden": [64, 64], "critic_hidden": [64, 64], "gamma": 0.99}']
   replay:
     environment:
@@ -20,7 +20,7 @@ overrides:
     environment:
       SEASNAKE_ENV_ID: seasnake/SnakeTarget-v0
       SEASNAKE_ACTOR_EXPLORE: "true"
-      SEASNAKE_ACTOR_EXPLORATION: '{"noise": "ou", "sigma": 0.2, "random_steps": 1000}'
+      SEASNAKE_ACTOR_EXPLORATION: '{"noise": "ou", "sigma": 0.2, "random_steps": 1000, "max_steps_per_update": 0.5}'
 evaluation:
   kind: gym
   env: seasnake/SnakeTarget-v0

@@ -198,7 +198,13 @@ def run_exploring_actor(
     rng = np.random.default_rng(seed)
     space.seed(None if seed is None else seed + 1)
     noise = exploration.make_noise(low.size, rng)
-    counters: dict[str, Any] = {"env_steps": 0, "episodes": 0, "gradients": 0, "successes": 0}
+    counters: dict[str, Any] = {
+        "env_steps": 0,
+        "episodes": 0,
+        "gradients": 0,
+        "successes": 0,
+        "paced_waits": 0,
+    }
     recent: deque[float] = deque(maxlen=20)
     try:
         if not learner.wait_ready():
@@ -207,6 +213,17 @@ def run_exploring_actor(
         obs, _ = env.reset(seed=seed)
         episode_return, last_log = 0.0, time.monotonic()
         while not ctx.stop.is_set() and (max_steps is None or counters["env_steps"] < max_steps):
+            pace = exploration.max_steps_per_update
+            if pace is not None:  # stay within pace x the learner's updates (see settings)
+                if counters["env_steps"] > exploration.random_steps + pace * learner.version:
+                    adder.flush()  # the learner may be waiting for exactly these transitions
+                while (
+                    counters["env_steps"] > exploration.random_steps + pace * learner.version
+                    and not ctx.stop.is_set()
+                ):
+                    counters["paced_waits"] += 1
+                    ctx.stop.wait(0.02)
+                    learner.update()
             if counters["env_steps"] < exploration.random_steps:
                 action = space.sample()
             else:

@@ -191,6 +191,8 @@ class ReplayDDPGLearner(LearnerKind):
                 "ddpg_sampled": self.sampled,
                 "ddpg_rejected": dict(self.rejected),
                 "ddpg_rate_limited": self.rate_limited,
+                # env steps behind this checkpoint (the table's inserts at the last refresh)
+                "ddpg_table_inserted": int(self.table.get("inserted") or 0),
             },
         )
 
