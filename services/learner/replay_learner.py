@@ -99,6 +99,8 @@ class ReplayDDPGLearner(LearnerKind):
         self.replay: ReplayClient | None = None
         self.rejected: Counter[str] = Counter()
         self.rate_limited = 0
+        self.sample_errors: Counter[str] = Counter()
+        self.last_sample_error = ""
         self.replay_unavailable = 0
         self.sampled = 0  # transitions received from replay
         self.samples = RateMeter()
@@ -136,8 +138,9 @@ class ReplayDDPGLearner(LearnerKind):
         if header.error:
             if header.error.startswith(RATE_LIMITED):
                 self.rate_limited += 1
-            else:
-                self.rejected["sample_error"] += 1
+            else:  # e.g. no table yet: the sample failed, no batch came
+                self.sample_errors[header.error.split(":", 1)[0]] += 1
+                self.last_sample_error = header.error
                 log.warning("replay could not sample %s: %s", self.env_id, header.error)
                 stop.wait(0.25)
             return 0
@@ -172,7 +175,7 @@ class ReplayDDPGLearner(LearnerKind):
                 )
             )
             losses = agent.update(part)
-            if not all(np.isfinite(v) for v in losses.values()):
+            if not np.isfinite(losses["critic"]):  # counted; the check above keeps data finite
                 self.rejected["non_finite_loss"] += 1
             done += 1
         self.version += done
@@ -229,6 +232,8 @@ class ReplayDDPGLearner(LearnerKind):
             "samples_per_insert": round(self.sampled / inserted, 3) if inserted else None,
             "rate_limited": self.rate_limited,
             "replay_unavailable": self.replay_unavailable,
+            "sample_errors": dict(self.sample_errors),
+            "last_sample_error": self.last_sample_error,
             "rejected": dict(self.rejected),
             "rejected_total": sum(self.rejected.values()),
             "losses": {k: (float(v) if np.isfinite(v) else None) for k, v in losses.items()},
