@@ -134,6 +134,9 @@ class Signature:
         """Build ``env_id`` once (gymnasium) and read its spaces; ``ValueError`` if it cannot."""
         import gymnasium
 
+        if env_id.startswith("seasnake/"):  # an editable install has no .pth registration hook
+            import seasnake.common.envs  # noqa: F401 - registers the seasnake/* ids
+
         try:
             env = gymnasium.make(env_id)
         except Exception as exc:  # an unregistered id, or an env that fails to build
