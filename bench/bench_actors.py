@@ -263,6 +263,8 @@ def main() -> None:
         help="run the router inside this process (how the figures before 13 Dec 12:30 were made)",
     )
     args = parser.parse_args()
+    # `timeout` / SIGTERM: unwind through the finally below, so no service process is left behind
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
     torch.set_num_threads(1)
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     embedded = start_router([endpoint]) if args.embedded_router else None
@@ -277,8 +279,8 @@ def main() -> None:
     )
     try:
         session = open_session(bus)
-        wait_for_json(session, Keys(bus.namespace).learner_status, 60)
-        wait_for_json(session, Keys(bus.namespace).replay_status, 60)
+        wait_for_json(session, Keys(bus.namespace).learner_status, 180)
+        wait_for_json(session, Keys(bus.namespace).replay_status, 180)
         session.close()
         env_result = bench_env_actor(bus, args.steps, args.rounds)
         if args.cartpole_only:
@@ -299,7 +301,7 @@ def main() -> None:
             ["-m", "seasnake.cli.app", "learner", "--lr", FROZEN_LR], env
         )  # window policy
         session = open_session(bus)
-        wait_for_json(session, Keys(bus.namespace).learner_status, 60)
+        wait_for_json(session, Keys(bus.namespace).learner_status, 180)
         session.close()
         snake = bench_env_actor(bus, args.snake_steps, args.rounds, "seasnake/SnakeWindows-v0")
         windows = bench_windows(bus, env, args.seconds)

@@ -2,7 +2,9 @@
 
 Zenoh's callbacks only copy a frame in (a full inbox drops the frame and counts it as
 ``queue_full``), so frames are handled one at a time, in arrival order, by one thread, and a
-flood costs a counter, not memory. The bound is both a frame count and a byte budget.
+flood costs a counter, not memory. The bound is both a frame count and a byte budget. Each frame
+travels with its *sender*: the identity chunk of the key it came on (docs/security.md), ``None``
+for frames handed in by the process itself.
 """
 
 from __future__ import annotations
@@ -22,11 +24,11 @@ class Inbox:
         self.max_frames = max_frames
         self.max_bytes = max_bytes
         self.max_frame_bytes = max_frame_bytes
-        self._queue: queue.Queue[bytes] = queue.Queue(maxsize=max_frames)
+        self._queue: queue.Queue[tuple[bytes, str | None]] = queue.Queue(maxsize=max_frames)
         self._lock = threading.Lock()
         self._bytes = 0
 
-    def submit(self, frame: bytes, reject: Reject) -> bool:
+    def submit(self, frame: bytes, reject: Reject, sender: str | None = None) -> bool:
         """Queue one frame; ``False`` (and ``reject`` called) when it is over the frame limit or
         the inbox is full, by count or by bytes."""
         size = len(frame)
@@ -39,7 +41,7 @@ class Inbox:
                 return False
             self._bytes += size
         try:
-            self._queue.put_nowait(frame)
+            self._queue.put_nowait((frame, sender))
         except queue.Full:
             with self._lock:
                 self._bytes -= size
@@ -47,15 +49,15 @@ class Inbox:
             return False
         return True
 
-    def take(self, timeout: float | None) -> bytes | None:
-        """The next frame (``None`` when none came within ``timeout``; 0 = no wait)."""
+    def take(self, timeout: float | None) -> tuple[bytes, str | None] | None:
+        """The next (frame, sender) (``None`` when none came within ``timeout``; 0 = no wait)."""
         try:
-            frame = self._queue.get(timeout=timeout) if timeout else self._queue.get_nowait()
+            item = self._queue.get(timeout=timeout) if timeout else self._queue.get_nowait()
         except queue.Empty:
             return None
         with self._lock:
-            self._bytes -= len(frame)
-        return frame
+            self._bytes -= len(item[0])
+        return item
 
     def empty(self) -> bool:
         return self._queue.empty()

@@ -30,6 +30,7 @@ from typing import Any
 import torch
 import zenoh
 
+from seasnake.common.access_policy import sender_of
 from seasnake.common.bus import ConnectTimeout, connect_with_backoff
 from seasnake.common.bus_settings import BusSettings
 from seasnake.common.codec import FrameError, decode
@@ -198,9 +199,9 @@ class LearnerService(Learner, Saveable):
         self-driven kind update; then do what is due: publish, sample the rate, checkpoint,
         log scalars."""
         if self.algorithm.takes_gradients:
-            frame = self.inbox.take(timeout=TICK_S / 2)
-            if frame is not None:
-                self._handle_safely(frame)
+            item = self.inbox.take(timeout=TICK_S / 2)
+            if item is not None:
+                self._handle_safely(*item)
         else:
             self._update_safely()
         if self.inbox.empty() and self.algorithm.version != self.weights.published_version:
@@ -218,12 +219,15 @@ class LearnerService(Learner, Saveable):
             self._tensorboard.maybe_log(now, self.status)
 
     # updates -------------------------------------------------------------------------------
-    def _handle(self, frame: bytes) -> None:
+    def _handle(self, frame: bytes, sender: str | None = None) -> None:
         """Decode, check and apply one gradient frame; count every outcome."""
         try:
             packet, arrays = decode(frame, GradientPacket, max_bytes=self.settings.max_frame_bytes)
         except FrameError as exc:
             self._reject(exc.reason, exc.detail)
+            return
+        if sender is not None and sender != packet.actor_id:  # docs/security.md: binding
+            self._reject("identity_mismatch", f"actor_id {packet.actor_id!r} sent as {sender!r}")
             return
         with self._lock:
             try:
@@ -239,9 +243,9 @@ class LearnerService(Learner, Saveable):
             self.actors.packet(packet, applied=True, now=now)
         self._after_update()
 
-    def _handle_safely(self, frame: bytes) -> None:
+    def _handle_safely(self, frame: bytes, sender: str | None = None) -> None:
         try:
-            self._handle(frame)
+            self._handle(frame, sender)
         except Exception:  # a bug on one packet must not stop training: logged and counted
             log.exception("internal error while handling a gradient frame")
             self._reject("internal_error", "see the learner's log")
@@ -270,16 +274,16 @@ class LearnerService(Learner, Saveable):
     def process_pending(self) -> int:
         """Apply every queued frame now (for in-process use and benchmarks); return the count."""
         count = 0
-        while (frame := self.inbox.take(timeout=0)) is not None:
-            self._handle_safely(frame)
+        while (item := self.inbox.take(timeout=0)) is not None:
+            self._handle_safely(*item)
             count += 1
         return count
 
-    def submit(self, frame: bytes) -> bool:
+    def submit(self, frame: bytes, sender: str | None = None) -> bool:
         """Queue one frame as the bus callback does; ``False`` (and counted) when refused."""
         with self._lock:
             self.stats.received += 1
-        return self.inbox.submit(frame, self._reject)
+        return self.inbox.submit(frame, self._reject, sender)
 
     def _reject(self, reason: str, detail: str) -> None:
         with self._lock:
@@ -292,7 +296,7 @@ class LearnerService(Learner, Saveable):
                 self.stats.received += 1
             self._reject("too_large", f"{len(payload)} bytes")
             return
-        self.submit(payload.to_bytes())
+        self.submit(payload.to_bytes(), sender=sender_of(sample.key_expr))
 
     # weights -------------------------------------------------------------------------------
     def _publish(self) -> None:
