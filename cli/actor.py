@@ -17,6 +17,7 @@ from typing import Annotated, Any, TypeVar
 import typer
 from pydantic import ValidationError
 
+from seasnake.cli import actor_qlearning
 from seasnake.common.settings import ProcessSettings, option
 from seasnake.services.actors.settings import (
     BodySettings,
@@ -27,8 +28,6 @@ from seasnake.services.actors.settings import (
 )
 
 S = TypeVar("S", bound=ProcessSettings)
-
-from seasnake.cli import actor_qlearning
 
 actor_app = typer.Typer(
     help="Start an actor: env copy, body + window workers, offline worker, recorder.",
@@ -133,6 +132,22 @@ def env_command(
     gamma: Annotated[float | None, option(Env, "gamma")] = None,
     entropy_coef: Annotated[float | None, option(Env, "entropy_coef")] = None,
     max_steps: Annotated[int | None, option(Env, "max_steps")] = None,
+    explore: Annotated[
+        bool,
+        typer.Option(
+            "--explore/--no-explore",
+            envvar="SEASNAKE_ACTOR_EXPLORE",
+            help="act for the replay learner (--kind ddpg): deterministic policy + noise, "
+            "stream transitions, no gradients",
+        ),
+    ] = False,
+    exploration: Annotated[
+        str,
+        typer.Option(
+            envvar="SEASNAKE_ACTOR_EXPLORATION",
+            help='--explore: ExplorationSettings as JSON, e.g. {"noise": "ou", "sigma": 0.2}',
+        ),
+    ] = "",
     connect: Connect = None,
     namespace: Namespace = None,
     actor_id: Annotated[str | None, option(Env, "actor_id")] = None,
@@ -154,7 +169,7 @@ def env_command(
             run_env_actor(
                 ctx, s.env_id, env_kwargs=s.env_kwargs, seed=s.seed, settings=s.a3c(),
                 learner_settings=s.learner_client, clients=s.replay_client,
-                max_steps=s.max_steps,
+                max_steps=s.max_steps, exploration=_exploration(exploration) if explore else None,
             )
         )  # fmt: skip
 
@@ -294,3 +309,16 @@ COMMANDS: dict[str, tuple[Any, type[ProcessSettings], dict[str, str]]] = {
 def register(app: typer.Typer) -> None:
     """Add ``seasnake actor ...`` to ``app``."""
     app.add_typer(actor_app, name="actor")
+
+
+def _exploration(text: str) -> Any:
+    """``--exploration`` JSON as :class:`~seasnake.common.exploration.ExplorationSettings`."""
+    from pydantic import ValidationError
+
+    from seasnake.common.exploration import ExplorationSettings
+
+    try:
+        value = json.loads(text) if text else {}
+        return ExplorationSettings(**value)
+    except (ValueError, TypeError, ValidationError) as exc:
+        raise typer.BadParameter(f"--exploration: {exc}") from None

@@ -40,6 +40,11 @@ ENVS: dict[str, dict[str, object]] = {
         "kwargs": {"n_joints": 2},
         "disable_env_checker": False,
     },
+    "seasnake/SnakeTarget-v0": {
+        "entry_point": "seasnake.common.envs.snake_target:SnakeTargetEnv",
+        "max_episode_steps": 200,
+        "disable_env_checker": False,
+    },
 }
 
 TARGET = "gymnasium.envs.registration"

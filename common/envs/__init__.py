@@ -5,6 +5,9 @@
   ``peg_density``, ``seed``, ``episode_seconds``, ``render_mode``, ``squared_reward``.
 - ``seasnake/Snake3Joint-v0`` / ``seasnake/Snake2Joint-v0``: the online Q-learning seed's cube
   snake (:class:`seasnake.common.envs.snake3joint.CubeSnakeEnv`); kwargs ``horizon``, ``axis``.
+- ``seasnake/SnakeTarget-v0``: a joint-level 10-link planar snake crawling to a target
+  (:class:`seasnake.common.envs.snake_target.SnakeTargetEnv`, ``docs/snake-target.md``); 200
+  steps of 0.05 s; kwargs ``target_distance``, ``obstacles``, ``camera``, ``mu_t``, ``mu_n``...
 
 An installed seasnake registers these ids whenever gymnasium is imported, with no project import
 (:mod:`seasnake.common.gym_registration`: a post-import hook installed by a ``.pth`` file, and the
@@ -17,10 +20,11 @@ from __future__ import annotations
 from seasnake.common.gym_registration import register_envs
 
 SNAKE_WINDOWS_ID = "seasnake/SnakeWindows-v0"
+SNAKE_TARGET_ID = "seasnake/SnakeTarget-v0"
 
 register_envs()
 
 SNAKE3_ID = "seasnake/Snake3Joint-v0"
 SNAKE2_ID = "seasnake/Snake2Joint-v0"
 
-__all__ = ["SNAKE2_ID", "SNAKE3_ID", "SNAKE_WINDOWS_ID", "register_envs"]
+__all__ = ["SNAKE2_ID", "SNAKE3_ID", "SNAKE_TARGET_ID", "SNAKE_WINDOWS_ID", "register_envs"]
