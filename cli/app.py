@@ -10,10 +10,13 @@ import typer
 
 from seasnake.cli import (
     actor,
+    certs,
+    eval_track,
     evaluate,
     experiment,
     learner,
     replay,
+    router,
     status,
     trials,
     trials_generate,
@@ -29,11 +32,14 @@ app = typer.Typer(
 app.add_typer(trials.app, name="trials")
 trials_generate.register(trials.app)
 evaluate.register(app)
+eval_track.register(app)
 learner.register(app)
 status.register(app)
 replay.register(app)
 actor.register(app)
 up.register(app)
+certs.register(app)
+router.register(app)
 app.add_typer(experiment.app, name="experiment")
 
 

@@ -58,12 +58,19 @@ def eval_track_command(
     if policy == "jacobian":
         act = jacobian_policy(env)
     else:
-        from seasnake.common.policies import load_deterministic_policy
+        from seasnake.common.checkpoints import CheckpointError, load_policy
 
         try:
-            act = load_deterministic_policy(Path(policy), env.observation_space, env.action_space)
-        except (OSError, ValueError) as error:
+            network = load_policy(Path(policy))
+        except (OSError, ValueError, CheckpointError) as error:
             fail(f"--policy {policy}: {error}")
+        if getattr(network.spec, "obs_dim", None) != env.observation_space.shape[0]:
+            fail(f"--policy {policy}: a network for {network.spec.obs_dim} observations, not "
+                 f"the {arm} arm's {env.observation_space.shape[0]}")  # fmt: skip
+
+        def act(obs):
+            return network.act(obs)
+
     results = {}
     for name in shapes:
         result = track(env, act, name)
