@@ -9,12 +9,20 @@ fields (validated by the message's pydantic model) and a table of the arrays tha
 dtype, shape). Only plain numeric little-endian dtypes are allowed, so decoding never executes
 anything (no pickle) and a frame is either fully valid or rejected with a :class:`FrameError`
 whose ``reason`` is a short counter label.
+
+Every decoder is bounded before it allocates or recurses: the frame's size (``max_bytes``), the
+header's size (:data:`MAX_HEADER_BYTES`), its JSON nesting depth (:data:`MAX_JSON_DEPTH`, checked
+by a flat scan before ``json.loads``, so a header of 100,000 brackets is a ``bad_header`` and not
+a ``RecursionError``), the number of arrays (:data:`MAX_ARRAYS`) and their dimensions and bytes
+(:data:`MAX_NDIM`, never past the frame's end). :func:`load_json` is the same bounded JSON parser
+for other bus payloads and stored records.
 """
 
 from __future__ import annotations
 
 import json
 import math
+import re
 import struct
 from collections.abc import Mapping
 from typing import Any, ClassVar, TypeVar
@@ -28,6 +36,13 @@ DEFAULT_MAX_BYTES = 64 * 1024 * 1024
 _PREFIX = struct.Struct("<4sBI")
 #: More dimensions than any bus array needs (numpy itself stops at 64).
 MAX_NDIM = 32
+#: The largest JSON header: bus headers are a few hundred bytes to a few KB (a gradient packet
+#: with 10,000 episode returns, the longest list any message allows, is about 200 KB).
+MAX_HEADER_BYTES = 1024 * 1024
+#: Deeper than any message (an envelope is 4 levels deep) and far below Python's recursion limit.
+MAX_JSON_DEPTH = 32
+#: More arrays than any message carries (a transition batch has 6).
+MAX_ARRAYS = 64
 # Every ``FrameError.reason`` the codec gives (receivers count rejections under these labels).
 FRAME_REASONS = (
     "bad_frame",
@@ -39,6 +54,7 @@ FRAME_REASONS = (
     "bad_dtype",
     "bad_shape",
     "non_finite",
+    "too_deep",
 )
 ALLOWED_DTYPES = frozenset({"<f4", "<f8", "<i4", "<i8", "<u4", "<u8", "|u1", "|i1", "|b1"})
 
@@ -77,6 +93,53 @@ class Message(BaseModel):
 
 
 M = TypeVar("M", bound=Message)
+
+
+_STRING = re.compile(rb'"[^"\\]*(?:\\.[^"\\]*)*"')
+_OPEN = np.zeros(256, dtype=np.int8)
+_OPEN[[ord("["), ord("{")]] = 1
+_OPEN[[ord("]"), ord("}")]] = -1
+
+
+def json_depth(data: bytes) -> int:
+    """The deepest bracket nesting of JSON text, by a flat scan (strings skipped, no recursion).
+
+    Linear in ``len(data)``; for malformed text the figure is an upper bound of what a parser
+    would reach, which is what a limit needs.
+    """
+    bare = _STRING.sub(b"", bytes(data))
+    if not bare:
+        return 0
+    steps = _OPEN[np.frombuffer(bare, dtype=np.uint8)]
+    return int(np.cumsum(steps, dtype=np.int64).max(initial=0))
+
+
+def _no_constants(name: str) -> Any:
+    raise ValueError(f"{name} is not JSON")
+
+
+def load_json(
+    data: bytes | bytearray | memoryview | str,
+    *,
+    max_bytes: int = MAX_HEADER_BYTES,
+    max_depth: int = MAX_JSON_DEPTH,
+) -> Any:
+    """Parse untrusted JSON within bounds; raise :class:`FrameError` (never anything else).
+
+    Reasons: ``too_large`` (more than ``max_bytes``), ``too_deep`` (nesting past ``max_depth``),
+    ``bad_header`` (not UTF-8 JSON; ``NaN``/``Infinity`` tokens and integers of more than 4,300
+    digits included).
+    """
+    raw = data.encode() if isinstance(data, str) else bytes(data)
+    if len(raw) > max_bytes:
+        raise FrameError("too_large", f"JSON of {len(raw)} bytes exceeds {max_bytes}")
+    depth = json_depth(raw)
+    if depth > max_depth:
+        raise FrameError("too_deep", f"JSON nested {depth} deep, the limit is {max_depth}")
+    try:
+        return json.loads(raw, parse_constant=_no_constants)
+    except (ValueError, RecursionError) as exc:  # RecursionError: belt and braces
+        raise FrameError("bad_header", str(exc).splitlines()[0][:200]) from None
 
 
 def _canonical(array: np.ndarray) -> np.ndarray:
@@ -125,13 +188,18 @@ def _envelope(frame: bytes, max_bytes: int) -> tuple[Envelope, int]:
         raise FrameError("bad_frame", "missing SSNK magic")
     if codec_version != CODEC_VERSION:
         raise FrameError("unknown_version", f"codec version {codec_version}")
+    if header_len > MAX_HEADER_BYTES:
+        raise FrameError("too_large", f"header of {header_len} bytes exceeds {MAX_HEADER_BYTES}")
     end = _PREFIX.size + header_len
     if end > len(frame):
         raise FrameError("bad_frame", "header runs past the end of the frame")
+    parsed = load_json(frame[_PREFIX.size : end])
     try:
-        envelope = Envelope.model_validate(json.loads(bytes(frame[_PREFIX.size : end])))
+        envelope = Envelope.model_validate(parsed)
     except (ValueError, ValidationError) as exc:
         raise FrameError("bad_header", str(exc).splitlines()[0]) from None
+    if len(envelope.arrays) > MAX_ARRAYS:
+        raise FrameError("bad_array", f"{len(envelope.arrays)} arrays, the limit is {MAX_ARRAYS}")
     return envelope, end
 
 
@@ -175,8 +243,8 @@ def decode(
         raise FrameError("bad_frame", f"{len(frame) - offset} trailing bytes")
     try:
         message = message_type.model_validate(envelope.fields)
-    except ValidationError as exc:
-        raise FrameError("bad_header", str(exc).splitlines()[0]) from None
+    except (ValidationError, ValueError, TypeError, RecursionError) as exc:
+        raise FrameError("bad_header", str(exc).splitlines()[0][:200]) from None
     return message, arrays
 
 
