@@ -49,6 +49,7 @@ from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 from pydantic import ValidationError
 
+from seasnake.common.codec import MAX_JSON_DEPTH, FrameError, load_json
 from seasnake.common.shape_params import ShapeParams
 
 PROFILE = "seasnake.trials"
@@ -482,10 +483,10 @@ def _messages(
 
 
 def _decode(topic: str, data: bytes, what: str) -> dict[str, Any]:
-    try:
-        decoded = json.loads(data)
-    except (UnicodeDecodeError, json.JSONDecodeError) as error:
-        raise TrialDBError(f"{what}: {topic} message is not JSON") from error
+    try:  # bounded: a message of 100,000 nested brackets is refused, not a RecursionError
+        decoded = load_json(data, max_bytes=max(len(data), 1), max_depth=MAX_JSON_DEPTH)
+    except FrameError as error:
+        raise TrialDBError(f"{what}: {topic} message is not JSON ({error.detail})") from None
     if not isinstance(decoded, dict):
         raise TrialDBError(f"{what}: {topic} message is not an object")
     return decoded
