@@ -285,12 +285,13 @@ def test_fuzz_body_and_window_doors(bus_env, bus_session, namespace: str, tmp_pa
     try:
         wait_until(lambda: query_json(bus_session, keys.learner_status, 1.0), 60, what="learner")
         procs["body"] = start(
-            ["-m", "seasnake.services.actors", "body", "--actor-id", "body", "--seed", "1",
-             "--deadline", "0.05"],
+            ["-m", "seasnake.services.actors", "body", "--actor-id", "body", "--body-id", "body",
+             "--seed", "1", "--deadline", "0.05"],
             env=bus_env,
         )  # fmt: skip
         procs["window"] = start(
-            ["-m", "seasnake.services.actors", "window", "--window", "0", "--actor-id", "w0"],
+            ["-m", "seasnake.services.actors", "window", "--window", "0", "--actor-id", "w0",
+             "--body-id", "body"],
             env=bus_env,
         )  # fmt: skip
         wait_until(
