@@ -1,0 +1,51 @@
+"""User mistakes as one clear line, never a Python traceback.
+
+Typer reports bad options itself; what it cannot see are values our settings models refuse
+(pydantic ``ValidationError``: ``--namespace a/b``) and files or folders the user named that
+cannot be used (``OSError``: ``--run-dir /proc/nope``). :func:`user_errors` turns those into
+``error: ...`` on stderr and exit status 2 (a usage error, as typer's own). A genuine bug still
+shows its traceback: only these two kinds are taken for the user's.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import sys
+from collections.abc import Iterator
+
+from pydantic import ValidationError
+
+
+def option_name(field: object) -> str:
+    """The command-line spelling of a settings field (``run_dir`` -> ``--run-dir``)."""
+    return "--" + str(field).replace("_", "-")
+
+
+def describe_validation(exc: ValidationError) -> str:
+    """Every refused value with the option it came from, its value and why."""
+    parts = []
+    for error in exc.errors():
+        where = ".".join(str(part) for part in error.get("loc", ())) or "value"
+        given = error.get("input")
+        shown = f" {given!r}" if isinstance(given, str | int | float) else ""
+        parts.append(f"{option_name(where)}{shown}: {error['msg']}")
+    return "; ".join(parts)
+
+
+def describe_os_error(exc: OSError) -> str:
+    name = exc.filename if exc.filename is not None else ""
+    reason = exc.strerror or type(exc).__name__
+    return f"{name}: {reason}" if name else reason
+
+
+@contextlib.contextmanager
+def user_errors() -> Iterator[None]:
+    """Run a command; a refused setting or an unusable path exits 2 with one line."""
+    try:
+        yield
+    except ValidationError as exc:
+        print(f"error: {describe_validation(exc)}", file=sys.stderr)
+        raise SystemExit(2) from None
+    except OSError as exc:
+        print(f"error: {describe_os_error(exc)}", file=sys.stderr)
+        raise SystemExit(2) from None
