@@ -21,15 +21,19 @@ import time
 import uuid
 from pathlib import Path
 
+import numpy as np
 import pytest
+import zenoh
 from conftest import free_port
 from netns import VethPair, veth_pair
 from processes import REPO, start, stop, wait_until
 from replay_helpers import transition_arrays
 
-from seasnake.common.bus import open_session, query_json
+from seasnake.common.bus import open_session, query_bytes, query_json
 from seasnake.common.bus_settings import BusSettings
+from seasnake.common.codec import decode, encode
 from seasnake.common.keys import Keys
+from seasnake.common.messages.learner import GradientPacket, WeightsMessage
 from seasnake.services.replay.client import ReplayClient, ReplayUnavailable
 
 ROUTER_SCRIPT = """
@@ -303,3 +307,61 @@ def test_the_session_survives_kill_9_of_learner_replay_router_and_a_network_cut(
         dropped_gradients=counters[-1]["dropped"],
         transitions_sent=counters[-1]["transitions"],
     )
+
+
+def test_a_gradient_flood_keeps_the_learner_inbox_bounded(
+    bus_env, bus_session, bus_settings, tmp_path: Path
+) -> None:
+    """2,000 valid gradients as fast as one client can put them, into an inbox of 8: the
+    inbox never holds more than 8, and every frame is accounted for (applied or rejected with
+    a reason, ``queue_full`` among them); the learner stays up and answers throughout."""
+    keys = Keys(bus_settings.namespace)
+    learner = start(
+        ["-m", "seasnake.services.learner", "--env", "CartPole-v1", "--queue-size", "8",
+         "--checkpoint-dir", str(tmp_path / "ck")],
+        env=bus_env,
+    )  # fmt: skip
+    sent, peak = 2000, [0]
+    try:
+        first = wait_until(
+            lambda: query_json(bus_session, keys.learner_status, 1.0), 60, what="the learner"
+        )
+        assert first["gradients"]["queue_size"] == 8
+        _, arrays = decode(query_bytes(bus_session, keys.learner_weights)[0], WeightsMessage)
+        size = arrays["params"].size
+        grad = np.full(size, 1e-4, np.float32)
+        done = threading.Event()
+
+        def watch() -> None:
+            while not done.is_set():
+                status = query_json(bus_session, keys.learner_status, 2.0)
+                if status:
+                    peak[0] = max(peak[0], status["gradients"]["queued"])
+
+        watcher = threading.Thread(target=watch)
+        watcher.start()
+        block = {"congestion_control": zenoh.CongestionControl.BLOCK}
+        for seq in range(sent):
+            packet = GradientPacket(actor_id="flood", seq=seq, weights_version=0)
+            bus_session.put(keys.learner_gradients, encode(packet, {"grad": grad}), **block)
+        final = wait_until(
+            lambda: (s := query_json(bus_session, keys.learner_status, 2.0))
+            and s["gradients"]["received"] == sent and s["gradients"]["queued"] == 0 and s,
+            120, what="every flooded gradient accounted for",
+        )  # fmt: skip
+        done.set()
+        watcher.join(timeout=30)
+        grads = final["gradients"]
+        assert grads["applied"] + grads["rejected_total"] == sent, grads
+        assert peak[0] <= grads["queue_size"] == 8, (peak, grads)
+        assert learner.poll() is None
+        report(
+            "gradient flood into an inbox of 8",
+            sent=sent,
+            applied=grads["applied"],
+            rejected=grads["rejected"],
+            peak_queued=peak[0],
+        )
+    finally:
+        output = stop(learner)
+    assert learner.returncode == 0, output[-3000:]
