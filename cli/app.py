@@ -38,7 +38,10 @@ app.add_typer(experiment.app, name="experiment")
 
 
 def main() -> None:
-    app()
+    from seasnake.cli.errors import user_errors
+
+    with user_errors():
+        app()
 
 
 if __name__ == "__main__":

@@ -10,22 +10,36 @@ shows its traceback: only these two kinds are taken for the user's.
 from __future__ import annotations
 
 import contextlib
+import math
 import sys
 from collections.abc import Iterator
 
+import typer
 from pydantic import ValidationError
+
+#: Settings fields whose option is not simply the field's name.
+OPTION_OF_FIELD = {"zenoh_connect": "--connect", "zenoh_listen": "--listen"}
 
 
 def option_name(field: object) -> str:
     """The command-line spelling of a settings field (``run_dir`` -> ``--run-dir``)."""
-    return "--" + str(field).replace("_", "-")
+    text = str(field)
+    return OPTION_OF_FIELD.get(text, "--" + text.replace("_", "-"))
+
+
+def positive_seconds(value: float | None) -> float | None:
+    """A typer callback for durations: finite and > 0 (``--timeout -1`` or ``nan`` refused)."""
+    if value is not None and not (math.isfinite(value) and value > 0):
+        raise typer.BadParameter(f"{value:g} is not a positive number of seconds")
+    return value
 
 
 def describe_validation(exc: ValidationError) -> str:
     """Every refused value with the option it came from, its value and why."""
     parts = []
     for error in exc.errors():
-        where = ".".join(str(part) for part in error.get("loc", ())) or "value"
+        loc = error.get("loc", ())
+        where = str(loc[0]) if loc else "value"
         given = error.get("input")
         shown = f" {given!r}" if isinstance(given, str | int | float) else ""
         parts.append(f"{option_name(where)}{shown}: {error['msg']}")

@@ -13,6 +13,8 @@ from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
+from seasnake.cli.errors import positive_seconds
+
 if TYPE_CHECKING:
     from seasnake.common.keys import Keys
 
@@ -156,8 +158,12 @@ def status(
         bool, typer.Option("--json", help="Print the raw JSON of both services.")
     ] = False,
     watch: Annotated[bool, typer.Option("--watch", help="Refresh until Ctrl-C.")] = False,
-    interval: Annotated[float, typer.Option(help="Seconds between refreshes.")] = 2.0,
-    timeout: Annotated[float, typer.Option(help="Seconds to wait for answers.")] = 3.0,
+    interval: Annotated[
+        float, typer.Option(help="Seconds between refreshes.", callback=positive_seconds)
+    ] = 2.0,
+    timeout: Annotated[
+        float, typer.Option(help="Seconds to wait for answers.", callback=positive_seconds)
+    ] = 3.0,
     connect: Annotated[
         str | None, typer.Option(help="Zenoh endpoints to connect to (comma-separated).")
     ] = None,

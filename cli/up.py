@@ -11,7 +11,9 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
+from pydantic import ValidationError
 
+from seasnake.cli.errors import describe_validation
 from seasnake.deploy import COMPOSE_FILE
 
 
@@ -76,6 +78,8 @@ def up(
     except SessionError as exc:
         typer.echo(f"seasnake up: {exc}", err=True)
         raise typer.Exit(2) from None
+    except ValidationError as exc:  # names the option: "--duration -1: ..."
+        raise typer.BadParameter(describe_validation(exc)) from None
     except ValueError as exc:
         raise typer.BadParameter(str(exc).splitlines()[0]) from None
     raise typer.Exit(code)
