@@ -19,6 +19,7 @@ from seasnake.services.replay.__main__ import (
     AllowUnverifiedOption,
     CapacityOption,
     DataDirOption,
+    ImportRootOption,
     IngestOption,
     SegmentBytesOption,
 )
@@ -71,13 +72,14 @@ def serve_command(
     allow_unverified: AllowUnverifiedOption = False,
     capacity: CapacityOption = None,
     segment_bytes: SegmentBytesOption = None,
+    import_root: ImportRootOption = None,
 ) -> None:
     """Run the replay server (without a subcommand) until Ctrl-C / SIGTERM."""
     if ctx.invoked_subcommand is not None:
         return
     from seasnake.services.replay.__main__ import main
 
-    main(data_dir, ingest, allow_unverified, capacity, segment_bytes)
+    main(data_dir, ingest, allow_unverified, capacity, segment_bytes, import_root)
 
 
 @app.command("ingest")

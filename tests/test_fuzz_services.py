@@ -245,12 +245,23 @@ def test_fuzz_replay_doors(bus_env, bus_session, namespace: str, tmp_path: Path)
         for door in (stream, insert, trials, ingest, sample, status):
             door()
             assert replay.poll() is None, door.__name__
-        final = wait_until(
-            lambda: (s := query_json(bus_session, keys.replay_status, 2.0))
-            and _counted(s["rejected"]) - _counted(before["rejected"]) >= counted[0] and s,
-            60, what="every hostile request counted",
-        )  # fmt: skip
-        assert _counted(final["rejected"]) - _counted(before["rejected"]) == counted[0], final
+
+        def refused(status: dict) -> int:
+            # rate_limited: a well-formed sample request, refused while there is nothing to sample
+            return _counted(status["rejected"]) + status["rate_limited"]
+
+        def all_counted() -> dict | None:
+            s = query_json(bus_session, keys.replay_status, 2.0)
+            return s if s and refused(s) - refused(before) >= counted[0] else None
+
+        try:
+            final = wait_until(all_counted, 60, what="every hostile request counted")
+        except AssertionError:
+            raise AssertionError(
+                (counted[0], query_json(bus_session, keys.replay_status, 2.0))
+            ) from None
+        assert refused(final) - refused(before) == counted[0], final
+        assert all(t["alive"] and t["restarts"] == 0 for t in final["threads"].values()), final
         assert "internal_error" not in final["rejected"], final["rejected"]
         assert final["transitions"] == 0 and final["trials"] == 0, final
         # still serving: a valid insert is stored

@@ -55,7 +55,9 @@ def seasnake(*args: str, env: dict) -> subprocess.CompletedProcess:
 def test_ingest_sample_and_restart(bus_env, bus_session, namespace, tmp_path, logs, trials):
     data = tmp_path / "data"
     replay = ReplayClient(bus_session, Keys(namespace), timeout=20.0)
-    with running_server(bus_env, data, "--ingest", str(logs[0]), "--ingest", str(logs[2])):
+    # ingest requests over the bus read only below the import root (the hardware trials here)
+    root = ("--import-root", str(logs[0].parents[1]))
+    with running_server(bus_env, data, "--ingest", str(logs[0]), "--ingest", str(logs[2]), *root):
         status = wait_trials(replay, 2)
         assert status["steps"] == sum(trials[p.stem].steps for p in (logs[0], logs[2]))
 
@@ -115,7 +117,7 @@ def test_ingest_sample_and_restart(bus_env, bus_session, namespace, tmp_path, lo
         status = wait_trials(replay, 4)
         assert status["rejected"]["bad_trials"] == 1 and status["files"] == 3
 
-    with running_server(bus_env, data):  # restart: the trials come back from their files
+    with running_server(bus_env, data, *root):  # restart: the trials come back from their files
         status = wait_trials(replay, 4)
         assert status["recovery"]["trial_files"] == 3
         again = replay.ingest(logs)

@@ -74,11 +74,14 @@ def serve(
 
 
 def settings_from_flags(
-    data_dir: Path | None, capacity: int | None, segment_bytes: int | None
+    data_dir: Path | None,
+    capacity: int | None,
+    segment_bytes: int | None,
+    import_root: Path | None = None,
 ) -> ReplaySettings:
     """The environment's settings with the given flags on top."""
     return ReplaySettings.from_flags(
-        data_dir=data_dir, capacity=capacity, segment_bytes=segment_bytes
+        data_dir=data_dir, capacity=capacity, segment_bytes=segment_bytes, import_root=import_root
     )
 
 
@@ -94,6 +97,7 @@ AllowUnverifiedOption = Annotated[
 ]
 CapacityOption = Annotated[int | None, option(ReplaySettings, "capacity")]
 SegmentBytesOption = Annotated[int | None, option(ReplaySettings, "segment_bytes")]
+ImportRootOption = Annotated[Path | None, option(ReplaySettings, "import_root")]
 
 
 def main(
@@ -102,10 +106,11 @@ def main(
     allow_unverified: AllowUnverifiedOption = False,
     capacity: CapacityOption = None,
     segment_bytes: SegmentBytesOption = None,
+    import_root: ImportRootOption = None,
 ) -> None:
     """Run the replay server: durable MCAP storage, trial ingest and sampling over Zenoh."""
     serve(
-        settings_from_flags(data_dir, capacity, segment_bytes),
+        settings_from_flags(data_dir, capacity, segment_bytes, import_root),
         BusSettings(),
         ingest=list(ingest or []),
         allow_unverified=allow_unverified,

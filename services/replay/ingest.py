@@ -53,7 +53,14 @@ def load_file(path: Path, allow_unverified: bool = False) -> list[Trial]:
 def load_paths(paths: list[Path], allow_unverified: bool = False) -> LoadedTrials:
     """Load every trial file under ``paths``, collecting one error line per bad file."""
     files, errors = expand(paths)
-    loaded = LoadedTrials(errors=errors, files=len(files))
+    loaded = load_files(files, allow_unverified)
+    loaded.errors[:0] = errors
+    return loaded
+
+
+def load_files(files: list[Path], allow_unverified: bool = False) -> LoadedTrials:
+    """Load these trial files, collecting one error line per bad file."""
+    loaded = LoadedTrials(files=len(files))
     for path in files:
         try:
             loaded.trials.extend(load_file(path, allow_unverified=allow_unverified))

@@ -42,7 +42,9 @@ from seasnake.common.messages.replay import (
     TransitionBatch,
     TransitionRequest,
 )
+from seasnake.common.worker_threads import RestartingThread
 from seasnake.services.replay.index import SampleError
+from seasnake.services.replay.ingest_request import ImportRoot
 from seasnake.services.replay.metrics import Rejections
 from seasnake.services.replay.rate_limiter import MinSize
 from seasnake.services.replay.recovery import RecoveryReport, recover
@@ -113,7 +115,8 @@ class ReplayServer:
         self._waiting_lock = threading.Lock()
         self._rngs: dict[str, np.random.Generator] = {}
         self._stop = threading.Event()
-        self._threads: list[threading.Thread] = []
+        self._threads: list[RestartingThread] = []
+        self.import_root = ImportRoot(settings.import_root)
         self._declarations: list[Any] = []
         self._session: zenoh.Session | None = None
         self.writer: InsertWriter | None = None
@@ -165,7 +168,8 @@ class ReplayServer:
         log.info("replay serving on %s/replay (data %s)", keys.prefix, self.data_dir)
 
     def _spawn(self, name: str, target: Any) -> None:
-        thread = threading.Thread(target=target, name=f"replay-{name}", daemon=True)
+        """A worker thread that is restarted (and counted) if a bug kills it."""
+        thread = RestartingThread(f"replay-{name}", target, self._stop)
         thread.start()
         self._threads.append(thread)
 
@@ -230,6 +234,14 @@ class ReplayServer:
         def on_query(query: zenoh.Query) -> None:
             item = Work(query.payload.to_bytes() if query.payload is not None else b"", query)
             try:
+                route(item)
+            except Exception:  # a bug on one request: logged, counted, answered
+                log.exception("internal error on a %s request", key)
+                self.rejected.add("internal_error")
+                self._reply(item, key, encode(error_reply("internal_error: see the server log")))
+
+        def route(item: Work) -> None:
+            try:
                 item.request, _ = decode(item.payload, message, max_bytes=REQUEST_MAX_BYTES)
                 table = self.tables.for_request(item.request)
             except FrameError as exc:
@@ -265,6 +277,9 @@ class ReplayServer:
     def _answer_status(self, query: zenoh.Query) -> None:
         try:
             query.reply(self.keys.replay_status, json.dumps(self.status()).encode())
+        except Exception:  # a bug in the status must not go unnoticed, nor hang the asker
+            log.exception("internal error while answering the status")
+            self.rejected.add("internal_error")
         finally:
             query.drop()
 
@@ -288,11 +303,23 @@ class ReplayServer:
             except queue.Empty:
                 continue
             key = str(item.query.key_expr) if item.query is not None else self.keys.replay_ingest
-            if key == self.keys.replay_trials:
-                self._reply(item, key, self.trial_store.handle_upload(item.payload))
-            else:
-                report = self.trial_store.handle_ingest(item.payload)
-                self._reply(item, key, json.dumps(report).encode())
+            try:
+                if key == self.keys.replay_trials:
+                    self._reply(item, key, self.trial_store.handle_upload(item.payload))
+                else:
+                    # a request from the bus stays below the import root; only the operator's
+                    # --ingest paths at start (no query) are read where they are
+                    root = self.import_root if item.query is not None else None
+                    report = self.trial_store.handle_ingest(item.payload, root)
+                    self._reply(item, key, json.dumps(report).encode())
+            except Exception:  # a bug on one request must not end the thread: counted
+                log.exception("internal error on a %s request", key)
+                self.rejected.add("internal_error")
+                if key == self.keys.replay_trials:
+                    ack = InsertAck(status="rejected", reason="internal_error", detail="see log")
+                    self._reply(item, key, encode(ack))
+                else:
+                    self._reply(item, key, b'{"error": "internal_error: see the server log"}')
 
     # ------------------------------------------------------------------ sampling
     def _serve(self, table: Table, request: Any) -> bytes:
@@ -324,12 +351,17 @@ class ReplayServer:
                 item = work.get(timeout=0.1)
             except queue.Empty:
                 continue
-            count = table.items(item.request)  # type: ignore[arg-type]
-            if table.rate_limiter.acquire(count, self.settings.sample_timeout_s):
-                self._reply(item, key, self._serve(table, item.request))
-            else:
-                error = table.error_reply(table.rate_limiter.reason(count))
-                self._reply(item, key, encode(error))
+            try:
+                count = table.items(item.request)  # type: ignore[arg-type]
+                if table.rate_limiter.acquire(count, self.settings.sample_timeout_s):
+                    self._reply(item, key, self._serve(table, item.request))
+                else:
+                    error = table.error_reply(table.rate_limiter.reason(count))
+                    self._reply(item, key, encode(error))
+            except Exception:  # a bug on one request must not end the thread: counted
+                log.exception("internal error on a %s request", key)
+                self.rejected.add("internal_error")
+                self._reply(item, key, encode(table.error_reply("internal_error: see the log")))
 
     # ------------------------------------------------------------------ status
     def _files(self) -> tuple[int, int]:
@@ -377,6 +409,8 @@ class ReplayServer:
             "rate_limited": sum(t.rate_limiter.limited for t in self.tables.all())
             + self.waited_for_a_table,
             "ingest_pending": self._ingests.qsize(),
+            "ingest_by_path": self.import_root.enabled,
+            "threads": {t.name: t.status() for t in self._threads},
             "ingest_errors": list(self.trial_store.ingest_errors) if self.trial_store else [],
             "recovery": self.recovery.summary(),
             "durability": {

@@ -77,6 +77,11 @@ class ReplaySettings(ProcessSettings):
         ge=1,
         description="slack of the samples-per-insert limit, in samples (>= max(1, spi))",
     )
+    import_root: Path | None = Field(
+        default=None,
+        description="replay/ingest requests read trial files only below this folder; unset: "
+        "ingest by path over the bus is off (the --ingest paths given at start still load)",
+    )
     sample_timeout_s: float = Field(
         default=1.0, ge=0, description="a rate-limited sample waits this long, then errors"
     )

@@ -9,7 +9,6 @@ acknowledged.
 
 from __future__ import annotations
 
-import json
 import logging
 from dataclasses import dataclass
 from pathlib import Path
@@ -18,7 +17,8 @@ from typing import TYPE_CHECKING, Any
 from seasnake.common.codec import FrameError, decode, encode, require
 from seasnake.common.messages.replay import InsertAck, TrialUpload
 from seasnake.services.replay.index import TrialIndex
-from seasnake.services.replay.ingest import load_paths
+from seasnake.services.replay.ingest import load_files, load_paths
+from seasnake.services.replay.ingest_request import REFUSED, ImportRoot, parse_ingest_request
 from seasnake.services.replay.metrics import Rejections
 from seasnake.services.replay.storage import TrialFiles
 from seasnake.services.replay.tables import Table
@@ -88,18 +88,34 @@ class TrialStore:
             )
         )
 
-    def handle_ingest(self, payload: bytes) -> dict[str, Any]:
-        """The JSON report of one ingest request ``{"paths": [...], "allow_unverified": b}``."""
+    def handle_ingest(self, payload: bytes, root: ImportRoot | None) -> dict[str, Any]:
+        """The JSON report of one ingest request ``{"paths": [...], "allow_unverified": b}``.
+
+        ``root``: the import root a request from the bus is confined to (an :class:`ImportRoot`
+        that is off refuses every path); ``None`` only for the operator's own ``--ingest``
+        paths at start. A path refused by the root is answered :data:`REFUSED`, whatever the
+        reason (outside, missing, not a trial file), and counted ``ingest_refused``.
+        """
         try:
-            request = json.loads(payload)
-            paths = [Path(p) for p in request["paths"]]
-            allow_unverified = bool(request.get("allow_unverified", False))
-        except (ValueError, KeyError, TypeError) as exc:
+            request = parse_ingest_request(payload)
+        except FrameError as exc:
             self.rejected.add("bad_request")
-            return {"error": f"bad_request: expected {{'paths': [...]}} ({exc})"}
-        loaded = load_paths(paths, allow_unverified=allow_unverified)
+            return {"error": f"bad_request: {exc.detail}"}
+        refused: list[str] = []
+        if root is None:
+            loaded = load_paths([Path(p) for p in request.paths], request.allow_unverified)
+        else:
+            try:
+                selection = root.select(request.paths)
+            except FrameError as exc:
+                self.rejected.add("bad_request")
+                return {"error": f"bad_request: {exc.detail}"}
+            refused = [f"{path}: {REFUSED}" for path in selection.refused]
+            if refused:
+                self.rejected.add("ingest_refused")
+            loaded = load_files(selection.files, request.allow_unverified)
         result = self.store(loaded.trials)
-        errors = loaded.errors + result.errors
+        errors = refused + loaded.errors + result.errors
         for error in errors:
             log.warning("ingest: %s", error)
         self.ingest_errors = (self.ingest_errors + errors)[-20:]
