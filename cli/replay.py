@@ -11,7 +11,7 @@ from __future__ import annotations
 import json
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any, NoReturn, TypeVar
+from typing import Annotated, Any, NoReturn, TypeVar
 
 import typer
 
@@ -39,7 +39,18 @@ def _fail(message: str, code: int = EXIT_BAD_INPUT) -> NoReturn:
     raise typer.Exit(code)
 
 
-def _ask_server(request: Callable[[Any], T]) -> T:
+ConnectOption = Annotated[
+    str | None,
+    typer.Option("--connect", help="Zenoh endpoints to connect to (env SEASNAKE_ZENOH_CONNECT)."),
+]
+NamespaceOption = Annotated[
+    str | None, typer.Option("--namespace", help="Training namespace (env SEASNAKE_NAMESPACE).")
+]
+
+
+def _ask_server(
+    request: Callable[[Any], T], connect: str | None = None, namespace: str | None = None
+) -> T:
     """Run ``request(ReplayClient)`` against the running server; a clear exit 3 when no router or
     no server answers."""
     import zenoh
@@ -49,7 +60,8 @@ def _ask_server(request: Callable[[Any], T]) -> T:
     from seasnake.common.keys import Keys
     from seasnake.services.replay.client import ReplayClient, ReplayUnavailable
 
-    bus = BusSettings()
+    given = {"zenoh_connect": connect, "namespace": namespace}
+    bus = BusSettings(**{k: v for k, v in given.items() if v is not None})
     try:
         with session_scope(bus) as session:
             return request(ReplayClient(session, Keys(bus.namespace)))
@@ -89,12 +101,15 @@ def ingest_command(
         False, help="Also ingest .snake logs that the importer could not verify."
     ),
     as_json: bool = typer.Option(False, "--json", help="Print the server's JSON report."),
+    connect: ConnectOption = None,
+    namespace: NamespaceOption = None,
 ) -> None:
-    """Ask a running server to ingest files (paths on the server's filesystem)."""
+    """Ask a running server to ingest files: paths on the server's filesystem, below the folder
+    it was started with as --import-root (without one it refuses ingest by path)."""
     missing = [str(p) for p in paths if not p.exists()]
     if missing:
         _fail(f"no such file or folder: {', '.join(missing)}")
-    report = _ask_server(lambda replay: replay.ingest(paths, allow_unverified))
+    report = _ask_server(lambda replay: replay.ingest(paths, allow_unverified), connect, namespace)
     if as_json:
         typer.echo(json.dumps(report))
     else:
@@ -117,6 +132,8 @@ def sample_command(
     start: int = typer.Option(..., "--start", help="First step k0 (0-based)."),
     length: int = typer.Option(89, "--length", help="Episode length L."),
     as_json: bool = typer.Option(False, "--json", help="Machine-readable output."),
+    connect: ConnectOption = None,
+    namespace: NamespaceOption = None,
 ) -> None:
     """Ask a running server for one named episode (same output as `seasnake trials episode`)."""
     from seasnake.common.messages.replay import EpisodeRequest
@@ -124,7 +141,7 @@ def sample_command(
     if window < 0 or start < 0 or length < 1:
         _fail("--window and --start must be >= 0 and --length >= 1")
     request = EpisodeRequest(trial=trial, window=window, start=start, length=length)
-    header, arrays = _ask_server(lambda replay: replay.sample_episodes(request))
+    header, arrays = _ask_server(lambda replay: replay.sample_episodes(request), connect, namespace)
     if header.error:
         _fail(header.error)
     states, actions, rewards = arrays["states"][0], arrays["actions"][0], arrays["rewards"][0]

@@ -83,7 +83,7 @@ def replay_with_a_trial(zenoh_router: str, hardware_trials: Path, tmp_path_facto
     [
         (["--window", "99"], ["window"]),
         (["--window", "0", "--length", "100000000"], ["length"]),
-        (["--window", "0", "--start", "99999999"], ["start"]),
+        (["--window", "0", "--start", "99999999"], ["from step 99999999"]),
         (["--window", "-1"], ["--window"]),
     ],
 )
