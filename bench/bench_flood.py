@@ -5,9 +5,10 @@ while the server's resident memory (RSS, ``/proc/PID/status``) is sampled 4 time
 
 The memory budget is the server's own idle RSS, measured in the same run before the flood,
 plus its configured byte capacity (``SEASNAKE_REPLAY_TABLE_BYTES``); the bench reports the peak
-RSS against that budget, and fails (exit 1) when the peak exceeds budget plus ``--margin``
-(a fraction of the byte capacity: the index's per-batch bookkeeping, Zenoh's buffers and the
-allocator's slack are not counted in the capacity). The transitions are large (1,024 floats
+RSS against that budget, and fails (exit 1) when the peak exceeds budget plus ``--margin-mib``
+(64 MiB: what the server allocates on first use beyond its idle state and the stored data,
+i.e. Zenoh's and the segment writer's buffers, the modules loaded by the first insert and the
+allocator's slack; measured as the intercept over capacities of 16, 64 and 128 MiB). The transitions are large (1,024 floats
 per observation) so that the data, not the bookkeeping, dominates.
 
 Runs its own Zenoh router on a free loopback port and a real ``python -m seasnake.services.replay``
@@ -70,7 +71,9 @@ def main() -> int:
     parser.add_argument("--rows", type=int, default=64, help="transitions per insert")
     parser.add_argument("--obs", type=int, default=1024, help="floats per observation")
     parser.add_argument("--writers", type=int, default=2, help="inserting threads")
-    parser.add_argument("--margin", type=float, default=0.5, help="of the byte capacity")
+    parser.add_argument(
+        "--margin-mib", type=float, default=64.0, help="allowed above idle RSS + capacity"
+    )
     args = parser.parse_args()
 
     endpoint = f"tcp/127.0.0.1:{free_port()}"
@@ -140,9 +143,11 @@ def main() -> int:
     sent = sum(inserted) * args.rows * row_bytes
     peak = max(samples) if samples else 0
     budget = idle + args.table_bytes
-    limit = budget + args.margin * args.table_bytes
+    limit = budget + args.margin_mib * 1024 * 1024
     mib = 1024 * 1024
     print(f"replay flood: {args.seconds:.0f} s, {args.writers} writers, {args.rows} x {args.obs}")
+    timeline = " ".join(f"{samples[i] / mib:.0f}" for i in range(0, len(samples), 40))
+    print(f"RSS every 10 s (MiB): {timeline}")
     held = f"{status.get('transitions')} (evicted {status.get('evicted')})"
     above = (peak - idle) / args.table_bytes
     rows = [
@@ -158,7 +163,7 @@ def main() -> int:
         ("budget = idle + capacity", f"{budget / mib:.0f} MiB"),
         ("peak RSS", f"{peak / mib:.0f} MiB ({above:.2f} x capacity above idle)"),
         ("final RSS", f"{(samples[-1] if samples else 0) / mib:.0f} MiB"),
-        (f"limit = budget + {args.margin:.0%} of capacity", f"{limit / mib:.0f} MiB"),
+        (f"limit = budget + {args.margin_mib:.0f} MiB", f"{limit / mib:.0f} MiB"),
         ("server alive after the flood", str(alive)),
     ]
     print("| figure | value |")

@@ -30,12 +30,17 @@ class RingColumns:
     array, whatever the number of inserts the rows came from.
     """
 
-    def __init__(self, first: TransitionBlock) -> None:
+    def __init__(self, first: TransitionBlock, limit: int | None = None) -> None:
         self.spec = {name: (a.shape[1:], a.dtype) for name, a in first.arrays.items()}
+        self.limit = limit  # the most rows it holds between an append and the eviction after it
         self.head = 0
         self.size = 0
+        # with a limit the columns are reserved at once: np.empty's pages cost no memory until
+        # rows are written, and the ring never grows (a growth holds old and new columns)
+        rows = limit or 0
         self._columns = {
-            name: np.empty((0, *shape), dtype=dtype) for name, (shape, dtype) in self.spec.items()
+            name: np.empty((rows, *shape), dtype=dtype)
+            for name, (shape, dtype) in self.spec.items()
         }
 
     @property
@@ -43,7 +48,8 @@ class RingColumns:
         return len(self._columns["reward"])
 
     def _grow(self, needed: int) -> None:
-        rows = max(needed, 2 * self.allocated, 1024)
+        doubled = max(2 * self.allocated, 1024)
+        rows = max(needed, min(doubled, self.limit) if self.limit is not None else doubled)
         in_order = self._rows(np.arange(self.size))
         for name, column in self._columns.items():
             grown = np.empty((rows, *column.shape[1:]), dtype=column.dtype)
@@ -90,7 +96,7 @@ class TransitionIndex:
         key = (block.env_id, block.actor_kind)
         group = self._groups.get(key)
         if group is None:
-            group = self._groups[key] = RingColumns(block)
+            group = self._groups[key] = RingColumns(block, limit=self.capacity + block.count)
         elif any(
             block.arrays[name].shape[1:] != shape or block.arrays[name].dtype != dtype
             for name, (shape, dtype) in group.spec.items()
