@@ -8,8 +8,9 @@ plus its configured byte capacity (``SEASNAKE_REPLAY_TABLE_BYTES``); the bench r
 RSS against that budget, and fails (exit 1) when the peak exceeds budget plus ``--margin-mib``
 (64 MiB: what the server allocates on first use beyond its idle state and the stored data,
 i.e. Zenoh's and the segment writer's buffers, the modules loaded by the first insert and the
-allocator's slack; measured as the intercept over capacities of 16, 64 and 128 MiB). The transitions are large (1,024 floats
-per observation) so that the data, not the bookkeeping, dominates.
+allocator's slack; measured as the intercept over capacities of 16, 64 and 128 MiB). The
+transitions are large (1,024 floats per observation) so that the data, not the bookkeeping,
+dominates.
 
 Runs its own Zenoh router on a free loopback port and a real ``python -m seasnake.services.replay``
 process; prints a Markdown table (the one in docs/benchmarks.md).
