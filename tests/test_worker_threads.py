@@ -45,3 +45,22 @@ def test_stop_during_the_backoff_ends_the_thread() -> None:
     stop.set()
     thread.join(5)
     assert not thread.is_alive() and thread.restarts == 1
+
+
+def test_a_byte_bounded_queue_refuses_past_its_bytes_and_frees_them_on_get() -> None:
+    import queue
+
+    import pytest
+
+    from seasnake.common.bounded_queue import ByteBoundedQueue
+
+    work = ByteBoundedQueue(maxsize=100, max_bytes=10)
+    work.put_nowait(b"123456")
+    with pytest.raises(queue.Full):
+        work.put_nowait(b"12345")  # 11 bytes
+    work.put_nowait(b"1234")
+    assert work.nbytes == 10 and work.qsize() == 2
+    assert work.get_nowait() == b"123456" and work.nbytes == 4
+    work.get(timeout=1)
+    work.put_nowait(b"x" * 50)  # an empty queue takes one oversized item
+    assert work.nbytes == 50

@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 import zenoh
 
+from seasnake.common.bounded_queue import ByteBoundedQueue
 from seasnake.common.bus import open_session
 from seasnake.common.bus_settings import BusSettings
 from seasnake.common.codec import FrameError, Message, decode, encode
@@ -96,6 +97,10 @@ def build_tables(settings: ReplaySettings) -> Tables:
     )
 
 
+def _payload_bytes(work: Work) -> int:
+    return len(work.payload)
+
+
 class ReplayServer:
     """Owns the data directory, the tables and the bus declarations of one replay service."""
 
@@ -109,8 +114,13 @@ class ReplayServer:
         self.recovery = RecoveryReport()
         self.waited_for_a_table = 0  # rate-limited replies to requests naming no table yet
         self._seen = SeenKeys()
-        self._writes: queue.Queue[Work] = queue.Queue(maxsize=QUEUE_LIMIT)
-        self._ingests: queue.Queue[Work] = queue.Queue(maxsize=QUEUE_LIMIT)
+        # bounded in bytes too: 4,096 queued frames of 16 MiB would be 64 GiB
+        self._writes: queue.Queue[Work] = ByteBoundedQueue(
+            QUEUE_LIMIT, settings.queue_max_bytes, _payload_bytes
+        )
+        self._ingests: queue.Queue[Work] = ByteBoundedQueue(
+            QUEUE_LIMIT, settings.queue_max_bytes, _payload_bytes
+        )
         self._waiting: dict[str, queue.Queue[Work]] = {}  # per table: rate-limited or large
         self._waiting_lock = threading.Lock()
         self._rngs: dict[str, np.random.Generator] = {}

@@ -77,6 +77,12 @@ class ReplaySettings(ProcessSettings):
         ge=1,
         description="slack of the samples-per-insert limit, in samples (>= max(1, spi))",
     )
+    queue_max_bytes: int = Field(
+        default=256 * 1024 * 1024,
+        ge=1024,
+        description="bytes of received frames waiting for the writer (and for the ingest "
+        "thread), each; past it a frame is refused as overloaded",
+    )
     import_root: Path | None = Field(
         default=None,
         description="replay/ingest requests read trial files only below this folder; unset: "
