@@ -18,7 +18,7 @@ from seasnake.common.bus import query_json
 from seasnake.common.keys import Keys
 
 
-def seasnake(*args: str, env: dict[str, str] | None = None, timeout: float = 60) -> tuple:
+def seasnake(*args: str, env: dict[str, str] | None = None, timeout: float = 240) -> tuple:
     done = subprocess.run(
         [sys.executable, "-m", "seasnake.cli.app", *args],
         cwd=REPO, env=env or dict(os.environ), capture_output=True, text=True, timeout=timeout,

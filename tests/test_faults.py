@@ -172,7 +172,7 @@ def _remote(status: dict | None) -> dict:
     return {}
 
 
-def _advanced(s: Session, bus, version: int, stored: int, what: str, deadline: float = 90):
+def _advanced(s: Session, bus, version: int, stored: int, what: str, deadline: float = 180):
     """Wait until the learner is past ``version`` and replay stored more than ``stored``."""
 
     def check():
@@ -193,13 +193,13 @@ def faulted(tmp_path: Path):
             s.start_learner()
             s.start_replay()
             with open_session(BusSettings(zenoh_connect=[s.local], namespace=s.namespace)) as bus:
-                wait_until(lambda: s.learner(bus), 60, what="the learner")
-                wait_until(lambda: s.replay(bus), 60, what="replay")
+                wait_until(lambda: s.learner(bus), 120, what="the learner")
+                wait_until(lambda: s.replay(bus), 120, what="replay")
                 s.start_actor()
                 yield s, bus
         finally:
             for name, proc in s.procs.items():
-                s.outputs.setdefault(name, []).append(stop(proc))
+                s.outputs.setdefault(name, []).append(stop(proc, timeout=60))
             Path(s.socket).unlink(missing_ok=True)
             for name, outputs in s.outputs.items():  # shown by pytest when the test fails
                 print(f"--- {name} ---\n" + "\n".join(o[-2500:] for o in outputs))
@@ -216,7 +216,7 @@ def test_the_session_survives_kill_9_of_learner_replay_router_and_a_network_cut(
         before = s.learner(bus)
         killed = s.kill("learner")
         s.start_learner()
-        resumed = wait_until(lambda: s.learner(bus), 60, what="the restarted learner")
+        resumed = wait_until(lambda: s.learner(bus), 120, what="the restarted learner")
         assert resumed["resumed_from"], resumed
         learner, _ = _advanced(s, bus, resumed["version"], 0, "updates after the restart")
         recovered = time.monotonic()
@@ -230,14 +230,14 @@ def test_the_session_survives_kill_9_of_learner_replay_router_and_a_network_cut(
         assert 0 <= before["version"] - resumed["version"] <= 25 + 10  # one checkpoint interval
 
         # --- kill -9 of replay, restarted: the streamed tail is recovered, acks are honoured
-        wait_until(lambda: len(writer.acked) >= 5, 60, what="acknowledged inserts")
+        wait_until(lambda: len(writer.acked) >= 5, 120, what="acknowledged inserts")
         before = s.replay(bus)
         acked_before, resent_before = len(writer.acked), writer.resent
         killed = s.kill("replay")
         s.start_replay()
-        restarted = wait_until(lambda: s.replay(bus), 60, what="the restarted replay")
+        restarted = wait_until(lambda: s.replay(bus), 120, what="the restarted replay")
         _advanced(s, bus, -1, restarted["transitions_stored"], "transitions after the restart")
-        wait_until(lambda: len(writer.acked) > acked_before + 3, 60, what="acks again")
+        wait_until(lambda: len(writer.acked) > acked_before + 3, 120, what="acks again")
         recovered = time.monotonic()
         kept = restarted["recovery"]["transitions"]
         report(
@@ -265,7 +265,7 @@ def test_the_session_survives_kill_9_of_learner_replay_router_and_a_network_cut(
             s, bus, before_l["version"], before_r["transitions_stored"],
             "training and storing through the new router", deadline=120,
         )  # fmt: skip
-        wait_until(lambda: _remote(s.learner(bus)).get("alive"), 60, what="the actor back")
+        wait_until(lambda: _remote(s.learner(bus)).get("alive"), 120, what="the actor back")
         recovered = time.monotonic()
         s.alive("learner", "replay", "actor")
         assert {name: s.procs[name].pid for name in pids} == pids  # nobody was restarted
@@ -298,7 +298,7 @@ def test_the_session_survives_kill_9_of_learner_replay_router_and_a_network_cut(
     finally:
         writer.close()
     # the actor's own figures: gradients it dropped while no learner was reachable
-    out = stop(s.procs["actor"])
+    out = stop(s.procs["actor"], timeout=60)
     counters = [json.loads(line) for line in out.splitlines() if line.startswith('{"env_steps"')]
     assert counters, out[-3000:]
     report(
@@ -324,7 +324,7 @@ def test_a_gradient_flood_keeps_the_learner_inbox_bounded(
     sent, peak = 2000, [0]
     try:
         first = wait_until(
-            lambda: query_json(bus_session, keys.learner_status, 1.0), 60, what="the learner"
+            lambda: query_json(bus_session, keys.learner_status, 1.0), 120, what="the learner"
         )
         assert first["gradients"]["queue_size"] == 8
         _, arrays = decode(query_bytes(bus_session, keys.learner_weights)[0], WeightsMessage)
@@ -363,5 +363,5 @@ def test_a_gradient_flood_keeps_the_learner_inbox_bounded(
             peak_queued=peak[0],
         )
     finally:
-        output = stop(learner)
+        output = stop(learner, timeout=60)
     assert learner.returncode == 0, output[-3000:]

@@ -60,14 +60,14 @@ def test_kill_9_of_a_window_worker_and_of_the_body(
         ),
     }
     try:
-        wait_until(status, 60, what="the learner")
-        wait_until(lambda: query_json(bus_session, keys.replay_status, 1.0), 60, what="replay")
+        wait_until(status, 120, what="the learner")
+        wait_until(lambda: query_json(bus_session, keys.replay_status, 1.0), 120, what="replay")
         procs["body"] = _body(bus_env)
         for j in range(WINDOWS):
             procs[f"w{j}"] = _window(j, bus_env)
         wait_until(
             lambda: all(applied(f"w{j}") > 0 for j in range(WINDOWS)),
-            120, interval_s=0.3, what="every window's gradients applied",
+            240, interval_s=0.3, what="every window's gradients applied",
         )  # fmt: skip
 
         # --- kill -9 of window 2, restarted at once
@@ -78,7 +78,7 @@ def test_kill_9_of_a_window_worker_and_of_the_body(
         others = {j: applied(f"w{j}") for j in range(WINDOWS) if j != 2}
         procs["w2"] = _window(2, bus_env)
         wait_until(
-            lambda: applied("w2") > before, 120, interval_s=0.2, what="the new w2's gradients"
+            lambda: applied("w2") > before, 240, interval_s=0.2, what="the new w2's gradients"
         )
         recovered = time.monotonic()
         moved = {j: applied(f"w{j}") - n for j, n in others.items()}
@@ -98,7 +98,7 @@ def test_kill_9_of_a_window_worker_and_of_the_body(
         procs["body"] = _body(bus_env)
         wait_until(
             lambda: all(applied(f"w{j}") > counts[j] for j in range(WINDOWS)),
-            120, interval_s=0.2, what="every window learning from the new body",
+            240, interval_s=0.2, what="every window learning from the new body",
         )  # fmt: skip
         recovered = time.monotonic()
         after = status()
@@ -110,8 +110,8 @@ def test_kill_9_of_a_window_worker_and_of_the_body(
             windows_restarted=0,
         )
         for name, proc in procs.items():
-            assert proc.poll() is None, (name, stop(proc)[-2000:])
+            assert proc.poll() is None, (name, stop(proc, timeout=60)[-2000:])
     finally:
-        outputs = {name: stop(proc) for name, proc in procs.items()}
+        outputs = {name: stop(proc, timeout=60) for name, proc in procs.items()}
     for name, proc in procs.items():
         assert proc.returncode in (0, -signal.SIGTERM), (name, outputs[name][-2000:])

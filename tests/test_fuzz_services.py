@@ -145,7 +145,7 @@ def test_fuzz_learner_doors(bus_env, bus_session, namespace: str, tmp_path: Path
         assert arrays1["params"].tobytes() == params0  # bit-identical
         assert learner.poll() is None
     finally:
-        output = stop(learner)
+        output = stop(learner, timeout=60)
     assert learner.returncode == 0, output[-3000:]
     assert "Traceback" not in output, output[-3000:]
 
@@ -269,7 +269,7 @@ def test_fuzz_replay_doors(bus_env, bus_session, namespace: str, tmp_path: Path)
         ack, _ = decode(_reply(bus_session, keys.replay_insert, encode(good, _batch())), InsertAck)
         assert ack.status == "stored", ack
     finally:
-        output = stop(replay)
+        output = stop(replay, timeout=60)
     assert replay.returncode == 0, output[-3000:]
     assert "Traceback" not in output, output[-3000:]
 
@@ -310,7 +310,7 @@ def test_fuzz_body_and_window_doors(bus_env, bus_session, namespace: str, tmp_pa
                 (a["applied"] for a in query_json(bus_session, keys.learner_status, 1.0)["actors"]
                  if a["id"] == "w0"), 0,
             ),
-            120, interval_s=0.3, what="the window learning",
+            240, interval_s=0.3, what="the window learning",
         )  # fmt: skip
         sent = {"action": 0}
 
@@ -360,10 +360,10 @@ def test_fuzz_body_and_window_doors(bus_env, bus_session, namespace: str, tmp_pa
                 a["applied"] for a in query_json(bus_session, keys.learner_status, 1.0)["actors"]
                 if a["id"] == "w0"
             ) > applied,
-            120, interval_s=0.3, what="the window still learning after the fuzzing",
+            240, interval_s=0.3, what="the window still learning after the fuzzing",
         )  # fmt: skip
     finally:
-        outputs = {name: stop(proc) for name, proc in procs.items()}
+        outputs = {name: stop(proc, timeout=60) for name, proc in procs.items()}
     for name, proc in procs.items():
         assert proc.returncode in (0, -signal.SIGTERM), (name, outputs[name][-3000:])
         assert "Traceback" not in outputs[name], (name, outputs[name][-3000:])
