@@ -48,13 +48,23 @@ def assert_clear(code: int, output: str, *mentions: str) -> None:
         (["actor", "env", "--env-kwargs", "{not json"], ["--env-kwargs"]),
     ],
 )  # fmt: skip
-def test_bad_options_are_one_clear_line(args: list[str], mentions: list[str]) -> None:
+def test_bad_options_are_one_clear_line(
+    args: list[str], mentions: list[str], capsys, monkeypatch
+) -> None:
+    """In-process, through the real entry point (``seasnake`` = ``cli.app:main``): a mistake
+    ends in SystemExit with a message; any other exception would be the traceback a user sees."""
+    from seasnake.cli.app import main
+
     port = free_port()  # nothing listens there: a command that got past its checks fails fast
-    env = {**os.environ, "SEASNAKE_ZENOH_CONNECT": f"tcp/127.0.0.1:{port}"}
+    monkeypatch.setenv("SEASNAKE_ZENOH_CONNECT", f"tcp/127.0.0.1:{port}")
     if args[0] == "up":
         args = [*args, "--listen", f"tcp/127.0.0.1:{port}"]
-    code, output = seasnake(*args, env=env)
-    assert_clear(code, output, *mentions)
+    monkeypatch.setattr(sys, "argv", ["seasnake", *args])
+    monkeypatch.setenv("COLUMNS", "200")  # typer's error box wraps long lines otherwise
+    with pytest.raises(SystemExit) as info:
+        main()
+    captured = capsys.readouterr()
+    assert_clear(info.value.code or 0, captured.out + captured.err, *mentions)
 
 
 @pytest.fixture(scope="module")

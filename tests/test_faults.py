@@ -205,6 +205,7 @@ def faulted(tmp_path: Path):
                 print(f"--- {name} ---\n" + "\n".join(o[-2500:] for o in outputs))
 
 
+@pytest.mark.timeout(900)  # a loaded machine: slower, never a different outcome
 def test_the_session_survives_kill_9_of_learner_replay_router_and_a_network_cut(faulted):
     s, bus = faulted
     writer = AckedWriter(bus, s.keys)

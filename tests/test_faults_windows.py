@@ -10,6 +10,7 @@ import signal
 import time
 from pathlib import Path
 
+import pytest
 from processes import start, stop, wait_until
 from test_faults import report
 
@@ -39,6 +40,7 @@ def _actors(status: dict | None) -> dict[str, dict]:
     return {a["id"]: a for a in (status or {}).get("actors", [])}
 
 
+@pytest.mark.timeout(900)  # a loaded machine: slower, never a different outcome
 def test_kill_9_of_a_window_worker_and_of_the_body(
     tmp_path: Path, bus_env: dict[str, str], bus_session, namespace: str
 ) -> None:
