@@ -32,7 +32,7 @@ import numpy as np
 import zenoh
 
 from seasnake.common.bounded_queue import ByteBoundedQueue
-from seasnake.common.bus import open_session
+from seasnake.common.bus import connect_with_backoff
 from seasnake.common.bus_settings import BusSettings
 from seasnake.common.codec import FrameError, Message, decode, encode
 from seasnake.common.keys import Keys
@@ -134,8 +134,15 @@ class ReplayServer:
         self._started = time.monotonic()
 
     # ------------------------------------------------------------------ lifecycle
-    def start(self, ingest_paths: list[Path] | None = None, allow_unverified: bool = False) -> None:
-        """Recover the data directory, then serve on the bus."""
+    def start(
+        self,
+        ingest_paths: list[Path] | None = None,
+        allow_unverified: bool = False,
+        stop: threading.Event | None = None,
+    ) -> bool:
+        """Recover the data directory, then serve on the bus (retrying the router for
+        ``connect_timeout_s``: ``ConnectTimeout`` after it); ``False`` if ``stop`` was set
+        while waiting for the router."""
         self.data_dir.mkdir(parents=True, exist_ok=True)
         self.recovery = recover(self.data_dir)
         segments = SegmentWriter(self.data_dir / SEGMENT_DIR, self.settings.segment_bytes)
@@ -159,7 +166,11 @@ class ReplayServer:
                 "allow_unverified": allow_unverified,
             }
             self._ingests.put(Work(json.dumps(request).encode()))
-        self._session = open_session(self.bus)
+        self._session = connect_with_backoff(
+            self.bus, stop or threading.Event(), "replay", timeout_s=self.settings.connect_timeout_s
+        )
+        if self._session is None:
+            return False
         session, keys = self._session, self.keys
         routes = {
             keys.replay_insert: self._enqueuer(self._writes, acked=True),
@@ -176,6 +187,7 @@ class ReplayServer:
         for key, callback in routes.items():
             self._declarations.append(session.declare_queryable(key, callback, complete=True))
         log.info("replay serving on %s/replay (data %s)", keys.prefix, self.data_dir)
+        return True
 
     def _spawn(self, name: str, target: Any) -> None:
         """A worker thread that is restarted (and counted) if a bug kills it."""
@@ -315,7 +327,7 @@ class ReplayServer:
             key = str(item.query.key_expr) if item.query is not None else self.keys.replay_ingest
             try:
                 if key == self.keys.replay_trials:
-                    self._reply(item, key, self.trial_store.handle_upload(item.payload))
+                    self._reply(item, key, self.trial_store.handle_upload(item.payload, item.sender))
                 else:
                     # a request from the bus stays below the import root; only the operator's
                     # --ingest paths at start (no query) are read where they are

@@ -88,6 +88,9 @@ class ReplaySettings(ProcessSettings):
         description="replay/ingest requests read trial files only below this folder; unset: "
         "ingest by path over the bus is off (the --ingest paths given at start still load)",
     )
+    connect_timeout_s: float = Field(
+        default=30.0, ge=0, description="keep retrying the router this long at start"
+    )
     sample_timeout_s: float = Field(
         default=1.0, ge=0, description="a rate-limited sample waits this long, then errors"
     )
