@@ -327,7 +327,9 @@ class ReplayServer:
             key = str(item.query.key_expr) if item.query is not None else self.keys.replay_ingest
             try:
                 if key == self.keys.replay_trials:
-                    self._reply(item, key, self.trial_store.handle_upload(item.payload, item.sender))
+                    self._reply(
+                        item, key, self.trial_store.handle_upload(item.payload, item.sender)
+                    )
                 else:
                     # a request from the bus stays below the import root; only the operator's
                     # --ingest paths at start (no query) are read where they are
