@@ -60,7 +60,7 @@ def test_inserts_retries_bad_input_and_sampling(bus_env, bus_session, namespace,
         patched = patched.replace(b'"version":1', b'"version":9', 1)
         assert replay.insert_frame(patched).reason == "unknown_version"
 
-        assert replay.stream_ready(30)
+        assert replay.stream_ready(30, actor_id="s")
         for seq in range(3):  # fire and forget, one of them a repeat
             replay.stream(
                 transition_arrays(100, tag=50 + seq), actor_id="s", seq=min(seq, 1), env_id="e7"

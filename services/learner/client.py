@@ -216,7 +216,7 @@ class LearnerClient:
         self._check_spec = check_spec
         self._weights = _Weights(session, keys.learner_weights, self.settings.weights_timeout_s)
         self._gradients = BufferedPublisher(
-            session, keys.learner_gradients, self.settings.max_pending_gradients
+            session, keys.learner_gradients_from(actor_id), self.settings.max_pending_gradients
         )
         self.seq = sequence_start()
         self.model: ActorCritic | None = None

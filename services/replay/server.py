@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 import zenoh
 
+from seasnake.common.access_policy import sender_of
 from seasnake.common.bounded_queue import ByteBoundedQueue
 from seasnake.common.bus import connect_with_backoff
 from seasnake.common.bus_settings import BusSettings
@@ -234,7 +235,8 @@ class ReplayServer:
     # ------------------------------------------------------------------ bus callbacks
     def _enqueuer(self, work: queue.Queue[Work], acked: bool = False):
         def enqueue(query: zenoh.Query) -> None:
-            item = Work(query.payload.to_bytes() if query.payload is not None else b"", query)
+            payload = query.payload.to_bytes() if query.payload is not None else b""
+            item = Work(payload, query, sender=sender_of(query.key_expr))
             try:
                 work.put_nowait(item)
             except queue.Full:
@@ -292,7 +294,8 @@ class ReplayServer:
 
     def _on_stream(self, sample: zenoh.Sample) -> None:
         try:
-            self._writes.put_nowait(Work(sample.payload.to_bytes()))
+            item = Work(sample.payload.to_bytes(), sender=sender_of(sample.key_expr))
+            self._writes.put_nowait(item)
         except queue.Full:
             self.rejected.add("overloaded")
 
@@ -326,7 +329,7 @@ class ReplayServer:
                 continue
             key = str(item.query.key_expr) if item.query is not None else self.keys.replay_ingest
             try:
-                if key == self.keys.replay_trials:
+                if key.startswith(self.keys.replay_trials.removesuffix("*")):  # trials/<actor_id>
                     self._reply(
                         item, key, self.trial_store.handle_upload(item.payload, item.sender)
                     )
@@ -339,7 +342,7 @@ class ReplayServer:
             except Exception:  # a bug on one request must not end the thread: counted
                 log.exception("internal error on a %s request", key)
                 self.rejected.add("internal_error")
-                if key == self.keys.replay_trials:
+                if key.startswith(self.keys.replay_trials.removesuffix("*")):
                     ack = InsertAck(status="rejected", reason="internal_error", detail="see log")
                     self._reply(item, key, encode(ack))
                 else:
