@@ -344,7 +344,9 @@ def test_a_gradient_flood_keeps_the_learner_inbox_bounded(
         block = {"congestion_control": zenoh.CongestionControl.BLOCK}
         for seq in range(sent):
             packet = GradientPacket(actor_id="flood", seq=seq, weights_version=0)
-            bus_session.put(keys.learner_gradients, encode(packet, {"grad": grad}), **block)
+            bus_session.put(
+                keys.learner_gradients_from("flood"), encode(packet, {"grad": grad}), **block
+            )
         final = wait_until(
             lambda: (s := query_json(bus_session, keys.learner_status, 2.0))
             and s["gradients"]["received"] == sent and s["gradients"]["queued"] == 0 and s,

@@ -117,7 +117,7 @@ def test_fuzz_learner_doors(bus_env, bus_session, namespace: str, tmp_path: Path
         @DOOR
         @given(frames)
         def put_gradient(frame: bytes) -> None:
-            bus_session.put(keys.learner_gradients, frame, **BLOCK)
+            bus_session.put(keys.learner_gradients_from("fuzz"), frame, **BLOCK)
             sent[0] += 1
 
         put_gradient()
@@ -197,13 +197,13 @@ def test_fuzz_replay_doors(bus_env, bus_session, namespace: str, tmp_path: Path)
         @DOOR
         @given(_bad_batches())
         def stream(frame: bytes) -> None:
-            bus_session.put(keys.replay_stream, frame, **BLOCK)
+            bus_session.put(keys.replay_stream_from("fuzz"), frame, **BLOCK)
             counted[0] += 1
 
         @DOOR
         @given(_bad_batches())
         def insert(frame: bytes) -> None:
-            ack, _ = decode(_reply(bus_session, keys.replay_insert, frame), InsertAck)
+            ack, _ = decode(_reply(bus_session, keys.replay_insert_from("fuzz"), frame), InsertAck)
             assert ack.status == "rejected" and ack.reason, ack
             counted[0] += 1
 
@@ -214,7 +214,9 @@ def test_fuzz_replay_doors(bus_env, bus_session, namespace: str, tmp_path: Path)
                 TrialUpload(actor_id="fuzz", seq=0), {"mcap": np.frombuffer(data, np.uint8)}
             )
             for frame in (upload, data):
-                ack, _ = decode(_reply(bus_session, keys.replay_trials, frame), InsertAck)
+                ack, _ = decode(
+                    _reply(bus_session, keys.replay_trials_from("fuzz"), frame), InsertAck
+                )
                 assert ack.status == "rejected", ack
                 counted[0] += 1
 
@@ -266,7 +268,9 @@ def test_fuzz_replay_doors(bus_env, bus_session, namespace: str, tmp_path: Path)
         assert final["transitions"] == 0 and final["trials"] == 0, final
         # still serving: a valid insert is stored
         good = TransitionBatch(actor_id="good", actor_kind="env", env_id="fuzz-v0", seq=0)
-        ack, _ = decode(_reply(bus_session, keys.replay_insert, encode(good, _batch())), InsertAck)
+        ack, _ = decode(
+            _reply(bus_session, keys.replay_insert_from("good"), encode(good, _batch())), InsertAck
+        )
         assert ack.status == "stored", ack
     finally:
         output = stop(replay, timeout=60)
