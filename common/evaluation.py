@@ -29,6 +29,10 @@ if TYPE_CHECKING:
     from seasnake.common.model import ActorCritic
 
 COMPLIANT = "compliant"
+#: Every window choosing action 4 ("no change") at every step: the serpenoid of the
+#: controller's initial desired shape, with no feedback (the calibration baseline).
+OPEN_LOOP = "open-loop"
+NO_CHANGE = 4
 
 
 def evaluation_seeds(seed: int, trials: int) -> list[int]:
@@ -74,8 +78,8 @@ class EvalResult:
 
 
 def _load(policy: str | Path | ActorCritic) -> tuple[str, ActorCritic | None]:
-    if isinstance(policy, str) and policy == COMPLIANT:
-        return COMPLIANT, None
+    if isinstance(policy, str) and policy in (COMPLIANT, OPEN_LOOP):
+        return policy, None
     if isinstance(policy, str | Path):
         from seasnake.common.checkpoints import latest_checkpoint, load_policy
 
@@ -120,8 +124,9 @@ def _compliant_positions(arena_seed: int, seconds: float) -> np.ndarray:
 
 
 def _policy_positions(
-    model: ActorCritic, arena_seed: int, seconds: float, greedy: bool
+    model: ActorCritic | None, arena_seed: int, seconds: float, greedy: bool
 ) -> np.ndarray:
+    """Positions of a learned policy's run (``model``), or of the open loop (``None``)."""
     import torch
 
     from seasnake.common.envs.snake_windows import SnakeWindowsEnv
@@ -133,7 +138,10 @@ def _policy_positions(
         positions = [info["position"]]
         done = False
         while not done:
-            actions = model.act(obs, greedy=greedy)
+            if model is None:
+                actions = np.full(len(obs), NO_CHANGE, dtype=np.int64)
+            else:
+                actions = model.act(obs, greedy=greedy)
             obs, _, terminated, truncated, info = env.step(actions)
             positions.append(info["position"])
             done = terminated or truncated
@@ -150,12 +158,9 @@ def evaluate(
     greedy: bool = True,
     seconds: float = 15.0,
 ) -> EvalResult:
-    """Score ``policy`` ("compliant", a checkpoint file or folder, or a model) over ``trials``
-    arenas."""
-    if trials < 1:
-        raise ValueError(f"trials must be >= 1, got {trials}")
-    if not seconds > 0:
-        raise ValueError(f"seconds must be positive, got {seconds}")
+    """Score ``policy`` ("compliant", "open-loop", a checkpoint file or folder, or a model) over
+    ``trials`` arenas."""
+    _check_counts(trials, seconds)
     name, model = _load(policy)
     if model is not None:
         model.eval()
@@ -163,16 +168,82 @@ def evaluate(
     scores: list[float] = []
     progress: list[float] = []
     for arena_seed in seeds:
-        if model is None:
-            positions = _compliant_positions(arena_seed, seconds)
-        else:
-            positions = _policy_positions(model, arena_seed, seconds, greedy)
+        positions = _run(name, model, arena_seed, seconds, greedy)
         scores.append(cycles_per_metre(positions))
         progress.append(_ground_progress(positions))
     return EvalResult(name=name, trials=scores, arena_seeds=seeds, progress=progress)
 
 
-def plot_results(results: list[EvalResult], out: Path | str) -> None:
+def _check_counts(trials: int, seconds: float) -> None:
+    if trials < 1:
+        raise ValueError(f"trials must be >= 1, got {trials}")
+    if not seconds > 0:
+        raise ValueError(f"seconds must be positive, got {seconds}")
+
+
+def _run(
+    name: str, model: ActorCritic | None, arena_seed: int, seconds: float, greedy: bool
+) -> np.ndarray:
+    if name == COMPLIANT:
+        return _compliant_positions(arena_seed, seconds)
+    return _policy_positions(model, arena_seed, seconds, greedy)
+
+
+def _one_trial(job: tuple[str, int, float, bool]) -> tuple[float, float]:
+    """Worker-process entry: (cycles/m, metres) of one controller in one arena."""
+    policy, arena_seed, seconds, greedy = job
+    import torch
+
+    torch.set_num_threads(1)
+    name, model = _load(policy)
+    if model is not None:
+        model.eval()
+    positions = _run(name, model, arena_seed, seconds, greedy)
+    return cycles_per_metre(positions), _ground_progress(positions)
+
+
+def evaluate_many(
+    policies: list[str | Path],
+    trials: int = 15,
+    seed: int = 0,
+    greedy: bool = True,
+    seconds: float = 15.0,
+    workers: int = 1,
+    names: list[str] | None = None,
+) -> list[EvalResult]:
+    """:func:`evaluate` for several controllers ("compliant", "open-loop" or checkpoint paths)
+    on the same arenas, the (controller, arena) runs spread over ``workers`` processes. Each
+    run depends only on its arena seed, so the scores equal :func:`evaluate`'s."""
+    _check_counts(trials, seconds)
+    if workers < 1:
+        raise ValueError(f"workers must be >= 1, got {workers}")
+    labels = names or [_load(p)[0] for p in policies]  # also fails early on a bad checkpoint
+    seeds = evaluation_seeds(seed, trials)
+    jobs = [(str(p), s, float(seconds), greedy) for p in policies for s in seeds]
+    if workers == 1 or len(jobs) == 1:
+        outcomes = [_one_trial(job) for job in jobs]
+    else:
+        import multiprocessing
+
+        methods = multiprocessing.get_all_start_methods()
+        context = multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
+        with context.Pool(min(workers, len(jobs))) as pool:
+            outcomes = pool.map(_one_trial, jobs, chunksize=1)
+    results = []
+    for k, label in enumerate(labels):
+        chunk = outcomes[k * trials : (k + 1) * trials]
+        results.append(
+            EvalResult(
+                name=label,
+                trials=[c[0] for c in chunk],
+                arena_seeds=list(seeds),
+                progress=[c[1] for c in chunk],
+            )
+        )
+    return results
+
+
+def plot_results(results: list[EvalResult], out: Path | str, title: str | None = None) -> None:
     """The paper's Figure 4 as a PNG: one bar per trial and controller, then each controller's
     mean with its standard deviation."""
     import matplotlib
@@ -202,6 +273,8 @@ def plot_results(results: list[EvalResult], out: Path | str) -> None:
     ax_trials.legend()
     ax_mean.set_xticks(range(len(results)), [r.name for r in results])
     ax_mean.set_title("mean ± std")
+    if title:
+        fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(out, dpi=100)
     plt.close(fig)

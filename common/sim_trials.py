@@ -1,7 +1,8 @@
 """The simulated trial database: the compliant controller run in randomized peg arrays.
 
 This is the paper's 310-trial database made in simulation: each trial is one seeded arena and,
-with ``randomize_gains``, the diagonals of M, B and K drawn uniformly from [0.5, 5]. Trials are
+with ``randomize_gains``, the diagonal terms of M, B and K drawn uniformly from [0.5, 5] (the
+paper's 6 numbers: an amplitude and a frequency term per matrix, see :func:`randomized_params`). Trials are
 :class:`~seasnake.common.trial_db.Trial` records with ``source="sim"``, so everything that reads
 hardware
 imports (``seasnake trials info/score/episode``, the replay server) reads them unchanged.
@@ -42,13 +43,26 @@ def trial_seed(run_seed: int, index: int) -> int:
     return int(sequence.generate_state(1, dtype=np.uint32)[0] & 0x7FFFFFFF)
 
 
-def randomized_params(seed: int, base: ShapeParams | None = None) -> ShapeParams:
-    """``base`` with every diagonal element of M, B and K drawn from U[0.5, 5] (seeded)."""
+def randomized_params(
+    seed: int, base: ShapeParams | None = None, *, per_window: bool = False
+) -> ShapeParams:
+    """``base`` with the diagonals of M, B and K drawn from U[0.5, 5] (seeded).
+
+    The paper's randomization (default): per trial, 6 numbers, the amplitude and the frequency
+    term of each matrix, shared by all windows (the robot's windows are identical controllers,
+    and the one learned policy, which does not see the gains, serves all of them).
+    ``per_window``: every one of the 2W diagonal elements of each matrix drawn on its own (the
+    former behaviour, 36 numbers per trial).
+    """
     base = base if base is not None else ShapeParams()
     rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0x6A1]))
-    width = base.shape_size
     low, high = GAIN_RANGE
-    draws = rng.uniform(low, high, size=(3, width))
+    windows = base.n_windows
+    if per_window:
+        draws = rng.uniform(low, high, size=(3, base.shape_size))
+    else:
+        pairs = rng.uniform(low, high, size=(3, 2))  # (M, B, K) x (amplitude, frequency)
+        draws = np.repeat(pairs, windows, axis=1)
     return base.with_diagonals(
         M=tuple(draws[0].tolist()), B=tuple(draws[1].tolist()), K=tuple(draws[2].tolist())
     )
@@ -67,7 +81,8 @@ def run_compliant_trial(
     """Run the compliant controller for ``seconds`` in the arena of ``seed``; return the trial.
 
     ``params`` are the controller's constants (defaults: the robot's); with ``randomize_gains``
-    the diagonals of M, B and K are replaced by seeded draws from [0.5, 5].
+    the diagonal terms of M, B and K are replaced by seeded draws from [0.5, 5]
+    (:func:`randomized_params`).
     """
     if not seconds > 0:
         raise ValueError(f"seconds must be positive, got {seconds}")

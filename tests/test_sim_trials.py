@@ -45,7 +45,11 @@ def test_trial_is_seeded_sim_data_in_the_database_format() -> None:
     assert (trial.source, trial.controller, trial.seed, trial.steps) == ("sim", "compliant", 5, 31)
     for name in ("M", "B", "K"):
         values = np.array(getattr(trial.params, name))
-        assert values.min() >= 0.5 and values.max() <= 5.0 and np.unique(values).size == 12
+        # The paper's 6 numbers: one amplitude and one frequency term per matrix, all windows.
+        assert values.min() >= 0.5 and values.max() <= 5.0 and np.unique(values).size == 2
+        assert np.unique(values[:6]).size == 1 and np.unique(values[6:]).size == 1
+        spread = np.array(getattr(randomized_params(5, per_window=True), name))
+        assert spread.min() >= 0.5 and spread.max() <= 5.0 and np.unique(spread).size == 12
     assert trial.params.tauD == randomized_params(5).tauD == (3.0,) * 6 + (0.0,) * 6
     # The stored controller state replays: same tau_ext in, same force and angles out.
     controller = ShapeController(trial.params)
