@@ -12,3 +12,6 @@ app = typer.Typer(
     help="Regenerate an experiment (stages, JSON results and PNG figures) through the service.",
     no_args_is_help=True,
 )
+from seasnake.cli.experiment_paper import register as _register_paper  # noqa: E402
+
+_register_paper(app)

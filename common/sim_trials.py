@@ -2,10 +2,10 @@
 
 This is the paper's 310-trial database made in simulation: each trial is one seeded arena and,
 with ``randomize_gains``, the diagonal terms of M, B and K drawn uniformly from [0.5, 5] (the
-paper's 6 numbers: an amplitude and a frequency term per matrix, see :func:`randomized_params`). Trials are
-:class:`~seasnake.common.trial_db.Trial` records with ``source="sim"``, so everything that reads
-hardware
-imports (``seasnake trials info/score/episode``, the replay server) reads them unchanged.
+paper's 6 numbers: an amplitude and a frequency term per matrix, see :func:`randomized_params`).
+Trials are :class:`~seasnake.common.trial_db.Trial` records with ``source="sim"``, so everything
+that reads hardware imports (``seasnake trials info/score/episode``, the replay server) reads
+them unchanged.
 
 Determinism: a trial depends only on its seed (the arena, the gains and the physics are all
 derived from it, and each trial rebuilds its simulation from scratch), so

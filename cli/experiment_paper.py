@@ -1,0 +1,69 @@
+"""``seasnake experiment paper``: the paper's experiment, one command (stages in
+``seasnake.services.experiments.paper``)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+
+def paper(
+    out: Annotated[Path, typer.Option("--out", "-o", help="output folder (resumable)")],
+    quick: Annotated[
+        bool, typer.Option("--quick", help="the pipeline cut to fit a 2-core machine in minutes")
+    ] = False,
+    budget: Annotated[
+        float | None,
+        typer.Option(
+            "--budget", min=1.0, help="training wall-clock in seconds (default 1800; quick 150)"
+        ),
+    ] = None,
+    sim_trials: Annotated[
+        int | None, typer.Option(help="simulated trials (default 310; quick 12)", min=1)
+    ] = None,
+    eval_trials: Annotated[
+        int | None, typer.Option(help="arrays per evaluation set (default 15; quick 8)", min=1)
+    ] = None,
+    workers: Annotated[int, typer.Option(help="processes for simulation stages", min=1)] = 2,
+) -> None:
+    """Regenerate Sartoretti et al. (ICRA 2018): simulated trial database, calibration,
+    training through the service (learner, replay, 6 offline window workers), curves, and
+    Figure 4 against the compliant controller on two evaluation sets and on the robot logs.
+    Every number goes to OUT/*.json, every figure to OUT/*.png; finished stages are skipped."""
+    from seasnake.services.experiments.paper import run_paper
+    from seasnake.services.experiments.settings import PaperSettings
+
+    overrides: dict[str, object] = {"workers": workers}
+    if budget is not None:
+        overrides["budget_s"] = budget
+    if sim_trials is not None:
+        overrides["sim_trials"] = sim_trials
+    if eval_trials is not None:
+        overrides["eval_trials"] = eval_trials
+    if quick:
+        settings = PaperSettings.quick_settings(out, **overrides)
+    else:
+        settings = PaperSettings.model_validate({"out": out, **overrides})
+    results = run_paper(settings, echo=typer.echo)
+    evaluation = results["evaluation"]
+    typer.echo(f"results: {settings.out / 'results.json'}")
+    for name, entry in evaluation["sets"].items():
+        v = entry["verdict"]
+        typer.echo(
+            f"{name}: learned {entry['learned']['mean']:.2f} (var "
+            f"{entry['learned']['variance']:.2f}), compliant {entry['compliant']['mean']:.2f} "
+            f"(var {entry['compliant']['variance']:.2f}), open loop "
+            f"{entry['open_loop']['mean']:.2f}; {100 * v['gain']:.1f} % fewer cycles/m, "
+            f"better on {v['better_trials']} of {len(entry['learned']['trials'])}"
+        )
+    typer.echo(
+        "target (>= 24 % fewer cycles/m, smaller variance, both sets): "
+        + ("reached" if evaluation["target_reached"] else "not reached")
+    )
+
+
+def register(app: typer.Typer) -> None:
+    """Add ``seasnake experiment paper`` to ``app``."""
+    app.command("paper")(paper)

@@ -1,0 +1,490 @@
+"""``seasnake experiment paper``: Sartoretti et al. (ICRA 2018) regenerated through the service.
+
+Stages (each resumable, skipped when its output exists, timed in ``stages.json``):
+
+1. ``hardware``  the shipped hardware trial database and the paper's Figure 4 drawn from it
+   (compliant against learned-policy robot logs, the project's score);
+2. ``sim-db``    the simulated database: compliant trials in randomized peg arrays with the
+   paper's randomization (``common.sim_trials``);
+3. ``calibration`` before any training: the compliant controller and the open-loop gait (every
+   window choosing "no change") on the validation set and both evaluation sets, the compliant
+   scores and torques beside the robot's compliant logs. This freezes the comparison: the arrays,
+   the simulator and the compliant / open-loop scores are fixed here;
+4. ``training``  learner + replay (hardware + simulated databases) + one ``offline`` worker per
+   window, through ``seasnake up``, until the paper's 50,000 episodes per worker or the budget;
+5. ``curves``    losses and entropy from the learner's TensorBoard scalars, the policy's score on
+   the fixed validation arrays at every checkpoint (PNG, JSON and TensorBoard);
+6. ``evaluation`` the final checkpoint against the compliant controller on set A and on the
+   held-out set B (Figure 4 for each: per-trial bars, mean, variance).
+
+``results.json`` gathers every number; each figure is a PNG beside it.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from seasnake.services.experiments.settings import PaperSettings
+from seasnake.services.experiments.stages import StageRunner, read_json, write_json
+
+TARGET_GAIN = 0.24  # the paper's hardware means: 1 - 3.27 / 4.28
+LATERAL = slice(0, 16, 2)  # joints 1, 3, ..., 15 (0-based columns 0, 2, ...)
+
+
+def _stats(values: list[float]) -> dict[str, Any]:
+    finite = [v for v in values if v is not None and math.isfinite(v)]
+    return {
+        "trials": [None if v is None or not math.isfinite(v) else float(v) for v in values],
+        "mean": float(np.mean(finite)) if finite else None,
+        "variance": float(np.var(finite)) if finite else None,
+        "median": float(np.median(finite)) if finite else None,
+    }
+
+
+def _percentiles(values: np.ndarray) -> dict[str, float]:
+    p50, p90, p99 = np.percentile(np.abs(values), [50, 90, 99])
+    return {"p50": float(p50), "p90": float(p90), "p99": float(p99)}
+
+
+# ---------------------------------------------------------------------------------------------
+# hardware
+
+
+def hardware_stage(settings: PaperSettings, out: Path) -> None:
+    """Copy the hardware database next to the results; score and draw its Figure 4."""
+    from seasnake.common.evaluation import EvalResult, plot_results
+    from seasnake.common.trial_db import read_trials
+    from seasnake.common.window_mdp import cycles_per_metre
+    from seasnake.deploy import TRIAL_DB
+
+    source = settings.hardware_db or TRIAL_DB
+    target = out / "db" / "hardware.mcap"
+    target.parent.mkdir(parents=True, exist_ok=True)
+    shutil.copyfile(source, target)
+    by_controller: dict[str, list[tuple[str, float]]] = {}
+    torques: list[np.ndarray] = []
+    for trial in read_trials(target):
+        score = cycles_per_metre(trial.position)
+        by_controller.setdefault(trial.controller, []).append((trial.name, score))
+        if trial.controller == "compliant":
+            torques.append(np.asarray(trial.tau_ext)[:, LATERAL].ravel())
+    document: dict[str, Any] = {"source": str(source)}
+    results = []
+    for controller, rows in sorted(by_controller.items()):
+        stats = _stats([s for _, s in rows])
+        document[controller] = {"names": [n for n, _ in rows], **stats}
+        results.append(EvalResult(name=f"{controller} (robot)", trials=[s for _, s in rows]))
+    compliant = document.get("compliant", {}).get("mean")
+    learned = document.get("learned", {}).get("mean")
+    if compliant and learned:
+        document["learned_gain"] = 1.0 - learned / compliant
+    document["paper"] = {
+        "compliant": {"mean": 4.28, "variance": 1.54},
+        "learned": {"mean": 3.27, "variance": 0.65},
+        "note": "15 hardware trials each in the paper; the public logs are a subset",
+    }
+    if torques:
+        document["compliant_lateral_torque"] = _percentiles(np.concatenate(torques))
+    plot_results(
+        results, out / "fig4-hardware.png", title="robot logs: cycles per metre (lower is better)"
+    )
+    write_json(out / "hardware.json", document)
+
+
+# ---------------------------------------------------------------------------------------------
+# simulated database
+
+
+def sim_db_stage(settings: PaperSettings, out: Path, echo: Callable[[str], None]) -> None:
+    from seasnake.common.sim_trials import generate_trials
+    from seasnake.common.trial_db import trial_infos
+
+    target = out / "db" / "sim.mcap"
+    partial = target.with_name("sim.partial.mcap")
+    done = [0]
+
+    def progress(index: int, trial: object) -> None:
+        done[0] += 1
+        if done[0] % 10 == 0 or done[0] == settings.sim_trials:
+            echo(f"  simulated trials: {done[0]}/{settings.sim_trials}")
+
+    count = generate_trials(
+        settings.sim_trials, settings.sim_seconds, settings.workers, settings.sim_seed,
+        partial, on_trial=progress,
+    )  # fmt: skip
+    if count != settings.sim_trials:
+        raise RuntimeError(f"generated {count} of {settings.sim_trials} trials")
+    infos = trial_infos(partial)
+    partial.replace(target)
+    write_json(
+        out / "db" / "sim.json",
+        {
+            "trials": count,
+            "seconds": settings.sim_seconds,
+            "seed": settings.sim_seed,
+            "steps": int(sum(i["steps"] for i in infos)),
+            "randomization": "per trial, the amplitude and frequency terms of diag M, B, K "
+            "(6 numbers) from U[0.5, 5], shared by all windows; tauD the robot's",
+        },
+    )
+
+
+# ---------------------------------------------------------------------------------------------
+# calibration
+
+
+def _compliant_with_torques(job: tuple[int, float]) -> tuple[float, float, np.ndarray]:
+    """Worker entry: the robot-gain compliant run of an arena: (cycles/m, metres, lateral tau)."""
+    from seasnake.common.sim_trials import run_compliant_trial
+    from seasnake.common.window_mdp import cycles_per_metre
+
+    arena_seed, seconds = job
+    trial = run_compliant_trial(arena_seed, seconds, randomize_gains=False)
+    delta = trial.position[-1, [0, 2]] - trial.position[0, [0, 2]]
+    lateral = np.asarray(trial.tau_ext)[:, LATERAL].astype(np.float32).ravel()
+    return cycles_per_metre(trial.position), float(math.hypot(*delta)), lateral
+
+
+def _pool_map(function: Callable, jobs: list, workers: int) -> list:
+    if workers == 1 or len(jobs) <= 1:
+        return [function(job) for job in jobs]
+    import multiprocessing
+
+    methods = multiprocessing.get_all_start_methods()
+    context = multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
+    with context.Pool(min(workers, len(jobs))) as pool:
+        return pool.map(function, jobs, chunksize=1)
+
+
+def _eval_sets(settings: PaperSettings) -> dict[str, tuple[int, int, float]]:
+    """name -> (seed, trials, seconds) of every fixed array set."""
+    return {
+        "validation": (
+            settings.validation_seed, settings.validation_trials, settings.validation_seconds
+        ),
+        "set_a": (settings.eval_seed, settings.eval_trials, settings.eval_seconds),
+        "set_b": (settings.heldout_seed, settings.eval_trials, settings.eval_seconds),
+    }  # fmt: skip
+
+
+def calibration_stage(settings: PaperSettings, out: Path, echo: Callable[[str], None]) -> None:
+    from seasnake.common.evaluation import OPEN_LOOP, evaluate_many, evaluation_seeds
+
+    document: dict[str, Any] = {"sets": {}}
+    lateral_sim: list[np.ndarray] = []
+    for name, (seed, trials, seconds) in _eval_sets(settings).items():
+        seeds = evaluation_seeds(seed, trials)
+        compliant = _pool_map(
+            _compliant_with_torques, [(s, seconds) for s in seeds], settings.workers
+        )
+        if name == "set_a":
+            lateral_sim = [c[2] for c in compliant]
+        (open_loop,) = evaluate_many(
+            [OPEN_LOOP], trials=trials, seed=seed, seconds=seconds, workers=settings.workers
+        )
+        entry = {
+            "seed": seed,
+            "seconds": seconds,
+            "arena_seeds": seeds,
+            "compliant": {
+                **_stats([c[0] for c in compliant]),
+                "progress": [c[1] for c in compliant],
+            },
+            "open_loop": {**_stats(open_loop.trials), "progress": open_loop.progress},
+        }
+        c_mean, o_mean = entry["compliant"]["mean"], entry["open_loop"]["mean"]
+        if c_mean and o_mean:
+            entry["open_loop_gain"] = 1.0 - o_mean / c_mean
+        document["sets"][name] = entry
+        echo(f"  {name}: compliant {c_mean:.2f}, open loop {o_mean:.2f} cycles/m")
+    hardware = read_json(out / "hardware.json")
+    document["hardware_compliant"] = {
+        k: hardware["compliant"][k] for k in ("trials", "mean", "variance")
+    } | {"lateral_torque": hardware.get("compliant_lateral_torque")}
+    document["sim_compliant_lateral_torque"] = _percentiles(np.concatenate(lateral_sim))
+    _plot_calibration(document, out / "calibration.png", out / "db" / "hardware.mcap", lateral_sim)
+    write_json(out / "calibration.json", document)
+
+
+def _plot_calibration(
+    document: dict[str, Any], path: Path, hardware_db: Path, lateral_sim: list[np.ndarray]
+) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from seasnake.common.trial_db import read_trials
+
+    set_a = document["sets"]["set_a"]
+    fig, (ax_trials, ax_means, ax_tau) = plt.subplots(
+        1, 3, figsize=(14, 3.8), gridspec_kw={"width_ratios": [3, 1.4, 1.6]}
+    )
+    n = len(set_a["compliant"]["trials"])
+    x = np.arange(n)
+    for k, (label, key) in enumerate((("compliant", "compliant"), ("open loop", "open_loop"))):
+        values = np.nan_to_num(np.array(set_a[key]["trials"], dtype=float), nan=0.0)
+        ax_trials.bar(x + 0.4 * k, values, width=0.4, label=label)
+    ax_trials.set_xticks(x + 0.2, [str(i + 1) for i in range(n)])
+    ax_trials.set_xlabel("trial (evaluation set A, simulation)")
+    ax_trials.set_ylabel("cycles per metre (lower is better)")
+    ax_trials.legend()
+    groups = [
+        ("robot\ncompliant", document["hardware_compliant"]),
+        ("sim\ncompliant", set_a["compliant"]),
+        ("sim\nopen loop", set_a["open_loop"]),
+    ]
+    for k, (_label, stats) in enumerate(groups):
+        ax_means.bar([k], [stats["mean"]], yerr=[math.sqrt(stats["variance"])], capsize=4)
+    ax_means.set_xticks(range(len(groups)), [g[0] for g in groups])
+    ax_means.set_title("mean ± std")
+    robot = [
+        np.asarray(t.tau_ext)[:, LATERAL].ravel()
+        for t in read_trials(hardware_db)
+        if t.controller == "compliant"
+    ]
+    bins = np.linspace(0, 6, 61)
+    ax_tau.hist(np.abs(np.concatenate(robot)), bins=bins, density=True, alpha=0.6, label="robot")
+    ax_tau.hist(np.abs(np.concatenate(lateral_sim)), bins=bins, density=True, alpha=0.6,
+                label="sim")  # fmt: skip
+    ax_tau.set_xlabel("lateral |tau_ext| (N m), compliant")
+    ax_tau.set_yscale("log")
+    ax_tau.legend()
+    fig.suptitle("calibration before training: compliant vs open-loop gait, robot vs simulation")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+# ---------------------------------------------------------------------------------------------
+# training, curves, evaluation
+
+
+def training_stage(settings: PaperSettings, out: Path, echo: Callable[[str], None]) -> None:
+    from seasnake.services.experiments.training import TrainingPlan, run_training
+
+    plan = TrainingPlan(
+        ingest=[out / "db" / "hardware.mcap", out / "db" / "sim.mcap"],
+        windows=settings.windows,
+        episodes_per_worker=settings.episodes_per_worker,
+        budget_s=settings.budget_s,
+        lr=settings.lr,
+        checkpoint_every=settings.checkpoint_every,
+    )
+    summary = run_training(plan, out / "training", echo=echo)
+    write_json(out / "training.json", summary)
+
+
+def _scalars(tensorboard_dir: Path) -> dict[str, list[tuple[int, float]]]:
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    accumulator = EventAccumulator(str(tensorboard_dir), size_guidance={"scalars": 0})
+    accumulator.Reload()
+    tags = accumulator.Tags().get("scalars", [])
+    return {tag: [(e.step, e.value) for e in accumulator.Scalars(tag)] for tag in tags}
+
+
+def _checkpoint_version(path: Path) -> int:
+    return int(path.stem.rsplit("-", 1)[-1])
+
+
+def _spread(paths: list[Path], most: int) -> list[Path]:
+    """At most ``most`` of ``paths``, evenly spaced, always with the last."""
+    if len(paths) <= most:
+        return paths
+    picks = np.unique(np.linspace(0, len(paths) - 1, most).round().astype(int))
+    return [paths[i] for i in picks]
+
+
+def curves_stage(settings: PaperSettings, out: Path, echo: Callable[[str], None]) -> None:
+    from seasnake.common.evaluation import evaluate_many
+
+    training = read_json(out / "training.json")
+    calibration = read_json(out / "calibration.json")
+    checkpoints = sorted(
+        (Path(p) for p in training["checkpoints"] if Path(p).is_file()), key=_checkpoint_version
+    )
+    chosen = _spread(checkpoints, settings.max_validation_points)
+    seed, trials, seconds = _eval_sets(settings)["validation"]
+    echo(f"  validation: {len(chosen)} checkpoints x {trials} arrays")
+    results = evaluate_many(
+        chosen, trials=trials, seed=seed, seconds=seconds, workers=settings.workers
+    )
+    points = [
+        {"version": _checkpoint_version(p), "checkpoint": str(p), **_stats(r.trials)}
+        for p, r in zip(chosen, results, strict=True)
+    ]
+    tensorboard_dir = out / "training" / "tensorboard"
+    scalars = _scalars(tensorboard_dir) if tensorboard_dir.is_dir() else {}
+    from torch.utils.tensorboard import SummaryWriter
+
+    writer = SummaryWriter(log_dir=str(tensorboard_dir / "validation"))
+    for point in points:
+        if point["mean"] is not None:
+            writer.add_scalar("validation/cycles_per_m", point["mean"], point["version"])
+    writer.close()
+    reference = calibration["sets"]["validation"]
+    document = {
+        "validation": {
+            "seed": seed,
+            "trials": trials,
+            "seconds": seconds,
+            "points": points,
+            "compliant": reference["compliant"]["mean"],
+            "open_loop": reference["open_loop"]["mean"],
+        },
+        "scalars": {
+            tag: scalars[tag]
+            for tag in (
+                "loss/policy",
+                "loss/value",
+                "loss/entropy",
+                "learner/grad_norm",
+                "learner/updates_per_s",
+            )
+            if tag in scalars
+        },
+    }
+    _plot_curves(document, out / "curves.png")
+    write_json(out / "curves.json", document)
+
+
+def _plot_curves(document: dict[str, Any], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    scalars = document["scalars"]
+    panels = [("loss/policy", "policy loss"), ("loss/value", "value loss"),
+              ("loss/entropy", "entropy")]  # fmt: skip
+    fig, axes = plt.subplots(1, 4, figsize=(16, 3.4))
+    for ax, (tag, label) in zip(axes[:3], panels, strict=True):
+        rows = scalars.get(tag) or []
+        if rows:
+            ax.plot([r[0] for r in rows], [r[1] for r in rows])
+        ax.set_title(label)
+        ax.set_xlabel("learner version (updates)")
+    if scalars.get("loss/entropy"):
+        axes[2].axhline(math.log(9), color="grey", linestyle=":", label="uniform (ln 9)")
+        axes[2].legend()
+    validation = document["validation"]
+    ax = axes[3]
+    points = [p for p in validation["points"] if p["mean"] is not None]
+    ax.plot([p["version"] for p in points], [p["mean"] for p in points], marker="o",
+            label="learned")  # fmt: skip
+    ax.axhline(validation["compliant"], color="tab:orange", linestyle="--", label="compliant")
+    ax.axhline(validation["open_loop"], color="tab:green", linestyle=":", label="open loop")
+    ax.set_title(f"validation: {validation['trials']} fixed arrays, cycles/m")
+    ax.set_xlabel("learner version (updates)")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def evaluation_stage(settings: PaperSettings, out: Path, echo: Callable[[str], None]) -> None:
+    from seasnake.common.evaluation import EvalResult, evaluate_many, plot_results
+
+    training = read_json(out / "training.json")
+    calibration = read_json(out / "calibration.json")
+    final = Path(training["final_checkpoint"])
+    document: dict[str, Any] = {"checkpoint": str(final), "sets": {}}
+    for name in ("set_a", "set_b"):
+        seed, trials, seconds = _eval_sets(settings)[name]
+        (learned,) = evaluate_many(
+            [final], trials=trials, seed=seed, seconds=seconds, workers=settings.workers
+        )
+        reference = calibration["sets"][name]
+        entry = {
+            "seed": seed,
+            "seconds": seconds,
+            "arena_seeds": learned.arena_seeds,
+            "learned": {**_stats(learned.trials), "progress": learned.progress},
+            "compliant": reference["compliant"],
+            "open_loop": reference["open_loop"],
+        }
+        entry["verdict"] = verdict(entry["learned"], entry["compliant"])
+        document["sets"][name] = entry
+        results = [
+            EvalResult(name="learned", trials=learned.trials),
+            EvalResult(name="compliant", trials=_floats(reference["compliant"]["trials"])),
+            EvalResult(name="open loop", trials=_floats(reference["open_loop"]["trials"])),
+        ]
+        label = f"A (seed {seed})" if name == "set_a" else f"B, held out (seed {seed})"
+        plot_results(results, out / f"fig4-{name.replace('_', '-')}.png",
+                     title=f"simulation, evaluation set {label}: cycles per metre")  # fmt: skip
+        v = entry["verdict"]
+        echo(
+            f"  {name}: learned {entry['learned']['mean']:.2f} (var "
+            f"{entry['learned']['variance']:.2f}) vs compliant {entry['compliant']['mean']:.2f} "
+            f"(var {entry['compliant']['variance']:.2f}): {100 * v['gain']:.1f} % fewer cycles/m"
+        )
+    document["target_reached"] = all(s["verdict"]["target"] for s in document["sets"].values())
+    write_json(out / "evaluation.json", document)
+
+
+def _floats(values: list[float | None]) -> list[float]:
+    return [math.nan if v is None else float(v) for v in values]
+
+
+def verdict(learned: dict[str, Any], compliant: dict[str, Any]) -> dict[str, Any]:
+    """The issue's target on one set: >= 24 % fewer cycles/m than compliant, smaller variance."""
+    gain = 1.0 - learned["mean"] / compliant["mean"]
+    better = sum(
+        1
+        for a, b in zip(learned["trials"], compliant["trials"], strict=True)
+        if a is not None and b is not None and a < b
+    )
+    smaller = learned["variance"] < compliant["variance"]
+    return {
+        "gain": gain,
+        "smaller_variance": smaller,
+        "better_trials": better,
+        "target": gain >= TARGET_GAIN and smaller,
+    }
+
+
+# ---------------------------------------------------------------------------------------------
+
+
+def run_paper(settings: PaperSettings, echo: Callable[[str], None] = print) -> dict[str, Any]:
+    """Every stage in order; returns (and writes) ``results.json``."""
+    out = settings.out.resolve()
+    out.mkdir(parents=True, exist_ok=True)
+    write_json(out / "settings.json", json.loads(settings.model_dump_json()))
+    runner = StageRunner(out, echo)
+    runner.run("hardware", out / "hardware.json", lambda: hardware_stage(settings, out))
+    runner.run("sim-db", out / "db" / "sim.json", lambda: sim_db_stage(settings, out, echo))
+    runner.run(
+        "calibration", out / "calibration.json", lambda: calibration_stage(settings, out, echo)
+    )
+    runner.run("training", out / "training.json", lambda: training_stage(settings, out, echo))
+    runner.run("curves", out / "curves.json", lambda: curves_stage(settings, out, echo))
+    runner.run("evaluation", out / "evaluation.json", lambda: evaluation_stage(settings, out, echo))
+    results = {
+        "settings": read_json(out / "settings.json"),
+        "stages": read_json(out / "stages.json"),
+        "hardware": read_json(out / "hardware.json"),
+        "sim_db": read_json(out / "db" / "sim.json"),
+        "calibration": read_json(out / "calibration.json"),
+        "training": _training_brief(read_json(out / "training.json")),
+        "validation": read_json(out / "curves.json")["validation"],
+        "evaluation": read_json(out / "evaluation.json"),
+        "figures": sorted(p.name for p in out.glob("*.png")),
+    }
+    write_json(out / "results.json", results)
+    return results
+
+
+def _training_brief(training: dict[str, Any]) -> dict[str, Any]:
+    return {k: v for k, v in training.items() if k != "checkpoints"} | {
+        "checkpoints": len(training.get("checkpoints", []))
+    }

@@ -1,0 +1,57 @@
+"""Every knob of the paper experiment in one model, with the paper's values as defaults.
+
+Sartoretti et al. (ICRA 2018): 310 compliant trials of about 15 s in randomized peg arrays, the
+diagonal terms of M, B, K from U[0.5, 5]; 6 offline workers, one per window, 50,000 episodes of
+89 steps each; Adam 1e-4; 15 evaluation trials per controller. ``quick()`` is the same pipeline
+cut to fit a fresh 2-core machine in well under 15 minutes.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from pydantic import BaseModel, Field
+
+
+class PaperSettings(BaseModel):
+    out: Path
+    quick: bool = False
+    workers: int = Field(default=2, ge=1, description="processes for the simulation stages")
+    # (a) the simulated database
+    sim_trials: int = Field(default=310, ge=1)
+    sim_seconds: float = Field(default=15.0, gt=0)
+    sim_seed: int = Field(default=1, description="generation seed (trial_seed stream)")
+    # (b) training through the service
+    budget_s: float = Field(default=1800.0, gt=0, description="training wall-clock at most")
+    episodes_per_worker: int = Field(default=50_000, ge=1)
+    windows: list[int] = Field(default_factory=lambda: list(range(6)))
+    lr: float = Field(default=1e-4, gt=0)
+    checkpoint_every: int = Field(default=10_000, ge=1, description="updates between points")
+    max_validation_points: int = Field(default=16, ge=1)
+    validation_trials: int = Field(default=4, ge=1)
+    validation_seconds: float = Field(default=15.0, gt=0)
+    validation_seed: int = Field(default=7, description="evaluation_seeds stream, fixed")
+    # (c) evaluation: set A (the project's standing seed 0) and held-out set B
+    eval_trials: int = Field(default=15, ge=1)
+    eval_seconds: float = Field(default=15.0, gt=0)
+    eval_seed: int = 0
+    heldout_seed: int = Field(default=20261215, description="never used to choose anything")
+    # data
+    hardware_db: Path | None = Field(default=None, description="default: the shipped database")
+
+    @classmethod
+    def quick_settings(cls, out: Path, **overrides: object) -> PaperSettings:
+        """The pipeline cut to minutes: 12 simulated trials, 150 s of training, 8 arrays."""
+        values: dict[str, object] = {
+            "out": out,
+            "quick": True,
+            "sim_trials": 12,
+            "budget_s": 150.0,
+            "checkpoint_every": 2_000,
+            "max_validation_points": 6,
+            "validation_trials": 2,
+            "validation_seconds": 10.0,
+            "eval_trials": 8,
+        }
+        values.update(overrides)
+        return cls.model_validate(values)

@@ -1,0 +1,303 @@
+"""A training run of the real service, driven from outside: ``seasnake up`` on a compose file
+derived from the installed one.
+
+The experiment does not reach into the learner, replay or actors: it writes a compose file with
+the services it needs (the learner with its checkpoint and TensorBoard folders, the replay server
+ingesting the trial databases, one ``offline`` worker per window as in the paper), starts
+``seasnake up`` on it as a subprocess, follows the learner's public status over the bus, and ends
+the session with SIGINT (a clean stop: actors, then the learner's final checkpoint, then replay)
+when every worker has its episodes or the budget is spent. Whatever the launcher does for any
+session (security, restart policies, process groups) it does here too.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import yaml
+from pydantic import BaseModel, Field
+
+from seasnake.services.experiments.stages import write_json
+
+
+class TrainingPlan(BaseModel):
+    """What one training session runs and when it ends."""
+
+    ingest: list[Path] = Field(description="trial databases the replay server ingests")
+    windows: list[int] = Field(
+        default_factory=lambda: list(range(6)), description="one offline worker each"
+    )
+    episodes_per_worker: int = Field(default=50_000, ge=1, description="the paper's 50,000")
+    budget_s: float = Field(default=1800.0, gt=0, description="training wall-clock at most")
+    lr: float = Field(default=1e-4, gt=0, description="Adam, the paper's 1e-4")
+    checkpoint_every: int = Field(default=10_000, ge=1, description="updates between checkpoints")
+    seed: int = 0
+    status_every_s: float = Field(default=10.0, gt=0)
+    extra_env: dict[str, str] = Field(
+        default_factory=dict, description="set on every worker (e.g. a loss option)"
+    )
+
+
+def free_endpoint() -> str:
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return f"tcp/127.0.0.1:{sock.getsockname()[1]}"
+
+
+def _absolute_binds(service: dict[str, Any], base: Path) -> None:
+    """Bind mounts relative to the installed compose file, made absolute for the copy."""
+    volumes = []
+    for volume in service.get("volumes") or []:
+        if isinstance(volume, str) and volume.startswith("."):
+            source, _, rest = volume.partition(":")
+            volume = f"{(base / source).resolve()}:{rest}"
+        volumes.append(volume)
+    if volumes:
+        service["volumes"] = volumes
+
+
+def _with_options(command: list[str], options: dict[str, list[str]]) -> list[str]:
+    """``command`` without any of ``options``' names, then each option with its values."""
+    kept: list[str] = []
+    skipping = False
+    for token in command:
+        if token.startswith("--"):
+            skipping = token.split("=", 1)[0] in options
+        if not skipping:
+            kept.append(token)
+    for name, values in options.items():
+        for value in values:
+            kept += [name, value]
+    return kept
+
+
+def write_compose(plan: TrainingPlan, run_dir: Path, source: Path) -> Path:
+    """The session's compose file (``run_dir/compose.yaml``), derived from ``source``."""
+    document = yaml.safe_load(source.read_text())
+    services = document["services"]
+    base = source.resolve().parent
+    router = next(
+        name for name, s in services.items() if (s.get("labels") or {}).get("org.seasnake.local")
+    )
+    learner, replay, offline = (dict(services[n]) for n in ("learner", "replay", "offline"))
+    for service in (learner, replay, offline):
+        _absolute_binds(service, base)
+    learner["command"] = _with_options(
+        list(learner["command"]),
+        {
+            "--checkpoint-dir": [str(run_dir / "checkpoints")],
+            "--tensorboard-dir": [str(run_dir / "tensorboard")],
+            "--checkpoint-every-updates": [str(plan.checkpoint_every)],
+            "--checkpoint-every-s": ["0"],
+            "--keep-checkpoints": ["100000"],
+            "--lr": [str(plan.lr)],
+            "--seed": [str(plan.seed)],
+        },
+    )
+    learner.pop("volumes", None)
+    replay["command"] = _with_options(
+        list(replay["command"]),
+        {"--data-dir": [str(run_dir / "replay")], "--ingest": [str(p) for p in plan.ingest]},
+    )
+    replay.pop("volumes", None)
+    chosen: dict[str, Any] = {router: services[router], "learner": learner, "replay": replay}
+    for window in plan.windows:
+        worker = dict(offline)
+        worker.pop("deploy", None)
+        worker["restart"] = "on-failure"
+        worker["command"] = _with_options(
+            list(offline["command"]),
+            {"--window": [str(window)], "--seed": [str(plan.seed * 100 + window)]},
+        )
+        worker["environment"] = {
+            **(offline.get("environment") or {}),
+            **plan.extra_env,
+            "SEASNAKE_ACTOR_ID": f"offline-w{window}",
+        }
+        chosen[f"offline-{window}"] = worker
+    document["services"] = chosen
+    document.pop("volumes", None)
+    path = run_dir / "compose.yaml"
+    path.write_text(yaml.safe_dump(document, sort_keys=False))
+    return path
+
+
+def _episodes_by_worker(status: dict[str, Any]) -> dict[str, int]:
+    actors = status.get("actors") if isinstance(status.get("actors"), list) else []
+    return {
+        str(a.get("id")): int(a.get("episodes") or 0)
+        for a in actors
+        if isinstance(a, dict) and str(a.get("id", "")).startswith("offline-w")
+    }
+
+
+def _status_row(status: dict[str, Any], elapsed: float) -> dict[str, Any]:
+    gradients = status.get("gradients") or {}
+    return {
+        "elapsed_s": round(elapsed, 1),
+        "version": status.get("version"),
+        "updates": status.get("updates"),
+        "updates_per_s": status.get("updates_per_s"),
+        "losses": status.get("losses"),
+        "grad_norm": status.get("grad_norm"),
+        "clipped": gradients.get("clipped"),
+        "rejected": gradients.get("rejected"),
+        "episodes": status.get("episodes"),
+        "workers": _episodes_by_worker(status),
+    }
+
+
+def _connect(opener: Callable[[], Any], process: subprocess.Popen[bytes]) -> Any:
+    """A session to the launcher's router, once it listens (the launcher starts it first)."""
+    import zenoh
+
+    end = time.monotonic() + 120.0
+    while True:
+        try:
+            return opener()
+        except zenoh.ZError:
+            if process.poll() is not None or time.monotonic() > end:
+                raise
+            time.sleep(0.5)
+
+
+def run_training(
+    plan: TrainingPlan,
+    run_dir: Path,
+    echo: Callable[[str], None] = print,
+    compose_source: Path | None = None,
+) -> dict[str, Any]:
+    """Run the session to its end; write and return ``run_dir/summary.json``.
+
+    Resumable: the learner resumes from the newest checkpoint in ``run_dir/checkpoints``, and
+    the budget left is the plan's less the training time already spent (``progress.json``).
+    """
+    from seasnake.common.bus import open_session, query_json
+    from seasnake.common.bus_settings import BusSettings
+    from seasnake.common.keys import Keys
+    from seasnake.deploy import COMPOSE_FILE
+
+    run_dir = run_dir.resolve()
+    run_dir.mkdir(parents=True, exist_ok=True)
+    progress_path = run_dir / "progress.json"
+    spent = json.loads(progress_path.read_text())["train_s"] if progress_path.is_file() else 0.0
+    left = plan.budget_s - spent
+    compose = write_compose(plan, run_dir, compose_source or COMPOSE_FILE)
+    endpoint = free_endpoint()
+    namespace = f"paper{os.getpid()}"
+    preset = run_dir / "session-preset.yaml"
+    preset.write_text(
+        yaml.safe_dump(
+            {
+                "description": "the experiment's training session",
+                "duration": float(max(left, 1.0)) + 300.0,  # a backstop; we stop it ourselves
+                "services": ["learner", "replay", "offline-*"],
+                "evaluation": {"kind": "none"},
+            }
+        )
+    )
+    argv = [
+        sys.executable, "-m", "seasnake.cli.app", "up", "-f", str(compose), "-p", str(preset),
+        "--listen", endpoint, "--namespace", namespace, "--run-dir", str(run_dir / "session"),
+    ]  # fmt: skip
+    echo(f"training: {len(plan.windows)} offline workers, budget {left:.0f} s, router {endpoint}")
+    launcher_log = (run_dir / "launcher.log").open("ab")
+    process = subprocess.Popen(
+        argv, stdout=launcher_log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL
+    )
+    session = None
+    status: dict[str, Any] | None = None
+    reason = "budget"
+    started = time.monotonic()
+    train_started: float | None = None
+    try:
+        session = _connect(
+            lambda: open_session(BusSettings(zenoh_connect=[endpoint], namespace=namespace)),
+            process,
+        )
+        key = Keys(namespace).learner_status
+        rows = (run_dir / "status.jsonl").open("a")
+        next_row = 0.0
+        while True:
+            if process.poll() is not None:
+                reason = f"launcher exited ({process.returncode})"
+                break
+            status = query_json(session, key, timeout=2.0) or status
+            now = time.monotonic()
+            workers = _episodes_by_worker(status or {})
+            if train_started is None and workers:
+                train_started = now  # the first offline worker's gradient
+                echo(f"training: workers pushing after {now - started:.0f} s of start-up")
+            elapsed = 0.0 if train_started is None else now - train_started
+            if status is not None and now >= next_row:
+                next_row = now + plan.status_every_s
+                row = _status_row(status, elapsed + spent)
+                rows.write(json.dumps(row) + "\n")
+                rows.flush()
+                write_json(progress_path, {"train_s": spent + elapsed})
+                losses = row["losses"] or {}
+                echo(
+                    f"  [{elapsed + spent:5.0f}s] updates {row['updates']} "
+                    f"({row['updates_per_s']}/s) entropy {losses.get('entropy')} "
+                    f"episodes/worker min {min(workers.values(), default=0)}"
+                )
+            if len(workers) == len(plan.windows) and all(
+                n >= plan.episodes_per_worker for n in workers.values()
+            ):
+                reason = "episodes"
+                break
+            if train_started is None and now - started > 600:
+                reason = "no worker trained within 600 s of start-up"
+                break
+            if elapsed >= left:
+                break
+            time.sleep(1.0)
+        rows.close()
+        if train_started is not None:
+            write_json(progress_path, {"train_s": spent + time.monotonic() - train_started})
+    finally:
+        if process.poll() is None:
+            process.send_signal(signal.SIGINT)
+            try:
+                process.wait(timeout=180)
+            except subprocess.TimeoutExpired:
+                process.kill()
+                process.wait()
+        launcher_log.close()
+        if session is not None:
+            session.close()
+    from seasnake.common.checkpoints import latest_checkpoint, list_checkpoints
+
+    checkpoints = list_checkpoints(run_dir / "checkpoints")
+    final = latest_checkpoint(run_dir / "checkpoints")
+    status = status or {}
+    summary = {
+        "stop_reason": reason,
+        "launcher_exit_code": process.returncode,
+        "train_s": json.loads(progress_path.read_text())["train_s"]
+        if progress_path.is_file()
+        else 0.0,
+        "budget_s": plan.budget_s,
+        "updates": status.get("updates"),
+        "version": status.get("version"),
+        "episodes_by_worker": _episodes_by_worker(status),
+        "episodes_target": plan.episodes_per_worker,
+        "gradients": status.get("gradients"),
+        "losses": status.get("losses"),
+        "final_checkpoint": str(final) if final else None,
+        "checkpoints": [str(p) for p in checkpoints],
+        "plan": json.loads(plan.model_dump_json()),
+    }
+    if final is None:
+        raise RuntimeError(f"training left no checkpoint (see {run_dir}/launcher.log): {reason}")
+    write_json(run_dir / "summary.json", summary)
+    return summary
