@@ -26,6 +26,10 @@ def paper(
     eval_trials: Annotated[
         int | None, typer.Option(help="arrays per evaluation set (default 15; quick 8)", min=1)
     ] = None,
+    sim_max_s: Annotated[
+        float | None,
+        typer.Option(help="time box of the simulated database in seconds (keeps what finished)"),
+    ] = None,
     workers: Annotated[int, typer.Option(help="processes for simulation stages", min=1)] = 2,
 ) -> None:
     """Regenerate Sartoretti et al. (ICRA 2018): simulated trial database, calibration,
@@ -40,6 +44,8 @@ def paper(
         overrides["budget_s"] = budget
     if sim_trials is not None:
         overrides["sim_trials"] = sim_trials
+    if sim_max_s is not None:
+        overrides["sim_max_s"] = sim_max_s
     if eval_trials is not None:
         overrides["eval_trials"] = eval_trials
     if quick:

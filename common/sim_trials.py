@@ -145,6 +145,7 @@ def generate_trials(
     seed: int,
     out: Path | str,
     on_trial: Callable[[int, Trial], None] | None = None,
+    indices: list[int] | None = None,
 ) -> int:
     """Generate ``n`` compliant trials into the database ``out`` with ``workers`` processes.
 
@@ -153,7 +154,9 @@ def generate_trials(
     interruption that Python sees (Ctrl-C, SIGTERM, an error) ``out`` is closed properly with
     every finished trial (and the parts folder is removed); after a kill (SIGKILL, power loss)
     the parts folder holds them, each a readable database. ``on_trial`` is called with
-    (index, trial) after each write (e.g. a progress bar). Returns the number of trials written.
+    (index, trial) after each write (e.g. a progress bar; an exception it raises ends the run
+    the same way, keeping what finished). ``indices``: only these trials of the run (to finish
+    an interrupted one). Returns the number of trials written.
     """
     if n < 0:
         raise ValueError(f"the number of trials must be >= 0, got {n}")
@@ -162,7 +165,8 @@ def generate_trials(
     out = Path(out)
     parts = parts_dir(out)
     parts.mkdir(parents=True, exist_ok=True)
-    jobs = [(int(seed), i, float(seconds)) for i in range(n)]
+    wanted = range(n) if indices is None else [i for i in indices if 0 <= i < n]
+    jobs = [(int(seed), i, float(seconds)) for i in wanted]
     writer = TrialWriter(out)
 
     def keep(index: int, trial: Trial) -> None:
@@ -177,14 +181,14 @@ def generate_trials(
             on_trial(index, trial)
 
     try:
-        if workers == 1 or n <= 1:
+        if workers == 1 or len(jobs) <= 1:
             for job in jobs:
                 keep(*_generate_one(job))
         else:
             context = multiprocessing.get_context(
                 "forkserver" if "forkserver" in multiprocessing.get_all_start_methods() else "spawn"
             )
-            with context.Pool(min(workers, n), initializer=_worker_init) as pool:
+            with context.Pool(min(workers, len(jobs)), initializer=_worker_init) as pool:
                 for index, trial in pool.imap_unordered(_generate_one, jobs):
                     keep(index, trial)
     finally:

@@ -14,6 +14,7 @@ import jsonschema
 import pytest
 import yaml
 
+from seasnake.deploy import TRIAL_DB
 from seasnake.services.launcher.compose import interpolate, load_services
 from seasnake.services.launcher.plan import build_plan
 from seasnake.services.launcher.presets import available_presets, load_preset
@@ -123,9 +124,15 @@ def test_scale_and_presets_adjust_the_plan(tmp_path: Path) -> None:
     plan = _print_plan("--preset", "full", "--scale", "actor=3", "--scale", "offline=0")
     assert sum(p["service"] == "actor" for p in plan) == 3
     assert not any(p["service"] == "offline" for p in plan)
+    # `make up`'s default is the snake: offline window workers on the shipped trial database
     default = _print_plan("--run-dir", str(tmp_path))
-    assert sorted({p["service"] for p in default}) == ["actor", "learner", "replay"]
-    actor = next(p for p in default if p["service"] == "actor")
+    assert sorted({p["service"] for p in default}) == ["learner", "offline", "replay"]
+    assert sum(p["service"] == "offline" for p in default) == 2
+    replay = next(p for p in default if p["service"] == "replay")
+    assert str(TRIAL_DB) in replay["argv"]
+    cartpole = _print_plan("-p", "cartpole", "--run-dir", str(tmp_path))
+    assert sorted({p["service"] for p in cartpole}) == ["actor", "learner", "replay"]
+    actor = next(p for p in cartpole if p["service"] == "actor")
     assert actor["env"]["SEASNAKE_ENV_ID"] == "CartPole-v1"
     bad = subprocess.run(
         [sys.executable, "-m", "seasnake.cli.app", "up", "--print-plan", "--scale", "nosuch=2"],
@@ -137,7 +144,7 @@ def test_scale_and_presets_adjust_the_plan(tmp_path: Path) -> None:
 def test_every_preset_plans() -> None:
     services = load_services(COMPOSE, env={})
     names = available_presets(COMPOSE)
-    assert {"default", "windows", "paper"} <= set(names)
+    assert {"default", "cartpole", "windows", "paper"} <= set(names)
     for name in names:
         preset = load_preset(name, COMPOSE)
         plan = build_plan(services, preset, router_endpoint=ENDPOINT, run_dir=Path("/tmp/x"))
@@ -156,10 +163,10 @@ def test_a_preset_overrides_the_options_the_compose_command_already_has(tmp_path
         options = [a.split("=", 1)[0] for a in process["argv"] if a.startswith("--")]
         assert len(options) == len(set(options)), process["argv"]
     services = load_services(COMPOSE, env={})
-    default = build_plan(
-        services, load_preset("default", COMPOSE), router_endpoint=ENDPOINT, run_dir=tmp_path
+    cartpole = build_plan(
+        services, load_preset("cartpole", COMPOSE), router_endpoint=ENDPOINT, run_dir=tmp_path
     )
-    learner = next(p for p in default if p.service == "learner")
+    learner = next(p for p in cartpole if p.service == "learner")
     assert learner.argv[3:] == [
         "learner", "--checkpoint-dir", str(tmp_path / "checkpoints"),
         "--env", "CartPole-v1", "--lr", "0.001",

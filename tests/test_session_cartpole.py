@@ -1,4 +1,4 @@
-"""`seasnake up` end to end on the default preset: CartPole-v1 env actors learn to a mean return
+"""`seasnake up` end to end on the cartpole preset: CartPole-v1 env actors learn to a mean return
 of 195 within a fixed env-step budget, an extra actor joins from "another shell" and shows in
 status, and the session stops cleanly with a checkpoint and an evaluation, leaving no process."""
 
@@ -39,8 +39,8 @@ def test_cartpole_session_learns_lets_an_actor_join_and_stops_cleanly(
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     env = {**os.environ, "SEASNAKE_NAMESPACE": namespace}
     up = start(
-        ["-m", "seasnake.cli.app", "up", "--listen", endpoint, "--run-dir", str(tmp_path),
-         "--duration", "600"],
+        ["-m", "seasnake.cli.app", "up", "-p", "cartpole", "--listen", endpoint, "--run-dir",
+         str(tmp_path), "--duration", "600"],
         env=env,
     )  # fmt: skip
     joined = None

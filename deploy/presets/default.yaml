@@ -1,18 +1,17 @@
-# The README's `make up`: a short session that learns visibly on 2 cores and stops by itself.
-# Two CartPole-v1 environment copies train the learner's network (built from CartPole's spaces)
-# with the paper's A3C worker (89-step rollouts, gamma 0.995, entropy 0.01); transitions stream
-# to the replay server. Mean return climbs from ~20 towards 500 within about a minute.
-description: CartPole-v1 A3C smoke session (2 env actors, learner, replay), 90 s
-duration: 90
-services: [learner, replay, actor]
+# The README's `make up`: the project's main job, in short. The learner trains the paper's
+# window policy (Adam 1e-4, the compose default) through the real services from the shipped
+# hardware trial database (deploy/trials/hardware-trials.mcap, which compose's replay ingests):
+# two `offline` workers sample 89-step episodes of all 6 windows of random trials and starts.
+# At the end the final policy meets the compliant controller on 3 simulated 15-s peg arrays
+# from identical starts; both scores are printed and Figure 4 goes to <run-dir>/fig4.png.
+# The whole experiment is `seasnake experiment paper --out DIR` (docs/results.md).
+description: the snake's window policy trained offline on the shipped trials, then vs compliant
+duration: 120
+services: [learner, replay, offline]
 overrides:
-  learner:
-    args: ["--env", "CartPole-v1", "--lr", "0.001"]
-  actor:
+  offline:
     replicas: 2
-    environment:
-      SEASNAKE_ENV_ID: CartPole-v1
 evaluation:
-  kind: gym
-  env: CartPole-v1
-  episodes: 5
+  kind: snake
+  trials: 3
+  seconds: 15

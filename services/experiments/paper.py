@@ -102,31 +102,75 @@ def hardware_stage(settings: PaperSettings, out: Path) -> None:
 # simulated database
 
 
+class _TimeBoxOver(Exception):
+    """The simulated database's time box ran out (what finished is kept)."""
+
+
+def _trial_index(name: str) -> int | None:
+    """``sim-SEED-INDEX`` -> INDEX (the generator's trial names)."""
+    head, _, tail = name.rpartition("-")
+    return int(tail) if head.startswith("sim-") and tail.isdigit() else None
+
+
 def sim_db_stage(settings: PaperSettings, out: Path, echo: Callable[[str], None]) -> None:
-    from seasnake.common.sim_trials import generate_trials
-    from seasnake.common.trial_db import trial_infos
+    """Generate the simulated trials; resumable (an interrupted run's trials are kept in
+    ``sim.partial.mcap`` and only the missing ones are made) and time-boxed by
+    ``sim_max_s`` (then the database holds what finished, and ``sim.json`` says so)."""
+    import time
+
+    from seasnake.common.sim_trials import generate_trials, parts_dir
+    from seasnake.common.trial_db import TrialWriter, read_trials, trial_infos
 
     target = out / "db" / "sim.mcap"
     partial = target.with_name("sim.partial.mcap")
-    done = [0]
+    more = target.with_name("sim.more.mcap")
+    _append_trials(partial, more)  # an interrupted run's finished trials are kept
+    _recover_parts(partial, [parts_dir(partial), parts_dir(more)])
+    done = set()
+    if partial.is_file():
+        done = {_trial_index(i["name"]) for i in trial_infos(partial)} - {None}
+    todo = [i for i in range(settings.sim_trials) if i not in done]
+    spent = _read_spent(out)
+    echo(f"  simulated trials: {len(done)} kept, {len(todo)} to make")
+    started = time.monotonic()
+    count = [len(done)]
 
     def progress(index: int, trial: object) -> None:
-        done[0] += 1
-        if done[0] % 10 == 0 or done[0] == settings.sim_trials:
-            echo(f"  simulated trials: {done[0]}/{settings.sim_trials}")
+        count[0] += 1
+        if count[0] % 10 == 0 or count[0] == settings.sim_trials:
+            echo(f"  simulated trials: {count[0]}/{settings.sim_trials}")
+        _write_spent(out, spent + time.monotonic() - started)
+        if (
+            settings.sim_max_s is not None
+            and spent + time.monotonic() - started > settings.sim_max_s
+        ):
+            raise _TimeBoxOver
 
-    count = generate_trials(
-        settings.sim_trials, settings.sim_seconds, settings.workers, settings.sim_seed,
-        partial, on_trial=progress,
-    )  # fmt: skip
-    if count != settings.sim_trials:
-        raise RuntimeError(f"generated {count} of {settings.sim_trials} trials")
+    boxed = False
+    if todo:
+        try:
+            generate_trials(
+                settings.sim_trials, settings.sim_seconds, settings.workers, settings.sim_seed,
+                more, on_trial=progress, indices=todo,
+            )  # fmt: skip
+        except _TimeBoxOver:
+            boxed = True
+        _append_trials(partial, more)
     infos = trial_infos(partial)
-    partial.replace(target)
+    names = sorted(i["name"] for i in infos)
+    if not boxed and len(names) < settings.sim_trials:
+        raise RuntimeError(f"generated {len(names)} of {settings.sim_trials} trials")
+    with TrialWriter(target) as writer:  # in index order, whatever order they finished in
+        for trial in sorted(read_trials(partial), key=lambda t: _trial_index(t.name) or 0):
+            writer.add(trial)
+    partial.unlink()
     write_json(
         out / "db" / "sim.json",
         {
-            "trials": count,
+            "trials": len(names),
+            "trials_planned": settings.sim_trials,
+            "time_boxed": boxed,
+            "time_box_s": settings.sim_max_s,
             "seconds": settings.sim_seconds,
             "seed": settings.sim_seed,
             "steps": int(sum(i["steps"] for i in infos)),
@@ -134,6 +178,59 @@ def sim_db_stage(settings: PaperSettings, out: Path, echo: Callable[[str], None]
             "(6 numbers) from U[0.5, 5], shared by all windows; tauD the robot's",
         },
     )
+
+
+def _append_trials(into: Path, source: Path) -> None:
+    """``into`` := its trials + ``source``'s (``source`` removed)."""
+    from seasnake.common.trial_db import TrialWriter, read_trials
+
+    if not source.is_file():
+        return
+    merged = into.with_name(into.name + ".merge")
+    with TrialWriter(merged) as writer:
+        if into.is_file():
+            for trial in read_trials(into):
+                writer.add(trial)
+        for trial in read_trials(source):
+            writer.add(trial)
+    merged.replace(into)
+    source.unlink()
+
+
+def _recover_parts(into: Path, folders: list[Path]) -> None:
+    """Trials a killed generator left as one-trial databases (its parts folders) go into
+    ``into`` unless it has them already."""
+    from seasnake.common.trial_db import TrialDBError, TrialWriter, read_trials, trial_infos
+
+    parts = [p for folder in folders if folder.is_dir() for p in sorted(folder.glob("*.mcap"))]
+    if not parts:
+        return
+    have = {i["name"] for i in trial_infos(into)} if into.is_file() else set()
+    merged = into.with_name(into.name + ".merge")
+    with TrialWriter(merged) as writer:
+        if into.is_file():
+            for trial in read_trials(into):
+                writer.add(trial)
+        for part in parts:
+            try:
+                for trial in read_trials(part):
+                    if trial.name not in have:
+                        have.add(trial.name)
+                        writer.add(trial)
+            except TrialDBError:
+                continue  # a torn part: that trial is made again
+    merged.replace(into)
+    for folder in folders:
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+def _read_spent(out: Path) -> float:
+    path = out / "db" / "sim.progress.json"
+    return float(read_json(path)["seconds"]) if path.is_file() else 0.0
+
+
+def _write_spent(out: Path, seconds: float) -> None:
+    write_json(out / "db" / "sim.progress.json", {"seconds": seconds})
 
 
 # ---------------------------------------------------------------------------------------------

@@ -21,13 +21,16 @@ class PaperSettings(BaseModel):
     sim_trials: int = Field(default=310, ge=1)
     sim_seconds: float = Field(default=15.0, gt=0)
     sim_seed: int = Field(default=1, description="generation seed (trial_seed stream)")
+    sim_max_s: float | None = Field(
+        default=None, gt=0, description="time box of the database stage (None: all trials)"
+    )
     # (b) training through the service
     budget_s: float = Field(default=1800.0, gt=0, description="training wall-clock at most")
     episodes_per_worker: int = Field(default=50_000, ge=1)
     windows: list[int] = Field(default_factory=lambda: list(range(6)))
     lr: float = Field(default=1e-4, gt=0)
     checkpoint_every: int = Field(default=10_000, ge=1, description="updates between points")
-    max_validation_points: int = Field(default=16, ge=1)
+    max_validation_points: int = Field(default=10, ge=1)
     validation_trials: int = Field(default=4, ge=1)
     validation_seconds: float = Field(default=15.0, gt=0)
     validation_seed: int = Field(default=7, description="evaluation_seeds stream, fixed")
