@@ -271,7 +271,9 @@ def plot_results(results: list[EvalResult], out: Path | str, title: str | None =
     ax_trials.set_xlabel("trial")
     ax_trials.set_ylabel("cycles per metre (lower is better)")
     ax_trials.legend()
-    ax_mean.set_xticks(range(len(results)), [r.name for r in results])
+    ax_mean.set_xticks(
+        range(len(results)), [r.name.replace(" (", "\n(") for r in results], fontsize=8
+    )
     ax_mean.set_title("mean ± std")
     if title:
         fig.suptitle(title)

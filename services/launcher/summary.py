@@ -1,9 +1,10 @@
 """The end of a session: which checkpoint it left and how good that policy is.
 
 Gym presets (CartPole) run a few greedy episodes of the final checkpoint; snake presets score it
-against the compliant controller with ``seasnake.common.evaluation.evaluate`` on a couple of short
-simulated trials (cycles per metre, lower is better). When that is not possible the learner's
-recent mean return stands in, and the reason is said.
+against the compliant controller with ``seasnake.common.evaluation.evaluate`` on a few simulated
+peg arrays from identical starts (cycles per metre, lower is better), print both scores and draw
+the paper's Figure 4 next to the checkpoints (``<run-dir>/fig4.png``). When that is not possible
+the learner's recent mean return stands in, and the reason is said.
 """
 
 from __future__ import annotations
@@ -85,12 +86,35 @@ def summarize(
 
             learned = evaluate(checkpoint, trials=spec.trials, seed=0, seconds=spec.seconds)
             compliant = evaluate("compliant", trials=spec.trials, seed=0, seconds=spec.seconds)
+            learned.name = "learned"
+            yield "  per trial, learned:   " + " ".join(f"{v:.2f}" for v in learned.trials)
+            yield "  per trial, compliant: " + " ".join(f"{v:.2f}" for v in compliant.trials)
+            gain = 100.0 * (1.0 - learned.mean / compliant.mean)
             line = (
                 f"evaluation: {spec.trials} simulated {spec.seconds:.0f}-s trials, cycles/m "
                 f"(lower is better): learned {learned.mean:.2f} (var {learned.variance:.2f}), "
-                f"compliant {compliant.mean:.2f} (var {compliant.variance:.2f})"
+                f"compliant {compliant.mean:.2f} (var {compliant.variance:.2f}); "
+                f"{gain:.0f} % fewer cycles/m"
             )
+            figure = _figure(checkpoint_dir, learned, compliant)
+            if figure is not None:
+                line += f"\nfigure: {figure}"
     except Exception as exc:  # reported; the session still ends cleanly
         log.warning("evaluation failed", exc_info=True)
         line = f"evaluation: not available ({type(exc).__name__}: {exc})"
     yield line
+
+
+def _figure(checkpoint_dir: Path | None, *results: object) -> Path | None:
+    """Figure 4 of this session's evaluation, beside its checkpoint folder (the run folder)."""
+    if checkpoint_dir is None:
+        return None
+    from seasnake.common.evaluation import plot_results
+
+    path = checkpoint_dir.parent / "fig4.png"
+    try:
+        plot_results(list(results), path, title="seasnake up: learned vs compliant, simulation")
+    except OSError as exc:
+        log.warning("cannot write %s: %s", path, exc)
+        return None
+    return path

@@ -1,0 +1,97 @@
+"""`seasnake experiment paper` in miniature: every stage with tiny trial counts and budgets, the
+training through real `seasnake up` processes (router, learner, replay, 6 offline workers)."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from processes import REPO
+
+from seasnake.common.evaluation import evaluate
+from seasnake.common.trial_db import read_trials
+from seasnake.services.experiments.paper import run_paper
+from seasnake.services.experiments.settings import PaperSettings
+
+STAGES = ["hardware", "sim-db", "calibration", "training", "curves", "evaluation"]
+
+
+def tiny(out: Path) -> PaperSettings:
+    return PaperSettings(
+        out=out, workers=1, sim_trials=2, sim_seconds=4.0, budget_s=12.0, checkpoint_every=200,
+        max_validation_points=2, validation_trials=1, validation_seconds=4.0, eval_trials=2,
+        eval_seconds=4.0,
+    )  # fmt: skip
+
+
+@pytest.mark.timeout(1200)  # six stages of real processes on a busy 2-core machine
+def test_every_stage_writes_its_numbers_and_figures_and_a_rerun_skips_them(
+    tmp_path: Path,
+) -> None:
+    out = tmp_path / "paper"
+    lines: list[str] = []
+    results = run_paper(tiny(out), echo=lines.append)
+
+    for name in ("results", "hardware", "calibration", "training", "curves", "evaluation"):
+        assert (out / f"{name}.json").is_file(), name
+    for figure in ("fig4-hardware", "calibration", "curves", "fig4-set-a", "fig4-set-b"):
+        assert (out / f"{figure}.png").read_bytes()[:4] == b"\x89PNG", figure
+    assert list(results["stages"]) == STAGES
+    assert all(results["stages"][s]["seconds"] > 0 for s in STAGES)
+
+    # (d) the robot logs: 8 compliant and 8 learned trials of the shipped database, scored
+    hardware = results["hardware"]
+    assert len(hardware["compliant"]["trials"]) == 8 and len(hardware["learned"]["trials"]) == 8
+    assert 2.0 < hardware["compliant"]["mean"] < 6.0
+
+    # (a) the paper's randomization: 6 numbers per trial
+    sim = list(read_trials(out / "db" / "sim.mcap"))
+    assert [t.name for t in sim] == ["sim-1-0000", "sim-1-0001"]
+    for trial in sim:
+        for name in ("M", "B", "K"):
+            values = np.array(getattr(trial.params, name))
+            assert np.unique(values[:6]).size == 1 and np.unique(values[6:]).size == 1
+
+    # (b) every window's worker trained through the service and left checkpoints
+    training = results["training"]
+    assert training["updates"] > 0 and training["checkpoints"] >= 1
+    assert sorted(training["episodes_by_worker"]) == [f"offline-w{j}" for j in range(6)]
+    assert all(n > 0 for n in training["episodes_by_worker"].values())
+    curves = json.loads((out / "curves.json").read_text())
+    assert curves["scalars"]["loss/entropy"], "TensorBoard scalars read back"
+    versions = [p["version"] for p in results["validation"]["points"]]
+    assert versions == sorted(versions) and len(versions) >= 1
+    assert list((out / "training" / "tensorboard" / "validation").iterdir())
+
+    # (c) identical starts: the compliant scores are those of a plain evaluation on the seeds
+    evaluation = results["evaluation"]
+    set_a = evaluation["sets"]["set_a"]
+    again = evaluate("compliant", trials=2, seed=0, seconds=4.0)
+    assert set_a["compliant"]["trials"] == again.trials
+    assert set_a["arena_seeds"] == again.arena_seeds
+    assert evaluation["sets"]["set_b"]["arena_seeds"] != set_a["arena_seeds"]
+    for entry in evaluation["sets"].values():
+        assert all(math.isfinite(v) for v in entry["learned"]["trials"])
+        assert isinstance(entry["verdict"]["target"], bool)
+
+    # resumable: a second run skips every stage and leaves the numbers as they were
+    lines.clear()
+    again_results = run_paper(tiny(out), echo=lines.append)
+    assert sum("skipped" in line for line in lines) == len(STAGES)
+    assert again_results["evaluation"] == evaluation
+    assert all(again_results["stages"][s]["runs"] == 1 for s in STAGES)
+
+
+def test_cli_offers_quick_and_budget() -> None:
+    result = subprocess.run(
+        [sys.executable, "-m", "seasnake.cli.app", "experiment", "paper", "--help"],
+        cwd=REPO, capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    for option in ("--out", "--quick", "--budget", "--sim-max-s"):
+        assert option in result.stdout
