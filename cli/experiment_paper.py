@@ -57,11 +57,13 @@ def paper(
     typer.echo(f"results: {settings.out / 'results.json'}")
     for name, entry in evaluation["sets"].items():
         v = entry["verdict"]
+        open_loop = entry["open_loop"]
         typer.echo(
             f"{name}: learned {entry['learned']['mean']:.2f} (var "
             f"{entry['learned']['variance']:.2f}), compliant {entry['compliant']['mean']:.2f} "
-            f"(var {entry['compliant']['variance']:.2f}), open loop "
-            f"{entry['open_loop']['mean']:.2f}; {100 * v['gain']:.1f} % fewer cycles/m, "
+            f"(var {entry['compliant']['variance']:.2f})"
+            + (f", open loop {open_loop['mean']:.2f}" if open_loop else "")
+            + f"; {100 * v['gain']:.1f} % fewer cycles/m, "
             f"better on {v['better_trials']} of {len(entry['learned']['trials'])}"
         )
     typer.echo(

@@ -34,8 +34,9 @@ def up(
         typer.Option(
             "--preset",
             "-p",
-            help="default (CartPole, 90 s), windows (body + 6 windows), paper (offline + "
-            "recorder), full (the compose file unchanged), or a preset YAML file",
+            help="default (the snake: offline window policy on the shipped trials, then vs "
+            "compliant), cartpole (CartPole, 90 s), windows (body + 6 windows), paper (offline "
+            "+ recorder), full (the compose file unchanged), or a preset YAML file",
         ),
     ] = "default",
     scale: Annotated[

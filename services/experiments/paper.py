@@ -283,10 +283,7 @@ def calibration_stage(settings: PaperSettings, out: Path, echo: Callable[[str], 
         )
         if name == "set_a":
             lateral_sim = [c[2] for c in compliant]
-        (open_loop,) = evaluate_many(
-            [OPEN_LOOP], trials=trials, seed=seed, seconds=seconds, workers=settings.workers
-        )
-        entry = {
+        entry: dict[str, Any] = {
             "seed": seed,
             "seconds": seconds,
             "arena_seeds": seeds,
@@ -294,13 +291,21 @@ def calibration_stage(settings: PaperSettings, out: Path, echo: Callable[[str], 
                 **_stats([c[0] for c in compliant]),
                 "progress": [c[1] for c in compliant],
             },
-            "open_loop": {**_stats(open_loop.trials), "progress": open_loop.progress},
+            "open_loop": None,
         }
-        c_mean, o_mean = entry["compliant"]["mean"], entry["open_loop"]["mean"]
-        if c_mean and o_mean:
-            entry["open_loop_gain"] = 1.0 - o_mean / c_mean
+        c_mean = entry["compliant"]["mean"]
+        shown = f"  {name}: compliant {c_mean:.2f}"
+        if name in settings.open_loop_sets:
+            (open_loop,) = evaluate_many(
+                [OPEN_LOOP], trials=trials, seed=seed, seconds=seconds, workers=settings.workers
+            )
+            entry["open_loop"] = {**_stats(open_loop.trials), "progress": open_loop.progress}
+            o_mean = entry["open_loop"]["mean"]
+            if c_mean and o_mean:
+                entry["open_loop_gain"] = 1.0 - o_mean / c_mean
+            shown += f", open loop {o_mean:.2f}"
         document["sets"][name] = entry
-        echo(f"  {name}: compliant {c_mean:.2f}, open loop {o_mean:.2f} cycles/m")
+        echo(shown + " cycles/m")
     hardware = read_json(out / "hardware.json")
     document["hardware_compliant"] = {
         k: hardware["compliant"][k] for k in ("trials", "mean", "variance")
@@ -435,7 +440,7 @@ def curves_stage(settings: PaperSettings, out: Path, echo: Callable[[str], None]
             "seconds": seconds,
             "points": points,
             "compliant": reference["compliant"]["mean"],
-            "open_loop": reference["open_loop"]["mean"],
+            "open_loop": (reference["open_loop"] or {}).get("mean"),
         },
         "scalars": {
             tag: scalars[tag]
@@ -478,7 +483,8 @@ def _plot_curves(document: dict[str, Any], path: Path) -> None:
     ax.plot([p["version"] for p in points], [p["mean"] for p in points], marker="o",
             label="learned")  # fmt: skip
     ax.axhline(validation["compliant"], color="tab:orange", linestyle="--", label="compliant")
-    ax.axhline(validation["open_loop"], color="tab:green", linestyle=":", label="open loop")
+    if validation["open_loop"] is not None:
+        ax.axhline(validation["open_loop"], color="tab:green", linestyle=":", label="open loop")
     ax.set_title(f"validation: {validation['trials']} fixed arrays, cycles/m")
     ax.set_xlabel("learner version (updates)")
     ax.legend()
@@ -513,8 +519,11 @@ def evaluation_stage(settings: PaperSettings, out: Path, echo: Callable[[str], N
         results = [
             EvalResult(name="learned", trials=learned.trials),
             EvalResult(name="compliant", trials=_floats(reference["compliant"]["trials"])),
-            EvalResult(name="open loop", trials=_floats(reference["open_loop"]["trials"])),
         ]
+        if reference["open_loop"] is not None:
+            results.append(
+                EvalResult(name="open loop", trials=_floats(reference["open_loop"]["trials"]))
+            )
         label = f"A (seed {seed})" if name == "set_a" else f"B, held out (seed {seed})"
         plot_results(results, out / f"fig4-{name.replace('_', '-')}.png",
                      title=f"simulation, evaluation set {label}: cycles per metre")  # fmt: skip

@@ -30,8 +30,8 @@ class PaperSettings(BaseModel):
     windows: list[int] = Field(default_factory=lambda: list(range(6)))
     lr: float = Field(default=1e-4, gt=0)
     checkpoint_every: int = Field(default=10_000, ge=1, description="updates between points")
-    max_validation_points: int = Field(default=10, ge=1)
-    validation_trials: int = Field(default=4, ge=1)
+    max_validation_points: int = Field(default=6, ge=1)
+    validation_trials: int = Field(default=3, ge=1)
     validation_seconds: float = Field(default=15.0, gt=0)
     validation_seed: int = Field(default=7, description="evaluation_seeds stream, fixed")
     # (c) evaluation: set A (the project's standing seed 0) and held-out set B
@@ -39,6 +39,10 @@ class PaperSettings(BaseModel):
     eval_seconds: float = Field(default=15.0, gt=0)
     eval_seed: int = 0
     heldout_seed: int = Field(default=20261215, description="never used to choose anything")
+    open_loop_sets: list[str] = Field(
+        default_factory=lambda: ["validation", "set_a"],
+        description="array sets the open-loop gait is run on (calibration; set_b optional)",
+    )
     # data
     hardware_db: Path | None = Field(default=None, description="default: the shipped database")
 
