@@ -171,6 +171,7 @@ def sim_db_stage(settings: PaperSettings, out: Path, echo: Callable[[str], None]
             "trials_planned": settings.sim_trials,
             "time_boxed": boxed,
             "time_box_s": settings.sim_max_s,
+            "generation_s": _read_spent(out),
             "seconds": settings.sim_seconds,
             "seed": settings.sim_seed,
             "steps": int(sum(i["steps"] for i in infos)),
