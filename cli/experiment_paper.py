@@ -21,10 +21,10 @@ def paper(
         ),
     ] = None,
     sim_trials: Annotated[
-        int | None, typer.Option(help="simulated trials (default 310; quick 12)", min=1)
+        int | None, typer.Option(help="simulated trials (default 310; quick 10)", min=1)
     ] = None,
     eval_trials: Annotated[
-        int | None, typer.Option(help="arrays per evaluation set (default 15; quick 8)", min=1)
+        int | None, typer.Option(help="arrays per evaluation set (default 15; quick 6)", min=1)
     ] = None,
     sim_max_s: Annotated[
         float | None,

@@ -48,17 +48,18 @@ class PaperSettings(BaseModel):
 
     @classmethod
     def quick_settings(cls, out: Path, **overrides: object) -> PaperSettings:
-        """The pipeline cut to minutes: 12 simulated trials, 150 s of training, 8 arrays."""
+        """The pipeline cut to minutes: 10 simulated trials, 120 s of training, 6 arrays per
+        evaluation set, 4 validation points on 2 arrays."""
         values: dict[str, object] = {
             "out": out,
             "quick": True,
-            "sim_trials": 12,
-            "budget_s": 150.0,
+            "sim_trials": 10,
+            "budget_s": 120.0,
             "checkpoint_every": 2_000,
-            "max_validation_points": 6,
+            "max_validation_points": 4,
             "validation_trials": 2,
             "validation_seconds": 10.0,
-            "eval_trials": 8,
+            "eval_trials": 6,
         }
         values.update(overrides)
         return cls.model_validate(values)
