@@ -17,7 +17,7 @@ def paper(
     budget: Annotated[
         float | None,
         typer.Option(
-            "--budget", min=1.0, help="training wall-clock in seconds (default 1800; quick 150)"
+            "--budget", min=1.0, help="training wall-clock in seconds (default 1800; quick 120)"
         ),
     ] = None,
     sim_trials: Annotated[
