@@ -588,6 +588,9 @@ def run_paper(settings: PaperSettings, echo: Callable[[str], None] = print) -> d
         "figures": sorted(p.name for p in out.glob("*.png")),
     }
     write_json(out / "results.json", results)
+    from seasnake.services.experiments.report import markdown
+
+    (out / "report.md").write_text(markdown(read_json(out / "results.json")))
     return results
 
 
