@@ -30,7 +30,7 @@ class PaperSettings(BaseModel):
     windows: list[int] = Field(default_factory=lambda: list(range(6)))
     lr: float = Field(default=1e-4, gt=0)
     checkpoint_every: int = Field(default=10_000, ge=1, description="updates between points")
-    max_validation_points: int = Field(default=6, ge=1)
+    max_validation_points: int = Field(default=4, ge=1)
     validation_trials: int = Field(default=3, ge=1)
     validation_seconds: float = Field(default=15.0, gt=0)
     validation_seed: int = Field(default=7, description="evaluation_seeds stream, fixed")
