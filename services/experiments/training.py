@@ -234,7 +234,7 @@ def run_training(
             status = query_json(session, key, timeout=2.0) or status
             now = time.monotonic()
             workers = _episodes_by_worker(status or {})
-            if train_started is None and workers:
+            if train_started is None and sum(workers.values()) > 0:
                 train_started = now  # the first offline worker's gradient
                 echo(f"training: workers pushing after {now - started:.0f} s of start-up")
             elapsed = 0.0 if train_started is None else now - train_started
