@@ -45,7 +45,7 @@ from seasnake.services.actors.a3c import RolloutBuilder, compute_gradient  # noq
 from seasnake.services.actors.env_actor import make_env, run_env_actor  # noqa: E402
 from seasnake.services.actors.runtime import ActorContext  # noqa: E402
 from seasnake.services.actors.settings import A3CSettings  # noqa: E402
-from seasnake.services.actors.worker import A3CWorker  # noqa: E402
+from seasnake.services.learner.client import LearnerClient  # noqa: E402
 
 FROZEN_LR = "1e-12"
 
@@ -134,10 +134,10 @@ def bench_env_actor(
     settings = A3CSettings()
     local, networked, local_cpu, networked_cpu = [], [], [], []
     try:
-        worker = A3CWorker(ctx, lambda _spec: None, settings)
-        assert worker.wait_ready()
-        model = worker.model
-        worker.close()
+        learner = LearnerClient(session, keys, "bench-env", "env", lambda _spec: None, stop=stop)
+        assert learner.wait_ready()
+        model = learner.model
+        learner.close()
         for _ in range(rounds):
             wall, cpu = local_loop(model, env_id, steps, settings)
             local.append(wall)
@@ -263,6 +263,8 @@ def main() -> None:
         help="run the router inside this process (how the figures before 13 Dec 12:30 were made)",
     )
     args = parser.parse_args()
+    # `timeout` / SIGTERM: unwind through the finally below, so no service process is left behind
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
     torch.set_num_threads(1)
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     embedded = start_router([endpoint]) if args.embedded_router else None
@@ -277,8 +279,8 @@ def main() -> None:
     )
     try:
         session = open_session(bus)
-        wait_for_json(session, Keys(bus.namespace).learner_status, 60)
-        wait_for_json(session, Keys(bus.namespace).replay_status, 60)
+        wait_for_json(session, Keys(bus.namespace).learner_status, 180)
+        wait_for_json(session, Keys(bus.namespace).replay_status, 180)
         session.close()
         env_result = bench_env_actor(bus, args.steps, args.rounds)
         if args.cartpole_only:
@@ -299,7 +301,7 @@ def main() -> None:
             ["-m", "seasnake.cli.app", "learner", "--lr", FROZEN_LR], env
         )  # window policy
         session = open_session(bus)
-        wait_for_json(session, Keys(bus.namespace).learner_status, 60)
+        wait_for_json(session, Keys(bus.namespace).learner_status, 180)
         session.close()
         snake = bench_env_actor(bus, args.snake_steps, args.rounds, "seasnake/SnakeWindows-v0")
         windows = bench_windows(bus, env, args.seconds)

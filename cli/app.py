@@ -10,10 +10,12 @@ import typer
 
 from seasnake.cli import (
     actor,
+    certs,
     evaluate,
     experiment,
     learner,
     replay,
+    router,
     status,
     trials,
     trials_generate,
@@ -34,6 +36,8 @@ status.register(app)
 replay.register(app)
 actor.register(app)
 up.register(app)
+certs.register(app)
+router.register(app)
 app.add_typer(experiment.app, name="experiment")
 
 

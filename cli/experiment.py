@@ -8,10 +8,11 @@ from __future__ import annotations
 
 import typer
 
+from seasnake.cli import experiment_paper, experiment_qlearning
+
 app = typer.Typer(
     help="Regenerate an experiment (stages, JSON results and PNG figures) through the service.",
     no_args_is_help=True,
 )
-from seasnake.cli.experiment_paper import register as _register_paper  # noqa: E402
-
-_register_paper(app)
+experiment_paper.register(app)
+experiment_qlearning.register(app)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import time
+from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
@@ -162,18 +163,38 @@ def status(
         str | None, typer.Option(help="Zenoh endpoints to connect to (comma-separated).")
     ] = None,
     namespace: Annotated[str | None, typer.Option(help="Training namespace.")] = None,
+    credentials: Annotated[
+        Path | None,
+        typer.Option(
+            help="Credentials folder (env SEASNAKE_CREDENTIALS), e.g. RUN_DIR/credentials/reader "
+            "of a `seasnake up` session.",
+        ),
+    ] = None,
+    insecure: Annotated[
+        bool, typer.Option("--insecure", help="Connect without credentials (open tcp bus).")
+    ] = False,
+    require: Annotated[
+        list[str] | None,
+        typer.Option(
+            help="Exit 1 unless this one answers: router, learner or replay (repeatable; "
+            "for health checks)."
+        ),
+    ] = None,
 ) -> None:
-    """Show learner and replay status (exit code 1 when neither answers)."""
+    """Show learner and replay status (exit code 1 when neither answers, or one of --require)."""
     import zenoh
     from rich.console import Console
     from rich.live import Live
 
-    from seasnake.common.bus import open_session
+    from seasnake.common.bus import open_session, zenoh_error_reason
     from seasnake.common.bus_settings import BusSettings
+    from seasnake.common.credentials import CredentialsError
     from seasnake.common.keys import Keys
 
-    bus_given = {"zenoh_connect": connect, "namespace": namespace}
+    bus_given = {"zenoh_connect": connect, "namespace": namespace, "credentials": credentials}
     bus = BusSettings(**{k: v for k, v in bus_given.items() if v is not None})
+    if insecure:
+        bus.credentials = None
     keys = Keys(bus.namespace)
     via = ",".join(bus.zenoh_connect)
     nobody = (
@@ -182,20 +203,39 @@ def status(
         "Is a learner or replay server running? Check SEASNAKE_ZENOH_CONNECT and "
         "SEASNAKE_NAMESPACE (or --connect / --namespace)."
     )
+    required = set(require or [])
+    if not required <= {"router", *SERVICES}:
+        raise typer.BadParameter(f"--require takes router, learner or replay, not {require}")
     console = Console()
     try:
         session = open_session(bus)
+    except CredentialsError as exc:
+        typer.echo(f"error: {exc}", err=True)
+        raise typer.Exit(2) from None
     except zenoh.ZError as exc:
+        hint = (
+            "A secure session (the default of `seasnake up`) needs --credentials "
+            "RUN_DIR/credentials/reader."
+            if bus.credentials is None
+            else "Do these credentials belong to that session's router?"
+        )
         typer.echo(
             f"error: cannot reach the Zenoh router at {','.join(bus.zenoh_connect)} "
-            f"({str(exc).split(' at ')[0]}). Is `seasnake up` running? Check "
-            "SEASNAKE_ZENOH_CONNECT (or --connect).",
+            f"({zenoh_error_reason(exc)}). Is `seasnake up` running? Check "
+            f"SEASNAKE_ZENOH_CONNECT (or --connect). {hint}",
             err=True,
         )
         raise typer.Exit(1) from None
     try:
+        if required == {"router"}:  # the session opened: the router accepts clients
+            return
         if not watch:
             found = fetch_status(session, bus.namespace, timeout)
+            silent = sorted(name for name in required - {"router"} if found[name] is None)
+            if silent:
+                typer.echo(f"error: {', '.join(silent)} did not answer within {timeout:g} s",
+                           err=True)  # fmt: skip
+                raise typer.Exit(1)
             if json_output:
                 typer.echo(json.dumps(found, indent=2))
             elif any(v is not None for v in found.values()):

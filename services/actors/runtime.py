@@ -15,32 +15,48 @@ import os
 import signal
 import socket
 import threading
-import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
 
 import zenoh
 
-from seasnake.common.bus import open_session
+from seasnake.common.bus import connect_with_backoff
 from seasnake.common.bus_settings import BusSettings
 from seasnake.common.keys import Keys
+from seasnake.common.messages import sequence_start
+
+__all__ = ["ActorContext", "actor_runtime", "default_actor_id", "sequence_start", "setup_logging"]
 
 log = logging.getLogger("seasnake.actors")
-
-
-def sequence_start() -> int:
-    """First sequence number of a process's packets: microseconds since the epoch.
-
-    Receivers deduplicate by ``(actor_id, seq)`` (also across their own restarts), so an actor
-    restarted under the same id must continue above its previous numbers, not from 0.
-    """
-    return time.time_ns() // 1000
 
 
 def default_actor_id(kind: str) -> str:
     """Unique per process (replicas of one compose service differ by host and pid)."""
     return f"{kind}-{socket.gethostname()}-{os.getpid()}"
+
+
+def bound_actor_id(kind: str, bus: BusSettings, actor_id: str | None) -> str:
+    """The actor's id: with credentials, its certificate's name (the router lets it write only
+    keys ending in that name, docs/security.md); else ``actor_id`` or :func:`default_actor_id`.
+
+    Raises ``SystemExit`` with a one-line message for unusable credentials or a different
+    ``--actor-id``.
+    """
+    if bus.credentials is None:
+        return actor_id or default_actor_id(kind)
+    from seasnake.common.credentials import CredentialsError, load_identity
+
+    try:
+        name = load_identity(bus.credentials).name
+    except CredentialsError as exc:
+        raise SystemExit(f"seasnake actor: {exc}") from None
+    if actor_id not in (None, name):
+        raise SystemExit(
+            f"seasnake actor: --actor-id {actor_id!r} differs from the credentials' identity "
+            f"{name!r} (with credentials the actor id is the certificate's name)"
+        )
+    return name
 
 
 @dataclass
@@ -56,23 +72,6 @@ def setup_logging() -> None:
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
 
 
-def connect_with_backoff(
-    bus: BusSettings, stop: threading.Event, actor_id: str, max_delay_s: float = 5.0
-) -> zenoh.Session | None:
-    """Open the bus session, retrying with backoff while no router answers (it starts later,
-    restarts, or the endpoint is wrong: the log says which endpoint); ``None`` if stopped."""
-    delay = 0.2
-    while True:
-        try:
-            return open_session(bus)
-        except zenoh.ZError as exc:
-            reason = str(exc).split("  at ")[0]
-            log.warning("%s: no router at %s (%s); retrying", actor_id, bus.zenoh_connect, reason)
-        if stop.wait(delay):
-            return None
-        delay = min(delay * 2, max_delay_s)
-
-
 @contextmanager
 def actor_runtime(
     kind: str, bus: BusSettings, actor_id: str | None = None
@@ -81,7 +80,7 @@ def actor_runtime(
     import torch
 
     torch.set_num_threads(1)
-    actor_id = actor_id or default_actor_id(kind)
+    actor_id = bound_actor_id(kind, bus, actor_id)
     stop = threading.Event()
 
     def _on_signal(signum: int, _frame: object) -> None:

@@ -1,5 +1,7 @@
-"""Experiments regenerated end to end through the service (``seasnake experiment NAME``).
+"""Published experiments regenerated through the service, one module each
+(``seasnake experiment NAME``).
 
-Each experiment is a list of resumable stages (:mod:`.stages`) writing JSON and PNG files under
-one output folder; the training stages run the real services as processes (:mod:`.training`).
+The paper experiment (:mod:`.paper`) is a list of resumable stages (:mod:`.stages`) writing JSON
+and PNG files under one output folder; its training stage runs the real services as processes
+(:mod:`.training`).
 """
