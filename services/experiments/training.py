@@ -121,8 +121,7 @@ def write_compose(plan: TrainingPlan, run_dir: Path, source: Path) -> Path:
         worker["environment"] = {
             **(offline.get("environment") or {}),
             **plan.extra_env,
-            "SEASNAKE_ACTOR_ID": f"offline-w{window}",
-        }
+        }  # the actor id is the service's (with credentials, the certificate's name)
         chosen[f"offline-{window}"] = worker
     document["services"] = chosen
     document.pop("volumes", None)
@@ -136,7 +135,7 @@ def _episodes_by_worker(status: dict[str, Any]) -> dict[str, int]:
     return {
         str(a.get("id")): int(a.get("episodes") or 0)
         for a in actors
-        if isinstance(a, dict) and str(a.get("id", "")).startswith("offline-w")
+        if isinstance(a, dict) and str(a.get("id", "")).startswith("offline-")
     }
 
 
