@@ -163,7 +163,7 @@ def _connect(opener: Callable[[], Any], process: subprocess.Popen[bytes]) -> Any
     while True:
         try:
             return opener()
-        except zenoh.ZError:
+        except (zenoh.ZError, OSError, ValueError):  # not listening yet, credentials not made
             if process.poll() is not None or time.monotonic() > end:
                 raise
             time.sleep(0.5)
@@ -219,8 +219,20 @@ def run_training(
     started = time.monotonic()
     train_started: float | None = None
     try:
+        from seasnake.common.bus import tls_endpoints
+        from seasnake.services.launcher.credentials import READER
+
+        # The launcher is secure by default: a TLS router and throwaway credentials under its
+        # run folder; the experiment reads status with the session's reader identity.
+        reader = run_dir / "session" / "credentials" / READER
         session = _connect(
-            lambda: open_session(BusSettings(zenoh_connect=[endpoint], namespace=namespace)),
+            lambda: open_session(
+                BusSettings(
+                    zenoh_connect=[tls_endpoints([endpoint])[0]],
+                    namespace=namespace,
+                    credentials=reader,
+                )
+            ),
             process,
         )
         key = Keys(namespace).learner_status
