@@ -8,10 +8,11 @@ from __future__ import annotations
 
 import typer
 
-from seasnake.cli import experiment_qlearning
+from seasnake.cli import experiment_paper, experiment_qlearning
 
 app = typer.Typer(
     help="Regenerate an experiment (stages, JSON results and PNG figures) through the service.",
     no_args_is_help=True,
 )
+experiment_paper.register(app)
 experiment_qlearning.register(app)

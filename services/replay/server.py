@@ -32,6 +32,7 @@ import numpy as np
 import zenoh
 
 from seasnake.common.access_policy import sender_of
+from seasnake.common.bounded_queue import ByteBoundedQueue
 from seasnake.common.bus import connect_with_backoff
 from seasnake.common.bus_settings import BusSettings
 from seasnake.common.codec import FrameError, Message, decode, encode
@@ -43,7 +44,9 @@ from seasnake.common.messages.replay import (
     TransitionBatch,
     TransitionRequest,
 )
+from seasnake.common.worker_threads import RestartingThread
 from seasnake.services.replay.index import SampleError
+from seasnake.services.replay.ingest_request import ImportRoot
 from seasnake.services.replay.metrics import Rejections
 from seasnake.services.replay.rate_limiter import MinSize
 from seasnake.services.replay.recovery import RecoveryReport, recover
@@ -95,6 +98,10 @@ def build_tables(settings: ReplaySettings) -> Tables:
     )
 
 
+def _payload_bytes(work: Work) -> int:
+    return len(work.payload)
+
+
 class ReplayServer:
     """Owns the data directory, the tables and the bus declarations of one replay service."""
 
@@ -108,13 +115,19 @@ class ReplayServer:
         self.recovery = RecoveryReport()
         self.waited_for_a_table = 0  # rate-limited replies to requests naming no table yet
         self._seen = SeenKeys()
-        self._writes: queue.Queue[Work] = queue.Queue(maxsize=QUEUE_LIMIT)
-        self._ingests: queue.Queue[Work] = queue.Queue(maxsize=QUEUE_LIMIT)
+        # bounded in bytes too: 4,096 queued frames of 16 MiB would be 64 GiB
+        self._writes: queue.Queue[Work] = ByteBoundedQueue(
+            QUEUE_LIMIT, settings.queue_max_bytes, _payload_bytes
+        )
+        self._ingests: queue.Queue[Work] = ByteBoundedQueue(
+            QUEUE_LIMIT, settings.queue_max_bytes, _payload_bytes
+        )
         self._waiting: dict[str, queue.Queue[Work]] = {}  # per table: rate-limited or large
         self._waiting_lock = threading.Lock()
         self._rngs: dict[str, np.random.Generator] = {}
         self._stop = threading.Event()
-        self._threads: list[threading.Thread] = []
+        self._threads: list[RestartingThread] = []
+        self.import_root = ImportRoot(settings.import_root)
         self._declarations: list[Any] = []
         self._session: zenoh.Session | None = None
         self.writer: InsertWriter | None = None
@@ -178,7 +191,8 @@ class ReplayServer:
         return True
 
     def _spawn(self, name: str, target: Any) -> None:
-        thread = threading.Thread(target=target, name=f"replay-{name}", daemon=True)
+        """A worker thread that is restarted (and counted) if a bug kills it."""
+        thread = RestartingThread(f"replay-{name}", target, self._stop)
         thread.start()
         self._threads.append(thread)
 
@@ -244,6 +258,14 @@ class ReplayServer:
         def on_query(query: zenoh.Query) -> None:
             item = Work(query.payload.to_bytes() if query.payload is not None else b"", query)
             try:
+                route(item)
+            except Exception:  # a bug on one request: logged, counted, answered
+                log.exception("internal error on a %s request", key)
+                self.rejected.add("internal_error")
+                self._reply(item, key, encode(error_reply("internal_error: see the server log")))
+
+        def route(item: Work) -> None:
+            try:
                 item.request, _ = decode(item.payload, message, max_bytes=REQUEST_MAX_BYTES)
                 table = self.tables.for_request(item.request)
             except FrameError as exc:
@@ -280,6 +302,9 @@ class ReplayServer:
     def _answer_status(self, query: zenoh.Query) -> None:
         try:
             query.reply(self.keys.replay_status, json.dumps(self.status()).encode())
+        except Exception:  # a bug in the status must not go unnoticed, nor hang the asker
+            log.exception("internal error while answering the status")
+            self.rejected.add("internal_error")
         finally:
             query.drop()
 
@@ -303,12 +328,25 @@ class ReplayServer:
             except queue.Empty:
                 continue
             key = str(item.query.key_expr) if item.query is not None else self.keys.replay_ingest
-            if key.startswith(self.keys.replay_trials.removesuffix("*")):  # trials/<actor_id>
-                reply = self.trial_store.handle_upload(item.payload, item.sender)
-                self._reply(item, key, reply)
-            else:
-                report = self.trial_store.handle_ingest(item.payload)
-                self._reply(item, key, json.dumps(report).encode())
+            try:
+                if key.startswith(self.keys.replay_trials.removesuffix("*")):  # trials/<actor_id>
+                    self._reply(
+                        item, key, self.trial_store.handle_upload(item.payload, item.sender)
+                    )
+                else:
+                    # a request from the bus stays below the import root; only the operator's
+                    # --ingest paths at start (no query) are read where they are
+                    root = self.import_root if item.query is not None else None
+                    report = self.trial_store.handle_ingest(item.payload, root)
+                    self._reply(item, key, json.dumps(report).encode())
+            except Exception:  # a bug on one request must not end the thread: counted
+                log.exception("internal error on a %s request", key)
+                self.rejected.add("internal_error")
+                if key.startswith(self.keys.replay_trials.removesuffix("*")):
+                    ack = InsertAck(status="rejected", reason="internal_error", detail="see log")
+                    self._reply(item, key, encode(ack))
+                else:
+                    self._reply(item, key, b'{"error": "internal_error: see the server log"}')
 
     # ------------------------------------------------------------------ sampling
     def _serve(self, table: Table, request: Any) -> bytes:
@@ -340,12 +378,17 @@ class ReplayServer:
                 item = work.get(timeout=0.1)
             except queue.Empty:
                 continue
-            count = table.items(item.request)  # type: ignore[arg-type]
-            if table.rate_limiter.acquire(count, self.settings.sample_timeout_s):
-                self._reply(item, key, self._serve(table, item.request))
-            else:
-                error = table.error_reply(table.rate_limiter.reason(count))
-                self._reply(item, key, encode(error))
+            try:
+                count = table.items(item.request)  # type: ignore[arg-type]
+                if table.rate_limiter.acquire(count, self.settings.sample_timeout_s):
+                    self._reply(item, key, self._serve(table, item.request))
+                else:
+                    error = table.error_reply(table.rate_limiter.reason(count))
+                    self._reply(item, key, encode(error))
+            except Exception:  # a bug on one request must not end the thread: counted
+                log.exception("internal error on a %s request", key)
+                self.rejected.add("internal_error")
+                self._reply(item, key, encode(table.error_reply("internal_error: see the log")))
 
     # ------------------------------------------------------------------ status
     def _files(self) -> tuple[int, int]:
@@ -393,6 +436,8 @@ class ReplayServer:
             "rate_limited": sum(t.rate_limiter.limited for t in self.tables.all())
             + self.waited_for_a_table,
             "ingest_pending": self._ingests.qsize(),
+            "ingest_by_path": self.import_root.enabled,
+            "threads": {t.name: t.status() for t in self._threads},
             "ingest_errors": list(self.trial_store.ingest_errors) if self.trial_store else [],
             "recovery": self.recovery.summary(),
             "durability": {
