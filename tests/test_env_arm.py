@@ -152,3 +152,29 @@ def test_bad_settings_and_goals_are_refused() -> None:
         env.reset(options={"goal": [math.nan, 0.0]})
     with pytest.raises(ValueError, match="goal"):
         env.reset(options={"goal": [0.0, 0.0, 0.0]})
+
+
+def test_eval_track_command_reports_accuracy_and_refuses_bad_input(tmp_path) -> None:
+    import json
+    import subprocess
+    import sys
+
+    def run(*args: str) -> subprocess.CompletedProcess:
+        return subprocess.run(
+            [sys.executable, "-m", "seasnake.cli.app", "eval-track", *args],
+            capture_output=True, text=True, timeout=300,
+        )  # fmt: skip
+
+    done = run("--arm", "planar", "--shape", "semicircle", "--json", "--plot-dir", str(tmp_path))
+    assert done.returncode == 0, done.stderr
+    shapes = json.loads(done.stdout)["shapes"]
+    assert shapes["semicircle"]["accuracy"] == 1.0 and shapes["semicircle"]["points"] == 60
+    assert (tmp_path / "track-semicircle.png").stat().st_size > 10_000
+    for bad, message in (
+        (["--shape", "semicircle"], "not a path of the arm arm"),
+        (["--arm", "elbow"], "--arm must be one of"),
+        (["--policy", str(tmp_path / "none")], "no such checkpoint"),
+    ):
+        refused = run(*bad)
+        assert refused.returncode == 2 and message in refused.stderr, refused.stderr
+        assert "Traceback" not in refused.stderr
