@@ -88,13 +88,13 @@ def _settings(cls: type[S], **flags: Any) -> S:
         raise typer.BadParameter("; ".join(problems)) from None
 
 
-def _json_kwargs(text: str) -> dict[str, Any]:
+def _json_kwargs(text: str, flag: str = "--env-kwargs") -> dict[str, Any]:
     try:
         value = json.loads(text) if text else {}
     except ValueError as exc:
-        raise typer.BadParameter(f"--env-kwargs is not JSON: {exc}") from None
+        raise typer.BadParameter(f"{flag} is not JSON: {exc}") from None
     if not isinstance(value, dict):
-        raise typer.BadParameter("--env-kwargs must be a JSON object")
+        raise typer.BadParameter(f"{flag} must be a JSON object")
     return value
 
 
@@ -132,22 +132,8 @@ def env_command(
     gamma: Annotated[float | None, option(Env, "gamma")] = None,
     entropy_coef: Annotated[float | None, option(Env, "entropy_coef")] = None,
     max_steps: Annotated[int | None, option(Env, "max_steps")] = None,
-    explore: Annotated[
-        bool,
-        typer.Option(
-            "--explore/--no-explore",
-            envvar="SEASNAKE_ACTOR_EXPLORE",
-            help="act for the replay learner (--kind ddpg): deterministic policy + noise, "
-            "stream transitions, no gradients",
-        ),
-    ] = False,
-    exploration: Annotated[
-        str,
-        typer.Option(
-            envvar="SEASNAKE_ACTOR_EXPLORATION",
-            help='--explore: ExplorationSettings as JSON, e.g. {"noise": "ou", "sigma": 0.2}',
-        ),
-    ] = "",
+    explore: Annotated[bool | None, option(Env, "explore", "--explore/--no-explore")] = None,
+    exploration: Annotated[str | None, option(Env, "exploration")] = None,
     connect: Connect = None,
     namespace: Namespace = None,
     actor_id: Annotated[str | None, option(Env, "actor_id")] = None,
@@ -160,8 +146,10 @@ def env_command(
     setup_logging()
     s = _settings(
         Env, env_id=env_id, env_kwargs=env_kwargs, seed=seed, n_steps=n_steps, gamma=gamma,
-        entropy_coef=entropy_coef, max_steps=max_steps, actor_id=actor_id,
+        entropy_coef=entropy_coef, max_steps=max_steps, actor_id=actor_id, explore=explore,
+        exploration=None if exploration is None else _json_kwargs(exploration, "--exploration"),
     )  # fmt: skip
+    noise = _exploration(s.exploration) if s.explore else None
     bus = _bus(connect, namespace, credentials)
     with actor_runtime("env", bus, s.actor_id) as ctx:
         _record(ctx, s, bus)
@@ -169,7 +157,7 @@ def env_command(
             run_env_actor(
                 ctx, s.env_id, env_kwargs=s.env_kwargs, seed=s.seed, settings=s.a3c(),
                 learner_settings=s.learner_client, clients=s.replay_client,
-                max_steps=s.max_steps, exploration=_exploration(exploration) if explore else None,
+                max_steps=s.max_steps, exploration=noise,
             )
         )  # fmt: skip
 
@@ -311,14 +299,13 @@ def register(app: typer.Typer) -> None:
     app.add_typer(actor_app, name="actor")
 
 
-def _exploration(text: str) -> Any:
-    """``--exploration`` JSON as :class:`~seasnake.common.exploration.ExplorationSettings`."""
+def _exploration(fields: dict[str, Any]) -> Any:
+    """``exploration`` (flag or ``SEASNAKE_EXPLORATION``) as :class:`ExplorationSettings`."""
     from pydantic import ValidationError
 
     from seasnake.common.exploration import ExplorationSettings
 
     try:
-        value = json.loads(text) if text else {}
-        return ExplorationSettings(**value)
-    except (ValueError, TypeError, ValidationError) as exc:
+        return ExplorationSettings(**fields)
+    except (TypeError, ValidationError) as exc:
         raise typer.BadParameter(f"--exploration: {exc}") from None

@@ -19,7 +19,7 @@ from seasnake.common.window_mdp import EPISODE_LENGTH, N_ACTIONS, STATE_SIZE
 from seasnake.services.actors.settings import A3CSettings, EnvActorSettings, OfflineActorSettings
 from seasnake.services.learner.settings import LearnerSettings
 
-BUS_FLAGS = {"connect", "namespace", "log_level"}  # BusSettings / logging, not the process's
+BUS_FLAGS = {"connect", "namespace", "credentials", "log_level"}  # BusSettings / logging
 
 
 def test_every_learner_setting_is_a_flag_and_every_flag_a_setting() -> None:

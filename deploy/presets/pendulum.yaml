@@ -18,7 +18,7 @@ overrides:
     replicas: 1
     environment:
       SEASNAKE_ENV_ID: Pendulum-v1
-      SEASNAKE_ACTOR_EXPLORE: "true"
+      SEASNAKE_EXPLORE: "true"
       SEASNAKE_ACTOR_EXPLORATION: '{"noise": "gaussian", "sigma": 0.1, "random_steps": 1000, "max_steps_per_update": 1.0}'
 evaluation:
   kind: gym

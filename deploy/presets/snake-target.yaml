@@ -19,7 +19,7 @@ overrides:
     replicas: 2
     environment:
       SEASNAKE_ENV_ID: seasnake/SnakeTarget-v0
-      SEASNAKE_ACTOR_EXPLORE: "true"
+      SEASNAKE_EXPLORE: "true"
       SEASNAKE_ACTOR_EXPLORATION: '{"noise": "ou", "sigma": 0.2, "random_steps": 1000, "max_steps_per_update": 0.5}'
 evaluation:
   kind: gym

@@ -122,6 +122,15 @@ class EnvActorSettings(A3CActorSettings):
     )
     seed: int | None = Field(default=None, description="seed of the first reset")
     max_steps: int | None = Field(default=None, ge=1, description="stop after this many steps")
+    explore: bool = Field(
+        default=False,
+        description="act for the replay learner (--kind ddpg): deterministic policy + noise, "
+        "stream transitions, no gradients",
+    )
+    exploration: dict[str, Any] = Field(
+        default_factory=dict,
+        description='with explore: ExplorationSettings fields as JSON, e.g. {"noise": "ou"}',
+    )
 
 
 class WindowActorSettings(A3CActorSettings):
