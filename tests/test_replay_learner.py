@@ -73,7 +73,7 @@ def test_exploring_actor_and_replay_learner_train_and_survive_kill_9(
     actor_env = dict(
         bus_env,
         SEASNAKE_EXPLORE="true",
-        SEASNAKE_ACTOR_EXPLORATION=json.dumps({"noise": "ou", "random_steps": 200}),
+        SEASNAKE_EXPLORATION=json.dumps({"noise": "ou", "random_steps": 200}),
     )
     replay_args = ["-m", "seasnake.cli.app", "replay", "--data-dir", str(tmp_path / "replay")]
     actor_args = ["-m", "seasnake.cli.app", "actor", "env", "--env", ENV, "--seed", "3"]

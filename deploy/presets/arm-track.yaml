@@ -21,7 +21,7 @@ overrides:
     environment:
       SEASNAKE_ENV_ID: seasnake/ArmTrack-v0
       SEASNAKE_EXPLORE: "true"
-      SEASNAKE_ACTOR_EXPLORATION: '{"noise": "gaussian", "sigma": 0.2, "random_steps": 1000, "max_steps_per_update": 1.0}'
+      SEASNAKE_EXPLORATION: '{"noise": "gaussian", "sigma": 0.2, "random_steps": 1000, "max_steps_per_update": 1.0}'
 evaluation:
   kind: gym
   env: seasnake/ArmTrack-v0

@@ -19,7 +19,7 @@ overrides:
     environment:
       SEASNAKE_ENV_ID: Pendulum-v1
       SEASNAKE_EXPLORE: "true"
-      SEASNAKE_ACTOR_EXPLORATION: '{"noise": "gaussian", "sigma": 0.1, "random_steps": 1000, "max_steps_per_update": 1.0}'
+      SEASNAKE_EXPLORATION: '{"noise": "gaussian", "sigma": 0.1, "random_steps": 1000, "max_steps_per_update": 1.0}'
 evaluation:
   kind: gym
   env: Pendulum-v1

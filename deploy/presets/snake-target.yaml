@@ -20,7 +20,7 @@ overrides:
     environment:
       SEASNAKE_ENV_ID: seasnake/SnakeTarget-v0
       SEASNAKE_EXPLORE: "true"
-      SEASNAKE_ACTOR_EXPLORATION: '{"noise": "ou", "sigma": 0.2, "random_steps": 1000, "max_steps_per_update": 0.5}'
+      SEASNAKE_EXPLORATION: '{"noise": "ou", "sigma": 0.2, "random_steps": 1000, "max_steps_per_update": 0.5}'
 evaluation:
   kind: gym
   env: seasnake/SnakeTarget-v0
