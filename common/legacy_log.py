@@ -17,6 +17,7 @@ from __future__ import annotations
 import io
 import math
 import pickle
+import pickletools
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -98,8 +99,30 @@ class RestrictedUnpickler(pickle.Unpickler):
         raise _RefusedGlobal("refused a persistent reference (not allowed in a .snake log)")
 
 
+#: Largest memo index a log may use. CPython's unpickler grows its memo table to a PUT's index
+#: (and zeroes it) before anything else is checked, so one damaged ``LONG_BINPUT`` of 2**31
+#: asks for 16 GB; the real logs use a few thousand entries.
+MAX_MEMO_INDEX = 1_000_000
+_PUT_OPCODES = frozenset({"PUT", "BINPUT", "LONG_BINPUT"})
+
+
+def _check_memo_indices(data: bytes, path: Path | str) -> None:
+    """Refuse a pickle whose memo indices would make the unpickler allocate without bound
+    (``pickletools.genops`` only parses; it runs nothing and allocates no memo)."""
+    try:
+        for opcode, arg, _ in pickletools.genops(data):
+            if opcode.name in _PUT_OPCODES and int(arg) > MAX_MEMO_INDEX:
+                raise LegacyLogError(path, f"memo index {arg} is beyond any real log (damaged)")
+    except LegacyLogError:
+        raise
+    except Exception as error:  # genops raises ValueError and friends on any damage
+        raise LegacyLogError(path, f"truncated or not a pickle ({error})") from None
+
+
 def load_restricted(data: bytes, path: Path | str = "<bytes>") -> Any:
-    """Unpickle ``data`` with the restricted unpickler (latin1 for Python 2-era numpy)."""
+    """Unpickle ``data`` with the restricted unpickler (latin1 for Python 2-era numpy), after
+    :func:`_check_memo_indices`."""
+    _check_memo_indices(data, path)
     try:
         return RestrictedUnpickler(io.BytesIO(data), encoding="latin1").load()
     except _RefusedGlobal as error:

@@ -273,3 +273,17 @@ def test_wrong_shapes_are_refused(tmp_path: Path) -> None:
     records[4] = tuple(step)
     with pytest.raises(LegacyLogError, match="step 2 currentpos is a scalar but not NaN"):
         read_legacy_log(write_snake(tmp_path / "pos.snake", pickle_records(records)))
+
+
+def test_a_huge_memo_index_is_refused_before_the_unpickler_allocates_for_it() -> None:
+    """One damaged LONG_BINPUT (index 2**31) made CPython's unpickler zero a 16 GB memo table
+    (the suite was OOM-killed); it is now a LegacyLogError found by parsing alone."""
+    import struct
+
+    from seasnake.common.legacy_log import LegacyLogError, load_restricted
+
+    hostile = b"\x80\x03]r" + struct.pack("<I", 2**31) + b"."  # PROTO 3, EMPTY_LIST, LONG_BINPUT
+    with pytest.raises(LegacyLogError, match="memo index 2147483648"):
+        load_restricted(hostile, "hostile.snake")
+    ordinary = b"\x80\x03]r" + struct.pack("<I", 7) + b"."
+    assert load_restricted(ordinary) == []
