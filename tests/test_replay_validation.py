@@ -45,7 +45,7 @@ def with_change(name, value):
     ("payload", "reason"),
     [
         (b"", "bad_frame"),
-        (b"SSNK\x01\xff\xff\xff\xff", "bad_frame"),
+        (b"SSNK\x01\xff\xff\xff\xff", "too_large"),  # a 4 GiB header length: past the bound
         (b"SSNK\x09" + b"\x00" * 8, "unknown_version"),
         (encode(EpisodeRequest()), "wrong_type"),
         (with_change("obs", np.zeros((8, 7), np.float64)), "bad_dtype"),

@@ -1,4 +1,4 @@
-"""Issue 11's attacks, repeated against a default (secure) session started as `seasnake up` does.
+"""Issue 11's attacks, repeated against a secure session started as `seasnake up -p cartpole` does
 
 A *stranger* (no certificate, or one from another authority) does not get a connection at all.
 Each attack is then repeated by holders of valid credentials that lack the role for it: a
@@ -41,6 +41,7 @@ from seasnake.common.keys import Keys
 from seasnake.common.messages.learner import GradientPacket, WeightsMessage
 from seasnake.common.messages.replay import InsertAck, TransitionBatch, TransitionRequest
 from seasnake.common.model import ModelSpec
+from seasnake.services.replay.ingest_request import REFUSED as INGEST_REFUSED
 
 BLOCK = {"congestion_control": zenoh.CongestionControl.BLOCK}
 HOSTILE = "guest-2"  # a spare actor identity of the session, used as a hostile actor
@@ -96,8 +97,8 @@ def session(tmp_path_factory) -> Iterator[Session]:
     output = run / "up.out"
     with output.open("wb") as out:
         up = start(
-            ["-m", "seasnake.cli.app", "up", "--listen", endpoint, "--run-dir", str(run),
-             "--duration", "900", "--namespace", namespace],
+            ["-m", "seasnake.cli.app", "up", "-p", "cartpole", "--listen", endpoint,
+             "--run-dir", str(run), "--duration", "900", "--namespace", namespace],
             stdout=out,
         )  # fmt: skip
     reader = None
@@ -321,15 +322,20 @@ def test_ingest_and_deep_nesting_from_non_operators_are_refused(session: Session
             session.barrier(attacker)
         trials = keys.replay_trials_from("reader")
         assert query_bytes(session.reader, trials, nested, timeout=REFUSED_WAIT_S) == []
-        # the ingest worker still answers the operator (a harmless request)
+        # the ingest worker still answers the operator (and, ingest by path being off without
+        # an import root, refuses the file without saying whether it exists)
         operator = session.open_as("operator")
         try:
-            answer = query_bytes(operator, keys.replay_ingest, b'{"paths": []}', timeout=60.0)
+            request = b'{"paths": ["/etc/passwd"]}'
+            answer = query_bytes(operator, keys.replay_ingest, request, timeout=60.0)
         finally:
             operator.close()
     finally:
         hostile.close()
-    assert len(answer) == 1 and json.loads(answer[0])["files"] == 0
+    assert len(answer) == 1
+    reply = json.loads(answer[0])
+    assert reply["files"] == 0 and reply["stored"] == []
+    assert reply["errors"] == [f"/etc/passwd: {INGEST_REFUSED}"]
 
 
 def test_every_process_stayed_up_and_the_learner_kept_advancing(session: Session) -> None:
