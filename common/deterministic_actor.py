@@ -16,7 +16,7 @@ import torch
 from gymnasium import spaces
 from torch import nn
 
-from seasnake.common.model import ActorCritic, ModelSpec
+from seasnake.common.model import ActorCritic, FlatParams, ModelSpec
 
 
 def mlp(sizes: list[int]) -> nn.Sequential:
@@ -52,7 +52,7 @@ def deterministic_spec(
     )
 
 
-class DeterministicActor(nn.Module):
+class DeterministicActor(FlatParams, nn.Module):
     """``mu(s)``: an MLP whose tanh output is scaled to the action box ``[low, high]``."""
 
     def __init__(self, spec: ModelSpec) -> None:
@@ -75,20 +75,6 @@ class DeterministicActor(nn.Module):
         exploring actors add their noise outside)."""
         x = torch.as_tensor(np.asarray(obs, dtype=np.float32).reshape(1, -1))
         return self(x)[0].numpy()
-
-    # flat views for the wire (parameters only: the scale buffers follow from the spec)
-    def num_params(self) -> int:
-        return sum(p.numel() for p in self.parameters())
-
-    def flat_params(self) -> np.ndarray:
-        return nn.utils.parameters_to_vector(self.parameters()).detach().numpy().astype(np.float32)
-
-    def load_flat_params(self, flat: np.ndarray) -> None:
-        vector = torch.as_tensor(np.asarray(flat, dtype=np.float32))
-        if vector.numel() != self.num_params():
-            raise ValueError(f"expected {self.num_params()} parameters, got {vector.numel()}")
-        with torch.no_grad():
-            nn.utils.vector_to_parameters(vector, self.parameters())
 
 
 def build_policy(spec: ModelSpec) -> ActorCritic | DeterministicActor:

@@ -82,7 +82,26 @@ class ModelSpec(BaseModel):
         raise ValueError(f"unsupported action space {action_space}")
 
 
-class ActorCritic(nn.Module):
+class FlatParams:
+    """The flat float32 view of a network's parameters that the wire and checkpoints carry
+    (parameters only: buffers follow from the spec). Mixed into every published network."""
+
+    def num_params(self) -> int:
+        return sum(p.numel() for p in self.parameters())  # type: ignore[attr-defined]
+
+    def flat_params(self) -> np.ndarray:
+        vector = nn.utils.parameters_to_vector(self.parameters())  # type: ignore[attr-defined]
+        return vector.detach().numpy().astype(np.float32)
+
+    def load_flat_params(self, flat: np.ndarray) -> None:
+        vector = torch.as_tensor(np.asarray(flat, dtype=np.float32))
+        if vector.numel() != self.num_params():
+            raise ValueError(f"expected {self.num_params()} parameters, got {vector.numel()}")
+        with torch.no_grad():
+            nn.utils.vector_to_parameters(vector, self.parameters())  # type: ignore[attr-defined]
+
+
+class ActorCritic(FlatParams, nn.Module):
     """Policy and value networks of one agent (one window, or one environment row)."""
 
     def __init__(self, spec: ModelSpec) -> None:
@@ -130,18 +149,6 @@ class ActorCritic(nn.Module):
         return result
 
     # flat views for the wire ---------------------------------------------------------------
-    def num_params(self) -> int:
-        return sum(p.numel() for p in self.parameters())
-
-    def flat_params(self) -> np.ndarray:
-        return nn.utils.parameters_to_vector(self.parameters()).detach().numpy().astype(np.float32)
-
-    def load_flat_params(self, flat: np.ndarray) -> None:
-        vector = torch.as_tensor(np.asarray(flat, dtype=np.float32))
-        if vector.numel() != self.num_params():
-            raise ValueError(f"expected {self.num_params()} parameters, got {vector.numel()}")
-        with torch.no_grad():
-            nn.utils.vector_to_parameters(vector, self.parameters())
 
     def flat_grads(self) -> np.ndarray:
         """Concatenated gradients (zeros where a parameter has none), float32."""
