@@ -84,10 +84,13 @@ def test_measured_torque_follows_a_resisted_bend_and_is_limited() -> None:
 
 def _pressed_amplitudes(press_link: int | None, steps: int = 150) -> np.ndarray:
     """Compliant control with the wave frozen in place (wT ~ 0); optionally a puck pressed with
-    3 N against the outer side of the body's bend at ``press_link``. Returns the final A."""
+    3 N against the outer side of the body's bend at ``press_link``. Returns the final A.
+
+    On low-friction ground (0.15, the simulator's before its calibration against the logs), so
+    that a 3-N push bends the body measurably; what is tested is the sign, not the friction."""
     params = ShapeParams(wT=1e-6)
     controller = ShapeController(params)
-    with SnakeWorld() as world:
+    with SnakeWorld(WorldSpec(ground_friction=0.15)) as world:
         snake = SimulatedSnake(world, controller)
         snake.reset(open_arena())
         if press_link is not None:

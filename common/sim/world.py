@@ -41,13 +41,18 @@ class WorldSpec(BaseModel):
     solver_iterations: int = Field(default=30, ge=1, le=500)
     gravity: float = Field(default=9.81, ge=0)
     ground_friction: float = Field(
-        default=0.15, ge=0, le=2, description="body-ground friction coefficient (the sleeve)"
+        default=0.35,
+        ge=0,
+        le=2,
+        description="body-ground friction coefficient (the sleeve); calibrated, docs/sim.md",
     )
     anisotropy: tuple[float, float, float] = Field(
         default=(1.0, 1.0, 1.0),
         description="friction scale along the module's (axis, side, up); (1, 1, 1) = isotropic",
     )
-    peg_friction: float = Field(default=0.1, ge=0, le=2, description="body-peg friction")
+    peg_friction: float = Field(
+        default=0.4, ge=0, le=2, description="body-peg friction; calibrated, docs/sim.md"
+    )
     sensor: TorqueSensorSpec = Field(
         default_factory=TorqueSensorSpec,
         description="the torque sensors' errors (TorqueSensorSpec.ideal(): true torques)",

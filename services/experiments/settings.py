@@ -40,8 +40,8 @@ class PaperSettings(BaseModel):
     eval_seed: int = 0
     heldout_seed: int = Field(default=20261215, description="never used to choose anything")
     open_loop_sets: list[str] = Field(
-        default_factory=lambda: ["validation", "set_a"],
-        description="array sets the open-loop gait is run on (calibration; set_b optional)",
+        default_factory=lambda: ["validation", "set_a", "set_b"],
+        description="array sets the open-loop gait is run on (calibration, before training)",
     )
     # data
     hardware_db: Path | None = Field(default=None, description="default: the shipped database")
