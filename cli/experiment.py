@@ -8,7 +8,12 @@ from __future__ import annotations
 
 import typer
 
-from seasnake.cli import experiment_ablations, experiment_paper, experiment_qlearning
+from seasnake.cli import (
+    experiment_ablations,
+    experiment_online,
+    experiment_paper,
+    experiment_qlearning,
+)
 
 app = typer.Typer(
     help="Regenerate an experiment (stages, JSON results and PNG figures) through the service.",
@@ -17,3 +22,4 @@ app = typer.Typer(
 experiment_paper.register(app)
 experiment_qlearning.register(app)
 experiment_ablations.register(app)
+experiment_online.register(app)

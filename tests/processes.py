@@ -151,3 +151,19 @@ def service(
                 f"{' '.join(args)} exited with {proc.returncode}, expected {expect_exit}:\n"
                 f"{proc.output[-4000:]}"  # type: ignore[attr-defined]
             )
+
+
+def session_processes(sid: int) -> list[int]:
+    """Pids of the live processes of session ``sid`` (a command started with
+    ``start_new_session=True``: everything it left running; zombies are dead)."""
+    pids = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue  # gone meanwhile
+        if int(fields[3]) == sid and fields[0] != "Z":  # stat fields 3 (state) and 6 (session)
+            pids.append(int(entry.name))
+    return pids

@@ -3,11 +3,13 @@ derived from the installed one.
 
 The experiment does not reach into the learner, replay or actors: it writes a compose file with
 the services it needs (the learner with its checkpoint and TensorBoard folders, the replay server
-ingesting the trial databases, one ``offline`` worker per window as in the paper), starts
-``seasnake up`` on it as a subprocess, follows the learner's public status over the bus, and ends
-the session with SIGINT (a clean stop: actors, then the learner's final checkpoint, then replay)
-when every worker has its episodes or the budget is spent. Whatever the launcher does for any
-session (security, restart policies, process groups) it does here too.
+ingesting the trial databases, and the plan's worker services: one ``offline`` worker per window
+as in the paper, or any other worker services of the installed compose file, e.g. ``body`` +
+``window-N`` + ``recorder`` for online learning), starts ``seasnake up`` on it as a subprocess,
+follows the learner's public status over the bus, and ends the session with SIGINT (a clean
+stop: actors, then the learner's final checkpoint, then replay) when every learning worker has
+its episodes or the budget is spent. Whatever the launcher does for any session (security,
+restart policies, process groups) it does here too.
 """
 
 from __future__ import annotations
@@ -29,12 +31,29 @@ from pydantic import BaseModel, Field
 from seasnake.services.experiments.stages import write_json
 
 
+class WorkerService(BaseModel):
+    """One worker service of the installed compose file, run in the session under ``name``."""
+
+    source: str = Field(description="its service in the compose file: offline, body, window-0 ...")
+    name: str = Field(description="its name in the session (with credentials, its actor id)")
+    options: dict[str, list[str]] = Field(
+        default_factory=dict, description="command options set (replacing the compose file's)"
+    )
+    learns: bool = Field(
+        default=True,
+        description="pushes gradients: the session's start, episodes and stop follow these",
+    )
+
+
 class TrainingPlan(BaseModel):
     """What one training session runs and when it ends."""
 
     ingest: list[Path] = Field(description="trial databases the replay server ingests")
     windows: list[int] = Field(
         default_factory=lambda: list(range(6)), description="one offline worker each"
+    )
+    services: list[WorkerService] = Field(
+        default_factory=list, description="further worker services (e.g. body, window-N)"
     )
     episodes_per_worker: int = Field(default=50_000, ge=1, description="the paper's 50,000")
     budget_s: float = Field(default=1800.0, gt=0, description="training wall-clock at most")
@@ -45,6 +64,26 @@ class TrainingPlan(BaseModel):
     extra_env: dict[str, str] = Field(
         default_factory=dict, description="set on every worker (e.g. a loss option)"
     )
+
+    def workers(self) -> list[WorkerService]:
+        """Every worker service of the session: the offline ones, then ``services``."""
+        offline = [
+            WorkerService(
+                source="offline",
+                name=f"offline-{window}",
+                options={"--window": [str(window)], "--seed": [str(self.seed * 100 + window)]},
+            )
+            for window in self.windows
+        ]
+        return [*offline, *self.services]
+
+    def learners(self) -> list[str]:
+        """Names of the workers that push gradients."""
+        return [w.name for w in self.workers() if w.learns]
+
+
+#: how far past the budget a session waits for ``run_training``'s ``until`` condition
+UNTIL_GRACE_S = 600.0
 
 
 def free_endpoint() -> str:
@@ -88,8 +127,8 @@ def write_compose(plan: TrainingPlan, run_dir: Path, source: Path) -> Path:
     router = next(
         name for name, s in services.items() if (s.get("labels") or {}).get("org.seasnake.local")
     )
-    learner, replay, offline = (dict(services[n]) for n in ("learner", "replay", "offline"))
-    for service in (learner, replay, offline):
+    learner, replay = (dict(services[n]) for n in ("learner", "replay"))
+    for service in (learner, replay):
         _absolute_binds(service, base)
     learner["command"] = _with_options(
         list(learner["command"]),
@@ -110,19 +149,20 @@ def write_compose(plan: TrainingPlan, run_dir: Path, source: Path) -> Path:
     )
     replay.pop("volumes", None)
     chosen: dict[str, Any] = {router: services[router], "learner": learner, "replay": replay}
-    for window in plan.windows:
-        worker = dict(offline)
-        worker.pop("deploy", None)
+    for spec in plan.workers():
+        if spec.source not in services:
+            raise ValueError(f"{source}: no service {spec.source!r} to run as {spec.name!r}")
+        worker = dict(services[spec.source])
+        _absolute_binds(worker, base)
+        worker.pop("deploy", None)  # one process each: the plan names every one
+        worker.pop("profiles", None)
         worker["restart"] = "on-failure"
-        worker["command"] = _with_options(
-            list(offline["command"]),
-            {"--window": [str(window)], "--seed": [str(plan.seed * 100 + window)]},
-        )
+        worker["command"] = _with_options(list(worker["command"]), spec.options)
         worker["environment"] = {
-            **(offline.get("environment") or {}),
+            **(worker.get("environment") or {}),
             **plan.extra_env,
         }  # the actor id is the service's (with credentials, the certificate's name)
-        chosen[f"offline-{window}"] = worker
+        chosen[spec.name] = worker
     document["services"] = chosen
     document.pop("volumes", None)
     path = run_dir / "compose.yaml"
@@ -130,16 +170,17 @@ def write_compose(plan: TrainingPlan, run_dir: Path, source: Path) -> Path:
     return path
 
 
-def _episodes_by_worker(status: dict[str, Any]) -> dict[str, int]:
+def _by_worker(status: dict[str, Any], names: list[str], field: str) -> dict[str, int]:
+    """``field`` of each of the learning workers ``names`` in the learner's status."""
     actors = status.get("actors") if isinstance(status.get("actors"), list) else []
     return {
-        str(a.get("id")): int(a.get("episodes") or 0)
+        str(a.get("id")): int(a.get(field) or 0)
         for a in actors
-        if isinstance(a, dict) and str(a.get("id", "")).startswith("offline-")
+        if isinstance(a, dict) and str(a.get("id", "")) in names
     }
 
 
-def _status_row(status: dict[str, Any], elapsed: float) -> dict[str, Any]:
+def _status_row(status: dict[str, Any], elapsed: float, names: list[str]) -> dict[str, Any]:
     gradients = status.get("gradients") or {}
     return {
         "elapsed_s": round(elapsed, 1),
@@ -151,7 +192,10 @@ def _status_row(status: dict[str, Any], elapsed: float) -> dict[str, Any]:
         "clipped": gradients.get("clipped"),
         "rejected": gradients.get("rejected"),
         "episodes": status.get("episodes"),
-        "workers": _episodes_by_worker(status),
+        "env_steps": status.get("env_steps"),
+        "mean_episode_return": status.get("mean_episode_return"),
+        "workers": _by_worker(status, names, "episodes"),
+        "applied": _by_worker(status, names, "applied"),
     }
 
 
@@ -174,11 +218,19 @@ def run_training(
     run_dir: Path,
     echo: Callable[[str], None] = print,
     compose_source: Path | None = None,
+    observe: Callable[[Any, dict[str, Any]], dict[str, Any]] | None = None,
+    until: Callable[[dict[str, Any]], bool] | None = None,
 ) -> dict[str, Any]:
     """Run the session to its end; write and return ``run_dir/summary.json``.
 
     Resumable: the learner resumes from the newest checkpoint in ``run_dir/checkpoints``, and
     the budget left is the plan's less the training time already spent (``progress.json``).
+    ``observe(session, learner_status)``, when given, is called for every status row with the
+    session's reader connection; what it returns is added to the row (e.g. replay's status).
+    ``until(row)``, when given, must have held for some status row before the budget ends the
+    session (e.g. "the recorder's first trial is in replay"): the budget is then extended, by
+    at most ``UNTIL_GRACE_S``, so that a slow start changes how long a session takes, not what
+    it shows.
     """
     from seasnake.common.bus import open_session, query_json
     from seasnake.common.bus_settings import BusSettings
@@ -199,7 +251,7 @@ def run_training(
             {
                 "description": "the experiment's training session",
                 "duration": float(max(left, 1.0)) + 300.0,  # a backstop; we stop it ourselves
-                "services": ["learner", "replay", "offline-*"],
+                "services": ["learner", "replay", *(w.name for w in plan.workers())],
                 "evaluation": {"kind": "none"},
             }
         )
@@ -208,7 +260,11 @@ def run_training(
         sys.executable, "-m", "seasnake.cli.app", "up", "-f", str(compose), "-p", str(preset),
         "--listen", endpoint, "--namespace", namespace, "--run-dir", str(run_dir / "session"),
     ]  # fmt: skip
-    echo(f"training: {len(plan.windows)} offline workers, budget {left:.0f} s, router {endpoint}")
+    names = plan.learners()
+    echo(
+        f"training: {', '.join(w.name for w in plan.workers())}, budget {left:.0f} s, "
+        f"router {endpoint}"
+    )
     launcher_log = (run_dir / "launcher.log").open("ab")
     process = subprocess.Popen(
         argv, stdout=launcher_log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL
@@ -216,6 +272,7 @@ def run_training(
     session = None
     status: dict[str, Any] | None = None
     reason = "budget"
+    met = until is None
     started = time.monotonic()
     train_started: float | None = None
     try:
@@ -244,14 +301,18 @@ def run_training(
                 break
             status = query_json(session, key, timeout=2.0) or status
             now = time.monotonic()
-            workers = _episodes_by_worker(status or {})
-            if train_started is None and sum(workers.values()) > 0:
-                train_started = now  # the first offline worker's gradient
+            workers = _by_worker(status or {}, names, "episodes")
+            applied = _by_worker(status or {}, names, "applied")
+            if train_started is None and sum(applied.values()) > 0:
+                train_started = now  # the first learning worker's gradient
                 echo(f"training: workers pushing after {now - started:.0f} s of start-up")
             elapsed = 0.0 if train_started is None else now - train_started
             if status is not None and now >= next_row:
                 next_row = now + plan.status_every_s
-                row = _status_row(status, elapsed + spent)
+                row = _status_row(status, elapsed + spent, names)
+                if observe is not None:
+                    row.update(observe(session, status))
+                met = met or until is None or until(row)
                 rows.write(json.dumps(row) + "\n")
                 rows.flush()
                 write_json(progress_path, {"train_s": spent + elapsed})
@@ -261,15 +322,20 @@ def run_training(
                     f"({row['updates_per_s']}/s) entropy {losses.get('entropy')} "
                     f"episodes/worker min {min(workers.values(), default=0)}"
                 )
-            if len(workers) == len(plan.windows) and all(
-                n >= plan.episodes_per_worker for n in workers.values()
+            if (
+                names
+                and len(workers) == len(names)
+                and all(n >= plan.episodes_per_worker for n in workers.values())
             ):
                 reason = "episodes"
                 break
             if train_started is None and now - started > 600:
                 reason = "no worker trained within 600 s of start-up"
                 break
-            if elapsed >= left:
+            if elapsed >= left and met:
+                break
+            if elapsed >= left + UNTIL_GRACE_S:
+                reason = f"budget, extended {UNTIL_GRACE_S:.0f} s: the until condition never held"
                 break
             time.sleep(1.0)
         rows.close()
@@ -300,7 +366,8 @@ def run_training(
         "budget_s": plan.budget_s,
         "updates": status.get("updates"),
         "version": status.get("version"),
-        "episodes_by_worker": _episodes_by_worker(status),
+        "episodes_by_worker": _by_worker(status, names, "episodes"),
+        "applied_by_worker": _by_worker(status, names, "applied"),
         "episodes_target": plan.episodes_per_worker,
         "gradients": status.get("gradients"),
         "losses": status.get("losses"),

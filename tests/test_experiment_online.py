@@ -1,0 +1,200 @@
+"""`seasnake experiment online` in miniature: a finished paper run made of real parts (the shipped
+hardware database, a simulated trial, a learner checkpoint at version 37 scored on one array of
+set A), then online learning from that checkpoint through real `seasnake up` processes (router,
+learner, replay, body, 6 window workers, recorder), and the scores on set A."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+from processes import REPO, session_processes, wait_until
+
+from seasnake.common.checkpoints import checkpoint_name, save_checkpoint
+from seasnake.common.evaluation import evaluate_many
+from seasnake.common.model import ActorCritic, window_policy_spec
+from seasnake.common.sim_trials import run_compliant_trial, trial_seed
+from seasnake.common.trial_db import TrialWriter, trial_infos
+from seasnake.deploy import TRIAL_DB
+from seasnake.services.experiments.online import RECORDER_SEED, STAGES, run_online
+from seasnake.services.experiments.paper import _stats
+from seasnake.services.experiments.settings import PaperSettings
+from seasnake.services.experiments.stages import write_json
+
+OFFLINE_VERSION = 37
+EVAL_TRIALS, EVAL_SECONDS = 1, 4.0
+
+
+def finished_paper_run(run: Path) -> Path:
+    """The files `experiment paper` leaves that the online experiment reads, made the same way
+    (only smaller): databases, a learner checkpoint, set A's compliant and offline scores."""
+    settings = PaperSettings(
+        out=run, workers=1, sim_trials=1, sim_seconds=2.0, eval_trials=EVAL_TRIALS,
+        eval_seconds=EVAL_SECONDS,
+    )  # fmt: skip
+    write_json(run / "settings.json", json.loads(settings.model_dump_json()))
+    (run / "db").mkdir(parents=True)
+    shutil.copyfile(TRIAL_DB, run / "db" / "hardware.mcap")
+    with TrialWriter(run / "db" / "sim.mcap") as writer:
+        writer.add(run_compliant_trial(trial_seed(1, 0), 2.0, name="sim-1-0000"))
+    torch.manual_seed(0)
+    checkpoint = save_checkpoint(
+        run / "training" / "checkpoints" / checkpoint_name(OFFLINE_VERSION),
+        model=ActorCritic(window_policy_spec()), optimizer=None, version=OFFLINE_VERSION,
+        counters={"applied": OFFLINE_VERSION},
+    )  # fmt: skip
+    offline, compliant = evaluate_many(
+        [checkpoint, "compliant"], trials=EVAL_TRIALS, seed=settings.eval_seed,
+        seconds=EVAL_SECONDS,
+    )  # fmt: skip
+    set_a_compliant = {"compliant": _stats(compliant.trials)}
+    write_json(run / "calibration.json", {"sets": {"set_a": set_a_compliant}})
+    write_json(
+        run / "evaluation.json",
+        {
+            "checkpoint": str(checkpoint),
+            "sets": {
+                "set_a": {"arena_seeds": offline.arena_seeds, "learned": _stats(offline.trials)}
+            },
+        },
+    )
+    return run
+
+
+@pytest.mark.timeout(900)  # real processes on a busy 2-core machine
+def test_online_learning_starts_from_the_offline_policy_learns_and_grows_the_database(
+    tmp_path: Path,
+) -> None:
+    run = finished_paper_run(tmp_path / "paper")
+    out = tmp_path / "online"
+    lines: list[str] = []
+    document = run_online(
+        run, out, budget_s=20.0, checkpoint_every=20, recorder_seconds=1.0, status_every_s=2.0,
+        echo=lines.append,
+    )  # fmt: skip
+
+    # the session ran the paper's online structure
+    assert document["session"]["services"] == [
+        "learner", "replay", "body", *(f"window-{w}" for w in range(6)), "recorder",
+    ]  # fmt: skip
+    assert document["session"]["recorder_seed"] == RECORDER_SEED == 2**31
+
+    # it started from the offline checkpoint: the learner resumed the copied file, its first
+    # version is the offline one plus the updates it had applied by then
+    start = document["start"]
+    assert start["version"] == OFFLINE_VERSION and start["same_file"]
+    check = start["check"]
+    assert check["resumed_from_offline"], check
+    assert check["first_version"] - check["online_updates_at_first_look"] == OFFLINE_VERSION
+    assert check["weights"]["equal"] in (True, None), check["weights"]
+    if check["online_updates_at_first_look"] == 0:
+        assert check["weights"]["equal"] is True  # served weights are the checkpoint's
+    assert document["started_from_offline"] is True
+
+    # the learner's version advanced through the window workers' gradients
+    training = document["training"]
+    assert training["stop_reason"] == "budget"
+    assert training["version"] > OFFLINE_VERSION and training["online_updates"] > 0
+    assert sorted(training["applied_by_worker"]) == [f"window-{w}" for w in range(6)]
+    assert all(n > 0 for n in training["applied_by_worker"].values())
+    assert training["gradients"]["rejected_total"] == 0
+    assert training["train_s"] >= 20.0 and training["session_s"] > training["train_s"]
+
+    # the recorder grew the trial database (hardware 16 + simulated 1 ingested)
+    database = document["database"]
+    ingested = len(trial_infos(run / "db" / "hardware.mcap")) + 1
+    assert database["ingested_trials"] == ingested
+    assert database["trials_added"] >= 1
+    assert database["replay_trials_last"] > ingested
+
+    # scored on set A's array, beside the offline policy and the compliant controller
+    for name in ("online", "offline", "compliant"):
+        assert len(document[name]["trials"]) == EVAL_TRIALS
+        assert all(math.isfinite(v) for v in document[name]["trials"]), name
+    assert document["online"]["version"] >= training["version"]  # the checkpoint at the stop
+    assert Path(document["online"]["checkpoint"]) == Path(training["final_checkpoint"])
+    if document["midway"] is not None:
+        assert OFFLINE_VERSION < document["midway"]["version"] < training["version"]
+    vs_offline = document["verdict"]["vs_offline"]
+    assert vs_offline["gain"] == pytest.approx(
+        1 - document["online"]["mean"] / document["offline"]["mean"]
+    )
+    assert isinstance(document["verdict"]["vs_compliant"]["target"], bool)
+    assert document["eval_s"] > 0
+    assert (out / "online.png").read_bytes()[:4] == b"\x89PNG"
+    rows = json.loads((out / "training.json").read_text())["rows"]
+    assert all("replay_trials" in row for row in rows)
+    assert json.loads((out / "online.json").read_text())["started_from_offline"] is True
+
+    # resumable: a rerun skips every stage and leaves the numbers as they were
+    lines.clear()
+    again = run_online(run, out, budget_s=20.0, echo=lines.append)
+    assert sum("skipped" in line for line in lines) == len(STAGES)
+    assert again == document
+
+
+def _online_versions(out: Path) -> list[int]:
+    folder = out / "training" / "checkpoints"
+    versions = [int(p.stem.rsplit("-", 1)[-1]) for p in folder.glob("learner-*.pt")]
+    return [v for v in versions if v > OFFLINE_VERSION]
+
+
+@pytest.mark.timeout(900)
+def test_sigterm_during_the_session_exits_130_after_cleanup_and_a_rerun_resumes(
+    tmp_path: Path,
+) -> None:
+    """SIGTERM takes the Ctrl-C path: the session is stopped (the learner's checkpoint kept),
+    no process is left, the command exits 130; the next run resumes the training stage from
+    the newest online checkpoint and still knows the session started from the offline one."""
+    run = finished_paper_run(tmp_path / "paper")
+    out = tmp_path / "online"
+    log = tmp_path / "online.log"
+    with log.open("w") as sink:
+        command = subprocess.Popen(
+            [sys.executable, "-m", "seasnake.cli.app", "experiment", "online", "--run", str(run),
+             "--out", str(out), "--budget", "15", "--checkpoint-every", "20",
+             "--recorder-seconds", "1"],
+            cwd=REPO, stdout=sink, stderr=subprocess.STDOUT, start_new_session=True,
+        )  # fmt: skip
+    try:
+        wait_until(lambda: _online_versions(out), 300, 0.2, "an online checkpoint")
+        command.send_signal(signal.SIGTERM)
+        assert command.wait(timeout=300) == 130, log.read_text()
+        wait_until(lambda: not session_processes(command.pid), 60, 0.2, "no process left")
+    finally:
+        if command.poll() is None or session_processes(command.pid):
+            os.killpg(command.pid, signal.SIGKILL)
+            command.wait()
+    stages = json.loads((out / "stages.json").read_text())
+    assert list(stages) == ["start"] and not (out / "training.json").exists()
+    stopped_at = max(_online_versions(out))
+
+    document = run_online(run, out, budget_s=15.0, checkpoint_every=20, recorder_seconds=1.0,
+                          status_every_s=2.0, echo=lambda line: None)  # fmt: skip
+    assert document["started_from_offline"] is True  # the first session's check, kept
+    assert document["online"]["version"] > stopped_at  # resumed, then trained further
+    assert document["training"]["train_s"] >= 15.0
+    assert document["database"]["trials_added"] >= 1
+
+
+def test_cli_offers_run_out_budget_and_workers() -> None:
+    result = subprocess.run(
+        [sys.executable, "-m", "seasnake.cli.app", "experiment", "online", "--help"],
+        cwd=REPO, capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    for option in ("--run", "--out", "--budget", "--workers"):
+        assert option in result.stdout
+
+
+def test_a_folder_without_a_finished_paper_run_is_refused(tmp_path: Path) -> None:
+    with pytest.raises(FileNotFoundError, match="experiment paper"):
+        run_online(tmp_path, tmp_path / "online")
