@@ -53,6 +53,7 @@ import numpy as np
 from seasnake.common.interrupts import sigterm_as_interrupt
 from seasnake.services.experiments.settings import PaperSettings
 from seasnake.services.experiments.stages import StageRunner, read_json, write_json
+from seasnake.services.experiments.training import TrainingPlan, WorkerService, run_training
 
 #: first arena seed of the recorder's trials: above every 31-bit evaluation seed
 RECORDER_SEED = 2**31
@@ -85,10 +86,8 @@ def online_plan(
     checkpoint_every: int,
     status_every_s: float,
     seed: int = 0,
-) -> Any:
+) -> TrainingPlan:
     """The session: learner + replay (the run's databases) + body + window-0..5 + recorder."""
-    from seasnake.services.experiments.training import TrainingPlan, WorkerService
-
     windows = [WorkerService(source=f"window-{w}", name=f"window-{w}") for w in range(WINDOWS)]
     return TrainingPlan(
         ingest=[run / "db" / "hardware.mcap", run / "db" / "sim.mcap"],
@@ -275,16 +274,14 @@ def _weights_against(session: Any, keys: Any, checkpoint: Path, version: int) ->
     return {"equal": None, "note": "no weights reply"}
 
 
-def _ingested_trials(plan: Any) -> int:
+def _ingested_trials(plan: TrainingPlan) -> int:
     """Trials in the databases replay ingests (what it holds before the recorder adds any)."""
     from seasnake.common.trial_db import trial_infos
 
     return sum(len(trial_infos(p)) for p in plan.ingest)
 
 
-def _training_stage(plan: Any, out: Path, echo: Callable[[str], None]) -> None:
-    from seasnake.services.experiments.training import run_training
-
+def _training_stage(plan: TrainingPlan, out: Path, echo: Callable[[str], None]) -> None:
     start = read_json(out / "start.json")
     ingested = _ingested_trials(plan)
 
@@ -387,7 +384,6 @@ def _against(online: dict[str, Any], other: dict[str, Any]) -> dict[str, Any]:
 
 def _document(run: Path, out: Path, settings: PaperSettings) -> dict[str, Any]:
     from seasnake.services.experiments.paper import verdict
-    from seasnake.services.experiments.training import TrainingPlan
 
     start = read_json(out / "start.json")
     training = read_json(out / "training.json")
@@ -465,7 +461,7 @@ def _document(run: Path, out: Path, settings: PaperSettings) -> dict[str, Any]:
     }
 
 
-def _option(plan: Any, name: str, option: str) -> float | None:
+def _option(plan: TrainingPlan, name: str, option: str) -> float | None:
     for worker in plan.workers():
         if worker.name == name and option in worker.options:
             return float(worker.options[option][0])
