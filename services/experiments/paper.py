@@ -455,6 +455,7 @@ def _plot_curves(document: dict[str, Any], path: Path) -> None:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import FuncFormatter
 
     scalars = document["scalars"]
     panels = [("loss/policy", "policy loss"), ("loss/value", "value loss"),
@@ -480,6 +481,9 @@ def _plot_curves(document: dict[str, Any], path: Path) -> None:
     ax.set_title(f"validation: {validation['trials']} fixed arrays, cycles/m")
     ax.set_xlabel("learner version (updates)")
     ax.legend()
+    thousands = FuncFormatter(lambda value, _: f"{value / 1000:g}k")
+    for ax in axes:
+        ax.xaxis.set_major_formatter(thousands)  # 300,000 updates: full numbers overlap
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)
