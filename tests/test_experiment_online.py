@@ -19,7 +19,7 @@ import torch
 from processes import REPO, session_processes, wait_until
 
 from seasnake.common.checkpoints import checkpoint_name, save_checkpoint
-from seasnake.common.evaluation import evaluate_many
+from seasnake.common.evaluation import evaluate_many, evaluation_seeds
 from seasnake.common.model import ActorCritic, window_policy_spec
 from seasnake.common.sim_trials import run_compliant_trial, trial_seed
 from seasnake.common.trial_db import TrialWriter, trial_infos
@@ -114,6 +114,11 @@ def test_online_learning_starts_from_the_offline_policy_learns_and_grows_the_dat
     assert database["ingested_trials"] == ingested
     assert database["trials_added"] >= 1
     assert database["replay_trials_last"] > ingested
+    recorded = _recorded_seeds(out)  # what replay stored from the recorder, by arena seed
+    assert len(recorded) >= database["trials_added"]
+    assert recorded == list(range(RECORDER_SEED, RECORDER_SEED + len(recorded)))
+    heldout = evaluation_seeds(0, 15) + evaluation_seeds(20261215, 15) + evaluation_seeds(7, 3)
+    assert not set(recorded) & set(heldout)  # never one of the evaluation arrays
 
     # scored on set A's array, beside the offline policy and the compliant controller
     for name in ("online", "offline", "compliant"):
@@ -141,6 +146,25 @@ def test_online_learning_starts_from_the_offline_policy_learns_and_grows_the_dat
     assert again == document
 
 
+def _recorded_seeds(out: Path) -> list[int]:
+    """Arena seeds of the recorder's trials in replay's trial files, sorted."""
+    files = sorted((out / "training" / "replay" / "trials").glob("*.mcap"))
+    infos = [info for path in files for info in trial_infos(path)]
+    return sorted(i["seed"] for i in infos if (i.get("seed") or 0) >= RECORDER_SEED)
+
+
+def _rows_trials(out: Path) -> int:
+    """The most trials replay reported in the session's status rows so far."""
+    path = out / "training" / "status.jsonl"
+    most = 0
+    for line in path.read_text().splitlines() if path.is_file() else []:
+        try:
+            most = max(most, json.loads(line).get("replay_trials") or 0)
+        except ValueError:
+            continue  # the line being written
+    return most
+
+
 def _online_versions(out: Path) -> list[int]:
     folder = out / "training" / "checkpoints"
     versions = [int(p.stem.rsplit("-", 1)[-1]) for p in folder.glob("learner-*.pt")]
@@ -166,6 +190,8 @@ def test_sigterm_during_the_session_exits_130_after_cleanup_and_a_rerun_resumes(
         )  # fmt: skip
     try:
         wait_until(lambda: _online_versions(out), 300, 0.2, "an online checkpoint")
+        ingested = len(trial_infos(run / "db" / "hardware.mcap")) + 1
+        wait_until(lambda: _rows_trials(out) > ingested, 300, 0.2, "a recorded trial in status")
         command.send_signal(signal.SIGTERM)
         assert command.wait(timeout=300) == 130, log.read_text()
         wait_until(lambda: not session_processes(command.pid), 60, 0.2, "no process left")
@@ -183,6 +209,15 @@ def test_sigterm_during_the_session_exits_130_after_cleanup_and_a_rerun_resumes(
     assert document["online"]["version"] > stopped_at  # resumed, then trained further
     assert document["training"]["train_s"] >= 15.0
     assert document["database"]["trials_added"] >= 1
+    (recorder,) = (w for w in _plan(out)["services"] if w["name"] == "recorder")
+    assert int(recorder["options"]["--seed"][0]) > RECORDER_SEED  # continued, not repeated
+    recorded = _recorded_seeds(out)
+    assert recorded == list(range(RECORDER_SEED, RECORDER_SEED + len(recorded)))
+
+
+def _plan(out: Path) -> dict:
+    """The plan the (last) training session ran."""
+    return json.loads((out / "training.json").read_text())["plan"]
 
 
 def test_cli_offers_run_out_budget_and_workers() -> None:

@@ -281,9 +281,33 @@ def _ingested_trials(plan: TrainingPlan) -> int:
     return sum(len(trial_infos(p)) for p in plan.ingest)
 
 
+def _status_rows(out: Path) -> list[dict[str, Any]]:
+    path = out / "training" / "status.jsonl"
+    if not path.is_file():
+        return []
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+
+
+def _recorder_continued(plan: TrainingPlan, recorded: int) -> TrainingPlan:
+    """``plan`` with the recorder's first arena after the ``recorded`` trials a previous
+    session stored (a resumed recorder would otherwise record the same arenas again). A trial
+    uploaded after that session's last status row is recorded once more, and replay refuses it
+    as a duplicate (same content digest): stored once."""
+    services = [
+        w.model_copy(update={"options": {**w.options, "--seed": [str(RECORDER_SEED + recorded)]}})
+        if w.name == "recorder"
+        else w
+        for w in plan.services
+    ]
+    return plan.model_copy(update={"services": services})
+
+
 def _training_stage(plan: TrainingPlan, out: Path, echo: Callable[[str], None]) -> None:
     start = read_json(out / "start.json")
     ingested = _ingested_trials(plan)
+    seen = [r["replay_trials"] for r in _status_rows(out) if r.get("replay_trials") is not None]
+    if seen and max(seen) > ingested:
+        plan = _recorder_continued(plan, max(seen) - ingested)
 
     def shown(row: dict[str, Any]) -> bool:
         """What the session is for has happened: every window's gradient applied, and the
@@ -295,12 +319,7 @@ def _training_stage(plan: TrainingPlan, out: Path, echo: Callable[[str], None]) 
     summary = run_training(
         plan, out / "training", echo=echo, observe=_Observer(out, start), until=shown
     )
-    rows = [
-        json.loads(line)
-        for line in (out / "training" / "status.jsonl").read_text().splitlines()
-        if line.strip()
-    ]
-    write_json(out / "training.json", {**summary, "rows": rows})
+    write_json(out / "training.json", {**summary, "rows": _status_rows(out)})
 
 
 # ---------------------------------------------------------------------------------------------
