@@ -66,6 +66,10 @@ def randomized_params(
     )
 
 
+class TrialCancelled(Exception):
+    """A trial stopped before its end by its caller's ``cancelled`` (nothing of it is kept)."""
+
+
 def run_compliant_trial(
     seed: int,
     seconds: float = 15.0,
@@ -75,12 +79,15 @@ def run_compliant_trial(
     world: WorldSpec | None = None,
     pegs: PegArraySpec | None = None,
     name: str | None = None,
+    cancelled: Callable[[], bool] | None = None,
 ) -> Trial:
     """Run the compliant controller for ``seconds`` in the arena of ``seed``; return the trial.
 
     ``params`` are the controller's constants (defaults: the robot's); with ``randomize_gains``
     the diagonal terms of M, B and K are replaced by seeded draws from [0.5, 5]
-    (:func:`randomized_params`).
+    (:func:`randomized_params`). ``cancelled``, checked every control step, raises
+    :class:`TrialCancelled` when it returns true (a recorder asked to stop does not finish a
+    trial no one will store).
     """
     if not seconds > 0:
         raise ValueError(f"seconds must be positive, got {seconds}")
@@ -95,7 +102,11 @@ def run_compliant_trial(
         snake = SimulatedSnake(sim_world, controller)
         snake.reset(arena)
         initial_shape = controller.x
-        records = [snake.record_step() for _ in range(steps)]
+        records = []
+        for _ in range(steps):
+            if cancelled is not None and cancelled():
+                raise TrialCancelled(f"trial of seed {seed} cancelled after {len(records)} steps")
+            records.append(snake.record_step())
     return Trial(
         name=name if name is not None else f"sim-{seed}",
         source="sim",

@@ -11,10 +11,12 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 from processes import REPO, start, stop, wait_until
 
 from seasnake.common.shape_control import ShapeController
 from seasnake.common.sim_trials import (
+    TrialCancelled,
     generate_trials,
     parts_dir,
     randomized_params,
@@ -63,6 +65,21 @@ def test_trial_is_seeded_sim_data_in_the_database_format() -> None:
     assert episode.states.shape == (20, 7) and np.isfinite(episode.rewards).all()
     other = run_compliant_trial(6, seconds=0.6, randomize_gains=False)
     assert other.params.M == (1.5,) * 6 + (2.0,) * 6
+
+
+def test_a_cancelled_trial_stops_at_the_step_it_is_asked_to() -> None:
+    """What lets a stopping recorder exit at once instead of finishing a 15-s trial."""
+    asked = []
+
+    def cancelled() -> bool:
+        asked.append(True)
+        return len(asked) > 5
+
+    with pytest.raises(TrialCancelled, match="after 5 steps"):
+        run_compliant_trial(3, seconds=10.0, cancelled=cancelled)
+    assert len(asked) == 6  # checked before every step, and no step after the request
+    never = run_compliant_trial(3, seconds=0.2, cancelled=lambda: False)
+    assert never.steps == round(0.2 / never.params.dt)
 
 
 def test_parallel_generation_equals_sequential(tmp_path: Path) -> None:

@@ -33,7 +33,7 @@ def run_recorder(
     upload_timeout_s: float = 30.0,
 ) -> dict[str, Any]:
     """Record and upload compliant trials until stopped (or ``max_trials``); return counters."""
-    from seasnake.common.sim_trials import run_compliant_trial
+    from seasnake.common.sim_trials import TrialCancelled, run_compliant_trial
     from seasnake.common.trial_db import trials_to_bytes
 
     replay = ReplayClient(ctx.session, ctx.keys)
@@ -43,9 +43,16 @@ def run_recorder(
     while not ctx.stop.is_set() and (
         max_trials is None or counters["stored"] + counters["duplicate"] < max_trials
     ):
-        trial = run_compliant_trial(
-            seed=seed + seq - first, seconds=seconds, randomize_gains=randomize_gains
-        )
+        try:
+            trial = run_compliant_trial(
+                seed=seed + seq - first,
+                seconds=seconds,
+                randomize_gains=randomize_gains,
+                cancelled=ctx.stop.is_set,
+            )
+        except TrialCancelled:  # stopping: a trial not yet sent is nobody's loss
+            counters["cancelled"] += 1
+            break
         database = trials_to_bytes([trial])  # the same bytes for every retry
         delay = clients.backoff_initial_s
         while not ctx.stop.is_set():
