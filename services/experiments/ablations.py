@@ -25,7 +25,13 @@ from typing import Any
 
 from seasnake.common.interrupts import sigterm_as_interrupt
 from seasnake.services.experiments.settings import PaperSettings
-from seasnake.services.experiments.stages import StageRunner, read_json, write_json
+from seasnake.services.experiments.stages import (
+    StageRunner,
+    bind_source,
+    read_json,
+    sha256_of,
+    write_json,
+)
 
 #: name -> (databases of the run's ``db/`` folder, environment of every worker)
 VARIANTS: dict[str, tuple[tuple[str, ...], dict[str, str]]] = {
@@ -56,6 +62,15 @@ def run_ablations(
             raise FileNotFoundError(f"{run / needed}: run `seasnake experiment paper` first")
     settings = PaperSettings.model_validate(read_json(run / "settings.json"))
     out.mkdir(parents=True, exist_ok=True)
+    bind_source(
+        out,
+        {
+            "run": str(run),
+            "hardware_db_sha256": sha256_of(run / "db" / "hardware.mcap"),
+            "sim_db_sha256": sha256_of(run / "db" / "sim.mcap"),
+            "episodes_per_worker": episodes_per_worker,
+        },
+    )
     runner = StageRunner(out, echo)
     with sigterm_as_interrupt():
         for name in names:

@@ -39,7 +39,6 @@ per episode).
 
 from __future__ import annotations
 
-import hashlib
 import json
 import math
 import shutil
@@ -52,17 +51,19 @@ import numpy as np
 
 from seasnake.common.interrupts import sigterm_as_interrupt
 from seasnake.services.experiments.settings import PaperSettings
-from seasnake.services.experiments.stages import StageRunner, read_json, write_json
+from seasnake.services.experiments.stages import (
+    StageRunner,
+    bind_source,
+    read_json,
+    sha256_of,
+    write_json,
+)
 from seasnake.services.experiments.training import TrainingPlan, WorkerService, run_training
 
 #: first arena seed of the recorder's trials: above every 31-bit evaluation seed
 RECORDER_SEED = 2**31
 WINDOWS = 6
 STAGES = ["start", "training", "evaluation"]
-
-
-def _sha256(path: Path) -> str:
-    return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
 def _offline_checkpoint(run: Path) -> Path:
@@ -142,6 +143,14 @@ def run_online(
         recorder_seconds=recorder_seconds or settings.sim_seconds, status_every_s=status_every_s,
     )  # fmt: skip
     out.mkdir(parents=True, exist_ok=True)
+    bind_source(
+        out,
+        {
+            "run": str(run),
+            "offline_checkpoint_sha256": sha256_of(_offline_checkpoint(run)),
+            "sim_db_sha256": sha256_of(run / "db" / "sim.mcap"),
+        },
+    )
     runner = StageRunner(out, echo)
     with sigterm_as_interrupt():
         runner.run("start", out / "start.json", lambda: _start_stage(run, out))
@@ -175,8 +184,8 @@ def _start_stage(run: Path, out: Path) -> None:
             "checkpoint": str(target),
             "version": version,
             "updates": int(payload["counters"].get("applied", 0)),
-            "sha256": _sha256(target),
-            "same_file": _sha256(target) == _sha256(source),
+            "sha256": sha256_of(target),
+            "same_file": sha256_of(target) == sha256_of(source),
         },
     )
 

@@ -40,6 +40,40 @@ def _clean(value: Any) -> Any:
     return value
 
 
+def sha256_of(path: Path) -> str:
+    import hashlib
+
+    digest = hashlib.sha256()
+    with path.open("rb") as file:
+        for block in iter(lambda: file.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def bind_source(out: Path, source: dict[str, Any]) -> None:
+    """Refuse to resume ``out`` from anything else than what its stages were made from.
+
+    A command that builds on another run's output (ablations, online learning) records that
+    source (``source.json``: its path, the hashes of what it reads) when it first writes to
+    ``out``, and every later invocation must name the same: otherwise a variant finished on an
+    earlier run, or a checkpoint of another simulator, would be resumed as if it were this one's.
+    A folder with anything in it but no record is refused too (made before the record existed,
+    or by something else)."""
+    path = out / "source.json"
+    wanted = _clean(source)
+    if path.is_file():
+        recorded = read_json(path)
+        if recorded != wanted:
+            raise ValueError(
+                f"{out} holds stages made from another source ({path}: {recorded}, now {wanted});"
+                " choose a new --out"
+            )
+        return
+    if out.is_dir() and any(out.iterdir()):
+        raise ValueError(f"{out} is not empty and records no source; choose a new --out")
+    write_json(path, wanted)
+
+
 class StageRunner:
     """Runs named stages in order, skipping those whose output exists, timing the others."""
 
