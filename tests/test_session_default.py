@@ -40,7 +40,7 @@ def test_default_session_trains_the_window_policy_and_scores_it_against_complian
     assert scores, output
     # a finite score above 1 (the regex takes no inf/nan); no upper bound for a policy trained
     # for 25 s, which may jam in an array (the calibrated simulator's open loop reaches 48)
-    assert 1.0 < float(scores.group(1)) and 1.0 < float(scores.group(2)) < 10.0
+    assert float(scores.group(1)) > 1.0 and 1.0 < float(scores.group(2)) < 10.0
     assert len(re.search(r"per trial, learned: +([\d. ]+)", output).group(1).split()) == 3
     figure = tmp_path / "fig4.png"
     assert f"figure: {figure}" in output
