@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from processes import REPO, wait_until
+from processes import REPO, session_processes, wait_until
 
 from seasnake.common.evaluation import evaluate
 from seasnake.common.trial_db import read_trials
@@ -130,21 +130,6 @@ def test_cli_offers_quick_and_budget() -> None:
         assert option in result.stdout
 
 
-def _session_processes(sid: int) -> list[int]:
-    """Pids of the live processes of session ``sid`` (zombies are dead)."""
-    pids = []
-    for entry in Path("/proc").iterdir():
-        if not entry.name.isdigit():
-            continue
-        try:
-            fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
-        except OSError:
-            continue  # gone meanwhile
-        if int(fields[3]) == sid and fields[0] != "Z":  # stat fields 3 (state) and 6 (session)
-            pids.append(int(entry.name))
-    return pids
-
-
 @pytest.mark.timeout(600)
 def test_sigterm_during_the_simulation_pool_stops_the_command_and_its_workers(
     tmp_path: Path,
@@ -161,12 +146,12 @@ def test_sigterm_during_the_simulation_pool_stops_the_command_and_its_workers(
         )  # fmt: skip
     try:
         wait_until(lambda: "to make" in log.read_text(), 300, 0.2, "the sim-db stage's pool")
-        wait_until(lambda: len(_session_processes(command.pid)) >= 4, 120, 0.2, "the workers")
+        wait_until(lambda: len(session_processes(command.pid)) >= 4, 120, 0.2, "the workers")
         command.send_signal(signal.SIGTERM)
         assert command.wait(timeout=120) == 130, log.read_text()
-        wait_until(lambda: not _session_processes(command.pid), 60, 0.2, "no process left")
+        wait_until(lambda: not session_processes(command.pid), 60, 0.2, "no process left")
     finally:
-        if command.poll() is None or _session_processes(command.pid):
+        if command.poll() is None or session_processes(command.pid):
             os.killpg(command.pid, signal.SIGKILL)
             command.wait()
     stages = json.loads((out / "stages.json").read_text())
