@@ -167,3 +167,23 @@ def session_processes(sid: int) -> list[int]:
         if int(fields[3]) == sid and fields[0] != "Z":  # stat fields 3 (state) and 6 (session)
             pids.append(int(entry.name))
     return pids
+
+
+@contextlib.contextmanager
+def session_killed_after(command: subprocess.Popen) -> Iterator[None]:
+    """Whatever of ``command``'s session (``start_new_session=True``) is alive when the block
+    ends, passed or failed, is killed: a failing test leaves no experiment running."""
+    try:
+        yield
+    finally:
+        if command.poll() is None or session_processes(command.pid):
+            os.killpg(command.pid, signal.SIGKILL)
+            command.wait()
+
+
+def sigterm_expect_130(command: subprocess.Popen, log: Path, timeout: float) -> None:
+    """SIGTERM an experiment command: it must exit 130 (the Ctrl-C path) within ``timeout``
+    and leave no process of its session behind."""
+    command.send_signal(signal.SIGTERM)
+    assert command.wait(timeout=timeout) == 130, log.read_text()
+    wait_until(lambda: not session_processes(command.pid), 60, 0.2, "no process left")

@@ -7,16 +7,14 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import shutil
-import signal
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
 import torch
-from processes import REPO, session_processes, wait_until
+from processes import REPO, session_killed_after, sigterm_expect_130, wait_until
 
 from seasnake.common.checkpoints import checkpoint_name, save_checkpoint
 from seasnake.common.evaluation import evaluate_many, evaluation_seeds
@@ -188,17 +186,11 @@ def test_sigterm_during_the_session_exits_130_after_cleanup_and_a_rerun_resumes(
              "--recorder-seconds", "1"],
             cwd=REPO, stdout=sink, stderr=subprocess.STDOUT, start_new_session=True,
         )  # fmt: skip
-    try:
+    with session_killed_after(command):
         wait_until(lambda: _online_versions(out), 300, 0.2, "an online checkpoint")
         ingested = len(trial_infos(run / "db" / "hardware.mcap")) + 1
         wait_until(lambda: _rows_trials(out) > ingested, 300, 0.2, "a recorded trial in status")
-        command.send_signal(signal.SIGTERM)
-        assert command.wait(timeout=300) == 130, log.read_text()
-        wait_until(lambda: not session_processes(command.pid), 60, 0.2, "no process left")
-    finally:
-        if command.poll() is None or session_processes(command.pid):
-            os.killpg(command.pid, signal.SIGKILL)
-            command.wait()
+        sigterm_expect_130(command, log, timeout=300)
     stages = json.loads((out / "stages.json").read_text())
     assert list(stages) == ["start"] and not (out / "training.json").exists()
     stopped_at = max(_online_versions(out))

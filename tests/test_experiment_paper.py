@@ -5,15 +5,13 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import signal
 import subprocess
 import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
-from processes import REPO, session_processes, wait_until
+from processes import REPO, session_killed_after, session_processes, sigterm_expect_130, wait_until
 
 from seasnake.common.evaluation import evaluate
 from seasnake.common.trial_db import read_trials
@@ -144,16 +142,10 @@ def test_sigterm_during_the_simulation_pool_stops_the_command_and_its_workers(
              "--workers", "2", "--out", str(out)],
             cwd=REPO, stdout=sink, stderr=subprocess.STDOUT, start_new_session=True,
         )  # fmt: skip
-    try:
+    with session_killed_after(command):
         wait_until(lambda: "to make" in log.read_text(), 300, 0.2, "the sim-db stage's pool")
         wait_until(lambda: len(session_processes(command.pid)) >= 4, 120, 0.2, "the workers")
-        command.send_signal(signal.SIGTERM)
-        assert command.wait(timeout=120) == 130, log.read_text()
-        wait_until(lambda: not session_processes(command.pid), 60, 0.2, "no process left")
-    finally:
-        if command.poll() is None or session_processes(command.pid):
-            os.killpg(command.pid, signal.SIGKILL)
-            command.wait()
+        sigterm_expect_130(command, log, timeout=120)
     stages = json.loads((out / "stages.json").read_text())
     assert "hardware" in stages and "sim-db" not in stages  # finished stages kept, none faked
     assert not (out / "db" / "sim.json").exists()
