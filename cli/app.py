@@ -14,6 +14,7 @@ from seasnake.cli import (
     eval_track,
     evaluate,
     experiment,
+    export,
     learner,
     replay,
     router,
@@ -33,6 +34,7 @@ app.add_typer(trials.app, name="trials")
 trials_generate.register(trials.app)
 evaluate.register(app)
 eval_track.register(app)
+export.register(app)
 learner.register(app)
 status.register(app)
 replay.register(app)

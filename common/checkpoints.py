@@ -176,7 +176,12 @@ def model_from_checkpoint(payload: Mapping[str, Any]) -> ActorCritic | Determini
 
 def load_policy(path: str | Path) -> ActorCritic | DeterministicActor:
     """The trained network of a checkpoint file (or of the newest one in a directory); for a
-    replay-learner (DDPG/TD3) checkpoint, its deterministic actor (``policy.act(obs)``)."""
+    replay-learner (DDPG/TD3) checkpoint, its deterministic actor (``policy.act(obs)``).
+
+    ``policy.act(obs, greedy=...)``: ``greedy=False`` (the default) *samples* from the policy,
+    as the training actors do; ``greedy=True`` takes the most probable action (the mean for
+    continuous actions), as ``seasnake eval`` (unless ``--sample``), the closing evaluation of
+    ``seasnake up`` and ``seasnake export``'s ``action`` output do. Pass it explicitly."""
     path = Path(path)
     if path.is_dir():
         newest = latest_checkpoint(path)
