@@ -7,6 +7,7 @@ starts. ``--json`` prints ``{"controllers": {NAME: {"trials": [...], "mean", "va
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import typer
@@ -14,9 +15,31 @@ import typer
 EXIT_BAD_INPUT = 2
 
 
+def _resolve(name: str) -> tuple[str, str]:
+    """(what to evaluate, its row label) of one controller name, checked before any heavy
+    import: a checkpoint folder becomes its newest file, labelled by its learner version."""
+    if name in ("compliant", "open-loop"):
+        return name, name
+    path = Path(name)
+    if path.is_dir():
+        found = sorted(path.glob("learner-*.pt"))  # zero-padded versions: last is newest
+        if not found:
+            raise ValueError(f"{path}: no such checkpoint (no learner-*.pt in this folder)")
+        path = found[-1]
+    if not path.is_file():
+        raise ValueError(f"{path}: no such checkpoint (or use 'compliant' or 'open-loop')")
+    match = _VERSION.match(path.name)
+    return str(path), f"learned v{int(match.group(1))}" if match else path.name
+
+
+_VERSION = re.compile(r"^learner-(\d+)\.pt$")
+
+
 def eval_command(
     policy: str = typer.Option(
-        "compliant", "--policy", help="'compliant' or a checkpoint file of a learned policy"
+        "compliant",
+        "--policy",
+        help="'compliant', 'open-loop', a learner checkpoint, or a folder of them (its newest)",
     ),
     compare: list[str] = typer.Option(
         [], "--compare", help="another controller to run on the same arrays (repeatable)"
@@ -27,27 +50,47 @@ def eval_command(
     sample: bool = typer.Option(False, "--sample", help="sample actions instead of greedy"),
     plot: Path | None = typer.Option(None, "--plot", help="write the Figure-4 bar chart PNG"),
     as_json: bool = typer.Option(False, "--json", help="machine-readable output"),
+    quiet: bool = typer.Option(False, "--quiet", "-q", help="no progress on stderr"),
 ) -> None:
-    """Score controllers in simulation: per trial cycles/m (lower is better), mean, variance."""
-    from seasnake.common.evaluation import evaluate, plot_results
-
+    """Score controllers in simulation: per trial cycles/m (lower is better), mean, variance.
+    Learned policies act greedily unless --sample; progress goes to stderr (a bar in a terminal,
+    one line per trial otherwise)."""
     if plot is not None and not plot.parent.is_dir():  # before minutes of simulation
         typer.echo(f"error: --plot {plot}: no folder {plot.parent}", err=True)
         raise typer.Exit(EXIT_BAD_INPUT)
     names = [policy, *(c for c in compare if c != policy)]
-    results = []
+    resolved = []
     for name in names:
         try:
-            results.append(
-                evaluate(name, trials=trials, seed=seed, greedy=not sample, seconds=seconds)
-            )
-        except (OSError, ValueError, KeyError) as error:
-            typer.echo(f"error: {name}: {error}", err=True)
+            resolved.append(_resolve(name))
+        except ValueError as error:
+            typer.echo(f"error: {error}", err=True)
             raise typer.Exit(EXIT_BAD_INPUT) from None
-    controllers = {}
-    for name, result in zip(names, results, strict=True):
-        result.name = name if name == "compliant" else Path(name).name
-        controllers[result.name] = result.to_json()
+    labels = [label for _, label in resolved]
+    labels = [
+        label if labels.count(label) == 1 else f"{label} ({target})"
+        for (target, _), label in zip(resolved, labels, strict=True)
+    ]
+
+    from seasnake.common.evaluation import evaluate, plot_results
+    from seasnake.common.progress import Progress, format_number
+
+    results = []
+    for (target, _), label in zip(resolved, labels, strict=True):
+        with Progress(f"eval {label}", trials, "trial", enabled=not quiet) as progress:
+            try:
+                result = evaluate(
+                    target, trials=trials, seed=seed, greedy=not sample, seconds=seconds,
+                    on_trial=lambda _i, score: progress.advance(
+                        f"{format_number(score, 'cycles/m')}"
+                    ),
+                )  # fmt: skip
+            except (OSError, ValueError, KeyError) as error:
+                typer.echo(f"error: {target}: {error}", err=True)
+                raise typer.Exit(EXIT_BAD_INPUT) from None
+        result.name = label
+        results.append(result)
+    controllers = {result.name: result.to_json() for result in results}
     if plot is not None:
         try:
             plot_results(results, plot)

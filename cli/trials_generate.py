@@ -28,16 +28,9 @@ def generate_command(
     quiet: bool = typer.Option(False, "--quiet", "-q", help="no progress bar, no summary"),
 ) -> None:
     """Run the compliant controller in N randomized simulated peg arrays (gains M, B, K drawn
-    from [0.5, 5]) and store the trials (source "sim")."""
-    from rich.console import Console
-    from rich.progress import (
-        BarColumn,
-        MofNCompleteColumn,
-        Progress,
-        TextColumn,
-        TimeRemainingColumn,
-    )
-
+    from [0.5, 5]) and store the trials (source "sim"). Progress on stderr: a bar in a
+    terminal, one line per trial otherwise."""
+    from seasnake.common.progress import Progress, format_number
     from seasnake.common.sim_trials import generate_trials
     from seasnake.common.trial_db import TrialDBError
     from seasnake.common.window_mdp import cycles_per_metre
@@ -45,26 +38,17 @@ def generate_command(
     if out.exists() and out.is_dir():
         typer.echo(f"error: {out}: is a folder, expected a file path", err=True)
         raise typer.Exit(EXIT_BAD_INPUT)
-    console = Console(stderr=True)
     scores: list[float] = []
     previous = signal.signal(signal.SIGTERM, _raise_interrupt)
     written = 0
     try:
-        with Progress(
-            TextColumn("{task.description}"),
-            BarColumn(),
-            MofNCompleteColumn(),
-            TimeRemainingColumn(),
-            console=console,
-            disable=quiet,
-            transient=True,
-        ) as progress:
-            task = progress.add_task("simulating", total=trials)
+        with Progress("simulating", trials, "trial", enabled=not quiet) as progress:
 
             def finished(index: int, trial: object) -> None:
-                scores.append(cycles_per_metre(trial.position))  # type: ignore[attr-defined]
-                progress.update(task, description=trial.name)  # type: ignore[attr-defined]
-                progress.advance(task)
+                score = cycles_per_metre(trial.position)  # type: ignore[attr-defined]
+                scores.append(score)
+                name = trial.name  # type: ignore[attr-defined]
+                progress.advance(f"{name} {format_number(score, 'cycles/m')}")
 
             written = generate_trials(trials, seconds, workers, seed, out, on_trial=finished)
     except KeyboardInterrupt:

@@ -23,10 +23,12 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from seasnake.common.process_pool import pool_map
+from seasnake.common.process_pool import pool_imap
 from seasnake.common.window_mdp import cycles_per_metre
 
 if TYPE_CHECKING:
+    from collections.abc import Callable
+
     from seasnake.common.model import ActorCritic
 
 COMPLIANT = "compliant"
@@ -158,9 +160,10 @@ def evaluate(
     seed: int = 0,
     greedy: bool = True,
     seconds: float = 15.0,
+    on_trial: Callable[[int, float], None] | None = None,
 ) -> EvalResult:
     """Score ``policy`` ("compliant", "open-loop", a checkpoint file or folder, or a model) over
-    ``trials`` arenas."""
+    ``trials`` arenas; ``on_trial(index, cycles_per_m)`` after each (progress)."""
     _check_counts(trials, seconds)
     name, model = _load(policy)
     if model is not None:
@@ -172,6 +175,8 @@ def evaluate(
         positions = _run(name, model, arena_seed, seconds, greedy)
         scores.append(cycles_per_metre(positions))
         progress.append(_ground_progress(positions))
+        if on_trial is not None:
+            on_trial(len(scores) - 1, scores[-1])
     return EvalResult(name=name, trials=scores, arena_seeds=seeds, progress=progress)
 
 
@@ -211,17 +216,23 @@ def evaluate_many(
     seconds: float = 15.0,
     workers: int = 1,
     names: list[str] | None = None,
+    on_trial: Callable[[int, float], None] | None = None,
 ) -> list[EvalResult]:
     """:func:`evaluate` for several controllers ("compliant", "open-loop" or checkpoint paths)
     on the same arenas, the (controller, arena) runs spread over ``workers`` processes. Each
-    run depends only on its arena seed, so the scores equal :func:`evaluate`'s."""
+    run depends only on its arena seed, so the scores equal :func:`evaluate`'s. ``on_trial(job,
+    cycles_per_m)`` after each run, in job order (controller-major)."""
     _check_counts(trials, seconds)
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
     labels = names or [_load(p)[0] for p in policies]  # also fails early on a bad checkpoint
     seeds = evaluation_seeds(seed, trials)
     jobs = [(str(p), s, float(seconds), greedy) for p in policies for s in seeds]
-    outcomes = pool_map(_one_trial, jobs, workers)
+    outcomes = []
+    for outcome in pool_imap(_one_trial, jobs, workers):
+        outcomes.append(outcome)
+        if on_trial is not None:
+            on_trial(len(outcomes) - 1, outcome[0])
     results = []
     for k, label in enumerate(labels):
         chunk = outcomes[k * trials : (k + 1) * trials]

@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 import torch
 from processes import REPO
 
@@ -51,17 +52,23 @@ def run_eval(*args: str) -> subprocess.CompletedProcess[str]:
     )
 
 
-def test_cli_eval_json_compare_and_plot(tmp_path: Path) -> None:
-    from seasnake.common.checkpoints import save_checkpoint
+def test_cli_eval_json_compare_plot_and_progress_in_a_pipe(tmp_path: Path) -> None:
+    """A checkpoint folder's row is named by its learner version; piped, stderr has one
+    progress line per trial and controller, with the trial's score in cycles/m."""
+    import re
+
+    from seasnake.common.checkpoints import checkpoint_name, save_checkpoint
 
     model = ActorCritic(window_policy_spec())
-    checkpoint = save_checkpoint(
-        tmp_path / "policy.pt", model=model, optimizer=None, version=1, counters={}
-    )
+    folder = tmp_path / "checkpoints"
+    for version in (3, 7):
+        save_checkpoint(
+            folder / checkpoint_name(version), model=model, optimizer=None, version=version
+        )
     plot = tmp_path / "figure4.png"
     result = run_eval(
         "--policy",
-        str(checkpoint),
+        str(folder),
         "--compare",
         "compliant",
         "--trials",
@@ -77,12 +84,23 @@ def test_cli_eval_json_compare_and_plot(tmp_path: Path) -> None:
     )
     assert result.returncode == 0, result.stderr
     controllers = json.loads(result.stdout)["controllers"]
-    assert set(controllers) == {"policy.pt", "compliant"}
+    assert list(controllers) == ["learned v7", "compliant"]
     for entry in controllers.values():
         assert len(entry["trials"]) == 2
         assert all(v is not None and v > 0 for v in entry["trials"])
         assert entry["mean"] > 0 and entry["variance"] >= 0
     assert plot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    lines = [line for line in result.stderr.splitlines() if not line.startswith("pybullet")]
+    pattern = re.compile(r"^eval (.+): trial (\d)/2, (\d+\.?\d*) cycles/m \((\d+\.\d s|\d+ min)")
+    matched = [pattern.match(line) for line in lines]
+    assert all(matched), lines
+    assert [(m.group(1), m.group(2)) for m in matched] == [
+        ("learned v7", "1"), ("learned v7", "2"), ("compliant", "1"), ("compliant", "2"),
+    ]  # fmt: skip
+    shown = [float(m.group(3)) for m in matched]
+    scores = controllers["learned v7"]["trials"] + controllers["compliant"]["trials"]
+    assert shown == pytest.approx(scores, rel=5e-3)  # 3 significant digits
+    assert "about" in lines[0] and "left" in lines[0]  # a time estimate while work remains
 
 
 def test_cli_eval_compliant_three_trials_and_bad_checkpoint(tmp_path: Path) -> None:
@@ -102,8 +120,6 @@ def test_cli_eval_compliant_three_trials_and_bad_checkpoint(tmp_path: Path) -> N
 def test_a_policy_trained_on_another_environment_is_a_clear_error(tmp_path: Path) -> None:
     """A CartPole checkpoint (4 inputs, 2 actions) cannot drive the snake's windows: a one-line
     error naming the mismatch (exit 2), not a reshape RuntimeError from inside the rollout."""
-    import pytest
-
     from seasnake.common.checkpoints import save_checkpoint
     from seasnake.common.model import ModelSpec
 

@@ -110,6 +110,11 @@ def test_cli_generate_twice_identical_scored_and_progressing(tmp_path: Path) -> 
         )
         assert result.returncode == 0, result.stderr
         assert "wrote 4 trials" in result.stderr
+        progress = [line for line in result.stderr.splitlines() if line.startswith("simulating")]
+        assert [line.split(",")[0] for line in progress] == [  # piped: one line per trial
+            f"simulating: trial {i}/4" for i in range(1, 5)
+        ]
+        assert all(line.split(", ")[1].startswith("sim-1-000") for line in progress), progress
         runs.append(digests(out))
     assert runs[0] == runs[1] and len(runs[0]) == 4
     score = seasnake("trials", "score", str(tmp_path / "a.mcap"), "--json")

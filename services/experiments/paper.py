@@ -32,7 +32,8 @@ from typing import Any
 import numpy as np
 
 from seasnake.common.interrupts import sigterm_as_interrupt
-from seasnake.common.process_pool import pool_map
+from seasnake.common.process_pool import pool_imap
+from seasnake.common.progress import Progress, format_number
 from seasnake.services.experiments.settings import PaperSettings
 from seasnake.services.experiments.stages import StageRunner, read_json, write_json
 
@@ -135,12 +136,10 @@ def sim_db_stage(settings: PaperSettings, out: Path, echo: Callable[[str], None]
     spent = _read_spent(out)
     echo(f"  simulated trials: {len(done)} kept, {len(todo)} to make")
     started = time.monotonic()
-    count = [len(done)]
+    bar = Progress("  simulated trials", len(todo), "trial", echo=echo)
 
     def progress(index: int, trial: object) -> None:
-        count[0] += 1
-        if count[0] % 10 == 0 or count[0] == settings.sim_trials:
-            echo(f"  simulated trials: {count[0]}/{settings.sim_trials}")
+        bar.advance(trial.name)  # type: ignore[attr-defined]
         _write_spent(out, spent + time.monotonic() - started)
         if (
             settings.sim_max_s is not None
@@ -151,10 +150,11 @@ def sim_db_stage(settings: PaperSettings, out: Path, echo: Callable[[str], None]
     boxed = False
     if todo:
         try:
-            generate_trials(
-                settings.sim_trials, settings.sim_seconds, settings.workers, settings.sim_seed,
-                more, on_trial=progress, indices=todo,
-            )  # fmt: skip
+            with bar:
+                generate_trials(
+                    settings.sim_trials, settings.sim_seconds, settings.workers,
+                    settings.sim_seed, more, on_trial=progress, indices=todo,
+                )  # fmt: skip
         except _TimeBoxOver:
             boxed = True
         _append_trials(partial, more)
@@ -270,9 +270,12 @@ def calibration_stage(settings: PaperSettings, out: Path, echo: Callable[[str], 
     lateral_sim: list[np.ndarray] = []
     for name, (seed, trials, seconds) in _eval_sets(settings).items():
         seeds = evaluation_seeds(seed, trials)
-        compliant = pool_map(
-            _compliant_with_torques, [(s, seconds) for s in seeds], settings.workers
-        )
+        compliant = []
+        jobs = [(s, seconds) for s in seeds]
+        with Progress(f"  {name}: compliant", trials, "trial", echo=echo) as bar:
+            for outcome in pool_imap(_compliant_with_torques, jobs, settings.workers):
+                compliant.append(outcome)
+                bar.advance(format_number(outcome[0], "cycles/m"))
         if name == "set_a":
             lateral_sim = [c[2] for c in compliant]
         entry: dict[str, Any] = {
@@ -288,9 +291,12 @@ def calibration_stage(settings: PaperSettings, out: Path, echo: Callable[[str], 
         c_mean = entry["compliant"]["mean"]
         shown = f"  {name}: compliant {c_mean:.2f}"
         if name in settings.open_loop_sets:
-            (open_loop,) = evaluate_many(
-                [OPEN_LOOP], trials=trials, seed=seed, seconds=seconds, workers=settings.workers
-            )
+            with Progress(f"  {name}: open loop", trials, "trial", echo=echo) as bar:
+                (open_loop,) = evaluate_many(
+                    [OPEN_LOOP], trials=trials, seed=seed, seconds=seconds,
+                    workers=settings.workers,
+                    on_trial=lambda _i, score: bar.advance(format_number(score, "cycles/m")),
+                )  # fmt: skip
             entry["open_loop"] = {**_stats(open_loop.trials), "progress": open_loop.progress}
             o_mean = entry["open_loop"]["mean"]
             if c_mean and o_mean:
@@ -408,9 +414,14 @@ def curves_stage(settings: PaperSettings, out: Path, echo: Callable[[str], None]
     chosen = _spread(checkpoints, settings.max_validation_points)
     seed, trials, seconds = _eval_sets(settings)["validation"]
     echo(f"  validation: {len(chosen)} checkpoints x {trials} arrays")
-    results = evaluate_many(
-        chosen, trials=trials, seed=seed, seconds=seconds, workers=settings.workers
-    )
+    with Progress("  validation", len(chosen) * trials, "run", echo=echo) as bar:
+        results = evaluate_many(
+            chosen, trials=trials, seed=seed, seconds=seconds, workers=settings.workers,
+            on_trial=lambda job, score: bar.advance(
+                f"v{_checkpoint_version(chosen[job // trials])} "
+                f"{format_number(score, 'cycles/m')}"
+            ),
+        )  # fmt: skip
     points = [
         {"version": _checkpoint_version(p), "checkpoint": str(p), **_stats(r.trials)}
         for p, r in zip(chosen, results, strict=True)
@@ -498,9 +509,11 @@ def evaluation_stage(settings: PaperSettings, out: Path, echo: Callable[[str], N
     document: dict[str, Any] = {"checkpoint": str(final), "sets": {}}
     for name in ("set_a", "set_b"):
         seed, trials, seconds = _eval_sets(settings)[name]
-        (learned,) = evaluate_many(
-            [final], trials=trials, seed=seed, seconds=seconds, workers=settings.workers
-        )
+        with Progress(f"  {name}: learned", trials, "trial", echo=echo) as bar:
+            (learned,) = evaluate_many(
+                [final], trials=trials, seed=seed, seconds=seconds, workers=settings.workers,
+                on_trial=lambda _i, score: bar.advance(format_number(score, "cycles/m")),
+            )  # fmt: skip
         reference = calibration["sets"][name]
         entry = {
             "seed": seed,

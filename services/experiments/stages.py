@@ -14,6 +14,8 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from seasnake.common.progress import format_seconds
+
 
 def write_json(path: Path, document: Any) -> None:
     """Write ``document`` atomically (aside, then renamed): a reader never sees half a file.
@@ -103,5 +105,5 @@ class StageRunner:
                 "runs": int(entry.get("runs", 0)) + 1,
             }
             write_json(self.times_path, self.times)
-            self.echo(f"[{name}] done in {seconds:.0f} s")
+            self.echo(f"[{name}] done in {format_seconds(seconds)}")
         return read_json(output) if output.suffix == ".json" else None

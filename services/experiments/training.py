@@ -28,6 +28,7 @@ from typing import Any
 import yaml
 from pydantic import BaseModel, Field
 
+from seasnake.common.progress import format_number, format_seconds
 from seasnake.services.experiments.stages import write_json
 
 
@@ -318,9 +319,10 @@ def run_training(
                 write_json(progress_path, {"train_s": spent + elapsed})
                 losses = row["losses"] or {}
                 echo(
-                    f"  [{elapsed + spent:5.0f}s] updates {row['updates']} "
-                    f"({row['updates_per_s']}/s) entropy {losses.get('entropy')} "
-                    f"episodes/worker min {min(workers.values(), default=0)}"
+                    f"  [{format_seconds(elapsed + spent)}] updates "
+                    f"{format_number(row['updates'])} ({format_number(row['updates_per_s'], '/s')})"
+                    f" entropy {format_number(losses.get('entropy'))} episodes/worker min "
+                    f"{format_number(min(workers.values(), default=0))}"
                 )
             if (
                 names
