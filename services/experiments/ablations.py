@@ -105,6 +105,7 @@ def _variant(
     echo: Callable[[str], None],
 ) -> None:
     from seasnake.common.evaluation import evaluate_many
+    from seasnake.common.progress import Progress, format_number
     from seasnake.services.experiments.paper import _stats, verdict
     from seasnake.services.experiments.training import TrainingPlan, run_training
 
@@ -120,13 +121,15 @@ def _variant(
     )
     summary = run_training(plan, out / "training", echo=echo)
     final = Path(summary["final_checkpoint"])
-    (learned,) = evaluate_many(
-        [final],
-        trials=settings.eval_trials,
-        seed=settings.eval_seed,
-        seconds=settings.eval_seconds,
-        workers=settings.workers,
-    )
+    with Progress(f"  {name}: set A", settings.eval_trials, "trial", echo=echo) as bar:
+        (learned,) = evaluate_many(
+            [final],
+            trials=settings.eval_trials,
+            seed=settings.eval_seed,
+            seconds=settings.eval_seconds,
+            workers=settings.workers,
+            on_trial=lambda _i, score: bar.advance(format_number(score, "cycles/m")),
+        )
     compliant = read_json(run / "calibration.json")["sets"]["set_a"]["compliant"]
     scores = _stats(learned.trials)
     result = {

@@ -350,6 +350,7 @@ def _midway(checkpoints: list[Path], first: int, last: int) -> Path | None:
 
 def _evaluation_stage(settings: PaperSettings, out: Path, echo: Callable[[str], None]) -> None:
     from seasnake.common.evaluation import evaluate_many
+    from seasnake.common.progress import Progress, format_number
     from seasnake.services.experiments.paper import _stats
 
     start = read_json(out / "start.json")
@@ -360,10 +361,15 @@ def _evaluation_stage(settings: PaperSettings, out: Path, echo: Callable[[str], 
     chosen = [final] + ([midway] if midway is not None else [])
     echo(f"  set A: {len(chosen)} online checkpoint(s) x {settings.eval_trials} arrays")
     t0 = time.monotonic()
-    results = evaluate_many(
-        chosen, trials=settings.eval_trials, seed=settings.eval_seed,
-        seconds=settings.eval_seconds, workers=settings.workers,
-    )  # fmt: skip
+    trials = settings.eval_trials
+    with Progress("  set A", len(chosen) * trials, "run", echo=echo) as bar:
+        results = evaluate_many(
+            chosen, trials=trials, seed=settings.eval_seed,
+            seconds=settings.eval_seconds, workers=settings.workers,
+            on_trial=lambda job, score: bar.advance(
+                f"v{_version(chosen[job // trials])} {format_number(score, 'cycles/m')}"
+            ),
+        )  # fmt: skip
     seconds = time.monotonic() - t0
     scored = [
         {"checkpoint": str(p), "version": _version(p), **_stats(r.trials), "progress": r.progress}
