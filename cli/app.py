@@ -6,9 +6,21 @@ Command modules keep heavy imports (torch, pybullet) inside their functions so t
 
 from __future__ import annotations
 
-import typer
+import os
+import shutil
 
-from seasnake.cli import (
+# Typer's rich help cuts words that do not fit its table cells ("SEASNAKE_LEARNER_KI…") in a
+# narrow terminal, and draws boxes into pipes; below 120 columns (a pipe counts as $COLUMNS or
+# 80) the plain click help, which wraps whole words, is used. TYPER_USE_RICH=1 or 0 decides.
+_PLAIN_HELP = "TYPER_USE_RICH" not in os.environ and shutil.get_terminal_size().columns < 120
+if _PLAIN_HELP:
+    os.environ["TYPER_USE_RICH"] = "0"  # read once, when typer is imported
+import typer  # noqa: E402
+
+if _PLAIN_HELP:
+    del os.environ["TYPER_USE_RICH"]  # not inherited by the processes a command starts
+
+from seasnake.cli import (  # noqa: E402
     actor,
     certs,
     eval_track,

@@ -33,6 +33,9 @@ def eval_track_command(
     as_json: bool = typer.Option(False, "--json", help="machine-readable output"),
 ) -> None:
     """Track paths with an arm policy: share of path points reached within the threshold."""
+    if policy != "jacobian" and not Path(policy).exists():  # before torch and pybullet load
+        typer.echo(f"error: --policy {policy}: no such checkpoint file or folder", err=True)
+        raise typer.Exit(EXIT_BAD_INPUT)
     import gymnasium as gym
 
     import seasnake.common  # noqa: F401 - registers the seasnake/* ids

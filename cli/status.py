@@ -63,6 +63,15 @@ def _ago(timestamp: Any) -> str:
     return f"{max(0.0, time.time() - timestamp):.1f} s ago"
 
 
+def _kind(actor: dict[str, Any]) -> str:
+    """An actor's kind comes with its first gradient; before one (or for an actor that sends
+    none, such as a recorder) the learner knows only its id."""
+    kind = actor.get("kind")
+    if kind in (None, "unknown") and not actor.get("packets"):
+        return "-"
+    return _fmt(kind)
+
+
 def learner_tables(doc: dict[str, Any]) -> list[Any]:
     """Rich tables for a learner status document."""
     from rich.table import Table
@@ -100,23 +109,55 @@ def learner_tables(doc: dict[str, Any]) -> list[Any]:
     tables = [table]
     actors = doc.get("actors") or []
     if actors:
-        grid = Table(title=f"Actors ({len(actors)})", title_justify="left")
-        for column in ("id", "kind", "alive", "packets", "env steps", "episodes", "mean return"):
-            grid.add_column(column)
-        grid.add_column("last seen")
-        for actor in actors:
-            grid.add_row(
-                _fmt(actor.get("id")),
-                _fmt(actor.get("kind")),
-                "yes" if actor.get("alive") else "no",
-                _fmt(actor.get("packets")),
-                _fmt(actor.get("env_steps")),
-                _fmt(actor.get("episodes")),
-                _fmt(actor.get("mean_return")),
-                _ago(actor.get("last_seen")),
-            )
-        tables.append(grid)
+        tables.append(ActorTable(actors))
     return tables
+
+
+class ActorTable:
+    """The actors, with whole ids and kinds (never ``window…``): a table where it fits (100
+    columns or more), else one wrapped line per actor."""
+
+    COLUMNS = ("id", "kind", "alive", "packets", "env steps", "episodes", "mean return")
+
+    def __init__(self, actors: list[dict[str, Any]]) -> None:
+        self.rows = [
+            (
+                _fmt(a.get("id")), _kind(a), "yes" if a.get("alive") else "no",
+                _fmt(a.get("packets")), _fmt(a.get("env_steps")), _fmt(a.get("episodes")),
+                _fmt(a.get("mean_return")), _ago(a.get("last_seen")),
+            )
+            for a in actors
+        ]  # fmt: skip
+        self.note = (
+            "kind -: no gradient received yet (the kind comes with them)"
+            if any(row[1] == "-" for row in self.rows)
+            else None
+        )
+
+    def __rich_console__(self, console: Any, options: Any) -> Any:
+        from rich.table import Table
+        from rich.text import Text
+
+        title = f"Actors ({len(self.rows)})"
+        if options.max_width >= 100:
+            grid = Table(title=title, title_justify="left", caption=self.note,
+                         caption_justify="left")  # fmt: skip
+            for column in self.COLUMNS:
+                grid.add_column(column, no_wrap=column in ("id", "kind"))
+            grid.add_column("last seen")
+            for row in self.rows:
+                grid.add_row(*row)
+            yield grid
+            return
+        yield Text(title, style="italic")
+        for row in self.rows:
+            ident, kind, alive, packets, steps, episodes, mean, seen = row
+            yield Text(
+                f"  {ident}  kind {kind}, alive {alive}, packets {packets}, env steps {steps}, "
+                f"episodes {episodes}, mean return {mean}, last seen {seen}"
+            )
+        if self.note:
+            yield Text(self.note)
 
 
 def generic_table(title: str, doc: Any) -> Any:

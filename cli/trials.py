@@ -152,6 +152,16 @@ def _trials(db: Path, names: list[str] | None = None):
         _fail(str(error))
 
 
+def _stats(scores: list[float]) -> tuple[float, float, int]:
+    import numpy as np
+
+    values = np.array(scores, dtype=np.float64)
+    finite = values[np.isfinite(values)]
+    if not finite.size:
+        return math.nan, math.nan, 0
+    return float(finite.mean()), float(finite.var(ddof=0)), int(finite.size)
+
+
 @app.command("score")
 def score_command(
     db: Path = typer.Argument(..., help="an MCAP trial database"),
@@ -160,35 +170,52 @@ def score_command(
     ),
     as_json: bool = typer.Option(False, "--json", help="machine-readable output"),
 ) -> None:
-    """Gait cycles per metre of every trial (lower is better), with mean and variance."""
-    import numpy as np
-
+    """Gait cycles per metre of every trial (lower is better), with mean and variance per
+    controller (compliant and learned trials are never averaged together)."""
     from seasnake.common.window_mdp import cycles_per_metre
 
     rows = []
     for trial in _trials(db):
         if controller is not None and trial.controller != controller:
             continue
-        rows.append({"name": trial.name, "cycles_per_m": cycles_per_metre(trial.position)})
-    scores = np.array([r["cycles_per_m"] for r in rows], dtype=np.float64)
-    finite = scores[np.isfinite(scores)]
-    mean = float(finite.mean()) if finite.size else math.nan
-    variance = float(finite.var(ddof=0)) if finite.size else math.nan
+        rows.append(
+            {
+                "name": trial.name,
+                "controller": trial.controller,
+                "cycles_per_m": cycles_per_metre(trial.position),
+            }
+        )
+    groups: dict[str, list[dict[str, Any]]] = {}
+    for row in rows:
+        groups.setdefault(row["controller"], []).append(row)
+    mean, variance, count = _stats([r["cycles_per_m"] for r in rows])
     if as_json:
+        by_controller = {}
+        for name, members in groups.items():
+            c_mean, c_variance, c_count = _stats([r["cycles_per_m"] for r in members])
+            by_controller[name] = {
+                "mean": _finite_or_none(c_mean),
+                "variance": _finite_or_none(c_variance),
+                "trials": c_count,
+            }
         _print_json(
             {
-                "trials": [
-                    {"name": r["name"], "cycles_per_m": _finite_or_none(r["cycles_per_m"])}
-                    for r in rows
-                ],
+                "trials": [{**r, "cycles_per_m": _finite_or_none(r["cycles_per_m"])} for r in rows],
+                "controllers": by_controller,
+                # over every trial listed: one controller's when --controller is given
                 "mean": _finite_or_none(mean),
                 "variance": _finite_or_none(variance),
             }
         )
         return
-    for row in rows:
-        typer.echo(f"{row['name']:<24} {row['cycles_per_m']:.4f} cycles/m")
-    typer.echo(f"mean {mean:.4f}  variance {variance:.4f}  over {finite.size} trials")
+    for name, members in groups.items():
+        typer.echo(f"{name}:")
+        for row in members:
+            typer.echo(f"  {row['name']:<24} {row['cycles_per_m']:.4f} cycles/m")
+        c_mean, c_variance, c_count = _stats([r["cycles_per_m"] for r in members])
+        typer.echo(f"  {name} mean {c_mean:.4f}  variance {c_variance:.4f}  over {c_count} trials")
+    if not groups:
+        typer.echo(f"mean {mean:.4f}  variance {variance:.4f}  over {count} trials")
 
 
 @app.command("episode")

@@ -15,6 +15,13 @@ from pydantic import ValidationError
 
 from seasnake.cli.errors import describe_validation
 from seasnake.deploy import COMPOSE_FILE
+from seasnake.services.launcher.presets import PresetError, available_presets, load_preset
+
+PRESET_HELP = (
+    f"a preset of deploy/presets/ ({', '.join(available_presets(COMPOSE_FILE))}), full (the "
+    "compose file unchanged), or a preset YAML file; default: the snake's offline window "
+    "policy on the shipped trials, then scored against compliant"
+)
 
 
 def _parse_scale(values: list[str]) -> dict[str, int]:
@@ -33,13 +40,7 @@ def up(
     ] = COMPOSE_FILE,
     preset: Annotated[
         str,
-        typer.Option(
-            "--preset",
-            "-p",
-            help="default (the snake: offline window policy on the shipped trials, then vs "
-            "compliant), cartpole (CartPole, 90 s), windows (body + 6 windows), paper (offline "
-            "+ recorder), full (the compose file unchanged), or a preset YAML file",
-        ),
+        typer.Option("--preset", "-p", help=PRESET_HELP),
     ] = "default",
     scale: Annotated[
         list[str] | None, typer.Option("--scale", help="SERVICE=N replicas (repeatable)")
@@ -80,13 +81,19 @@ def up(
     """Run a local training session: embedded router + the compose file's services."""
     import logging
 
-    from seasnake.services.launcher.session import SessionError, SessionOptions, run_session
-
-    logging.basicConfig(level=logging.WARNING, format="%(name)s %(levelname)s %(message)s")
     if not file.is_file():
         raise typer.BadParameter(
             f"no compose file at {file}; run from the repository root or pass -f FILE"
         )
+    try:  # before the session's imports (torch, pybullet): a wrong name is reported at once
+        load_preset(preset, file)
+    except PresetError as exc:
+        typer.echo(f"seasnake up: {exc}", err=True)
+        raise typer.Exit(2) from None
+
+    from seasnake.services.launcher.session import SessionError, SessionOptions, run_session
+
+    logging.basicConfig(level=logging.WARNING, format="%(name)s %(levelname)s %(message)s")
     try:
         options = SessionOptions(
             compose_file=file, preset=preset, scale=_parse_scale(scale or []), duration=duration,

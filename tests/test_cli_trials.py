@@ -114,12 +114,27 @@ def test_score_matches_the_spec(database: Path, hardware_trials: Path, unseen_lo
     assert len(report["trials"]) == 19
     files = {p.stem: p for p in [*hardware_trials.rglob("*.snake"), *unseen_logs.glob("*.snake")]}
     scores = []
+    by_controller: dict[str, list[float]] = {}
     for row in report["trials"]:
-        expected = _spec_score(read_legacy_log(files[row["name"]]).position)
+        log = read_legacy_log(files[row["name"]])
+        expected = _spec_score(log.position)
         assert row["cycles_per_m"] == pytest.approx(expected, abs=1e-6), row["name"]
+        assert row["controller"] == log.controller, row["name"]
         scores.append(expected)
+        by_controller.setdefault(row["controller"], []).append(expected)
     assert report["mean"] == pytest.approx(np.mean(scores), abs=1e-6)
     assert report["variance"] == pytest.approx(np.var(scores), abs=1e-6)
+    assert set(report["controllers"]) == {"compliant", "learned"}
+    for name, values in by_controller.items():  # each controller on its own
+        group = report["controllers"][name]
+        assert group["trials"] == len(values)
+        assert group["mean"] == pytest.approx(np.mean(values), abs=1e-6)
+        assert group["variance"] == pytest.approx(np.var(values), abs=1e-6)
+    text = seasnake("trials", "score", database).stdout.splitlines()
+    assert text.index("compliant:") < text.index("learned:")
+    means = [line for line in text if " mean " in line]
+    assert [line.split()[0] for line in means] == ["compliant", "learned"]
+    assert float(means[1].split()[2]) == pytest.approx(np.mean(by_controller["learned"]), abs=1e-4)
 
 
 def _spec_episode(trial, window: int, start: int, length: int) -> dict:

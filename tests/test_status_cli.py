@@ -150,3 +150,28 @@ def test_no_router_is_a_clear_error() -> None:
     result = _seasnake("status", env=env)
     assert result.returncode == 1
     assert "cannot reach the Zenoh router" in result.stderr and "Traceback" not in result.stderr
+
+
+def test_the_actor_table_shows_whole_ids_and_kinds_at_80_columns() -> None:
+    from rich.console import Console
+
+    from seasnake.cli.status import learner_tables
+
+    long_id = "offline-window-3-seasnake-ci-4242"
+    doc = {
+        "version": 4,
+        "actors": [
+            {"id": long_id, "kind": "window", "alive": True, "packets": 7},
+            {"id": "recorder-0", "kind": "unknown", "alive": True, "packets": 0},
+        ],
+    }
+    for width in (80, 140):  # one line per actor, then a table
+        console = Console(width=width, record=True, force_terminal=False)
+        for table in learner_tables(doc):
+            console.print(table)
+        text = console.export_text()
+        assert "…" not in text
+        assert long_id in text, text
+        assert "no gradient received yet" in text and "window" in text
+        assert all(len(line) <= width for line in text.splitlines())
+        assert "packets" in text and "last seen" in text
