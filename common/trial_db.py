@@ -23,12 +23,23 @@ within the file, and a file holds its trials one after the other):
      "window_states": [[7] x W] (what each window saw at step k),
      "logged_actions": [W] (learned logs only)}
 
-Log times: a trial's ``/trial`` message at its start, step k at start + (k+1)*dt, the next trial
-starting one second after the previous one ends (so Foxglove's timeline shows them in turn).
+Log times: a trial's ``/trial`` message at its start, step k at start + (k+1)*dt. The robot's
+logs store no clock, so the start is a *stated synthetic clock*: the first trial at
+:data:`SYNTHETIC_EPOCH` (2000-01-01T00:00:00Z), each next one a second after the previous one
+ends (Foxglove's timeline shows them in turn). A trial that knows when it was recorded
+(``extra["recorded_unix_s"]``, seconds since 1970) starts at that real time instead.
+
+MCAP metadata records (what Foxglove and ``mcap`` list and search): one ``seasnake.trial`` per
+trial, before its messages (string values: ``trial``, ``name``, ``robot``, ``controller``,
+``source``, ``source_file``, ``date``, ``clock``, ``log_time_start``, ``steps``, ``seconds``,
+``verified``), and one ``seasnake.clock`` at the end saying how the log times were made. They
+are derived from the trial (nothing of the writing machine or moment), so the same trials give
+the same bytes.
 """
 
 from __future__ import annotations
 
+import datetime
 import hashlib
 import io
 import json
@@ -61,6 +72,10 @@ STEP_SCHEMA_NAME = "seasnake.TrialStep"
 SOURCES = ("hardware", "sim")
 CONTROLLERS = ("compliant", "learned", "policy")
 _NS = 1_000_000_000
+#: Where the synthetic clock of a database starts (log times, ns since 1970): 2000-01-01 UTC.
+SYNTHETIC_EPOCH = 946_684_800 * _NS
+TRIAL_METADATA = "seasnake.trial"
+CLOCK_METADATA = "seasnake.clock"
 # Decompression limits against "zip bombs" (a tiny zstd chunk can declare gigabytes): our own
 # files expand about 4x, so 100x the file's size (at least 64 MiB) is generous for real data.
 MAX_CHUNK_BYTES = 64 * 1024 * 1024
@@ -300,7 +315,8 @@ class TrialWriter:
         self._trial_channel = self._writer.register_channel(TRIAL_TOPIC, "json", trial_schema)
         self._step_channel = self._writer.register_channel(STEP_TOPIC, "json", step_schema)
         self._count = 0
-        self._clock_ns = 0
+        self._clock_ns = SYNTHETIC_EPOCH
+        self._recorded = 0
         self._closed = False
 
     @property
@@ -315,9 +331,14 @@ class TrialWriter:
         index = self._count
         meta = {"format_version": FORMAT_VERSION, "trial": index, **trial.metadata()}
         payload = _dumps(meta, f"trial {trial.name!r} metadata")
-        start = self._clock_ns
-        self._writer.add_message(self._trial_channel, start, payload, start, sequence=index)
+        start, recorded = self._clock_ns, _recorded_ns(trial)
+        if recorded is not None:
+            start = recorded
+            self._recorded += 1
         dt_ns = max(1, round(trial.params.dt * _NS))
+        self._writer.add_metadata(TRIAL_METADATA, _trial_record(trial, index, start, dt_ns,
+                                                                recorded is not None))  # fmt: skip
+        self._writer.add_message(self._trial_channel, start, payload, start, sequence=index)
         missing = np.isnan(trial.position).any(axis=1)
         columns = {name: getattr(trial, name).tolist() for name in STEP_ARRAYS}
         actions = trial.logged_actions.tolist() if trial.logged_actions is not None else None
@@ -337,7 +358,7 @@ class TrialWriter:
                 time_ns,
                 sequence=k,
             )
-        self._clock_ns = start + (trial.steps + 1) * dt_ns + _NS
+        self._clock_ns = max(self._clock_ns, start + (trial.steps + 1) * dt_ns + _NS)
         self._count += 1
 
     def close(self) -> None:
@@ -345,6 +366,17 @@ class TrialWriter:
         if self._closed:
             return
         self._closed = True
+        self._writer.add_metadata(
+            CLOCK_METADATA,
+            {
+                "log_time": "synthetic: the first trial at 2000-01-01T00:00:00Z, each next one "
+                "1 s after the previous one ends, steps every dt; trials with a recording time "
+                "start at it",
+                "synthetic_epoch": _iso(SYNTHETIC_EPOCH),
+                "trials": str(self._count),
+                "trials_at_recorded_time": str(self._recorded),
+            },
+        )
         self._writer.finish()
         if self._path is not None and self._tmp is not None:
             self._stream.close()
@@ -366,6 +398,44 @@ class TrialWriter:
             self.close()
         else:
             self.abort()
+
+
+def _iso(time_ns: int) -> str:
+    moment = datetime.datetime.fromtimestamp(time_ns / _NS, tz=datetime.UTC)
+    return moment.isoformat(timespec="milliseconds").replace("+00:00", "Z")
+
+
+def _recorded_ns(trial: Trial) -> int | None:
+    value = trial.extra.get("recorded_unix_s")
+    if not isinstance(value, int | float) or isinstance(value, bool):
+        return None
+    return round(value * _NS) if 0 <= value < 2**63 / _NS else None  # NaN fails this too
+
+
+def _trial_record(trial: Trial, index: int, start: int, dt_ns: int, recorded: bool) -> dict:
+    """The trial's MCAP metadata record: what a person searching a recording looks for."""
+    p = trial.params
+    if recorded:
+        date = _iso(start)
+    elif trial.source == "hardware":
+        date = "unknown: the robot's .snake logs store no date or clock"
+    else:
+        date = f"simulated (seed {trial.seed})" if trial.seed is not None else "simulated"
+    return {
+        "trial": str(index),
+        "name": trial.name,
+        "robot": f"SEA snake, {p.n_modules} modules, {p.n_windows} windows"
+        + (" (PyBullet simulation)" if trial.source == "sim" else ""),
+        "controller": trial.controller,
+        "source": trial.source,
+        "source_file": trial.original_file or "-",
+        "date": date,
+        "clock": "recorded" if recorded else "synthetic (see seasnake.clock)",
+        "log_time_start": _iso(start),
+        "steps": str(trial.steps),
+        "seconds": f"{trial.steps * dt_ns / _NS:.2f}",
+        "verified": "true" if trial.verified else "false",
+    }
 
 
 def write_trials(target: Path | str | BinaryIO, trials: Iterable[Trial]) -> int:

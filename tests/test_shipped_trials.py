@@ -36,6 +36,24 @@ def test_reimporting_the_raw_logs_reproduces_the_shipped_database(
     assert controllers.count("compliant") == 8 and controllers.count("learned") == 8
 
 
+def test_the_shipped_database_opens_in_the_mcap_reader_with_a_record_per_trial() -> None:
+    from mcap.reader import make_reader
+
+    with TRIAL_DB.open("rb") as stream:
+        reader = make_reader(stream)
+        summary = reader.get_summary()
+        records = [m.metadata for m in reader.iter_metadata() if m.name == "seasnake.trial"]
+    infos = trial_infos(TRIAL_DB)
+    assert summary is not None and summary.statistics is not None
+    assert summary.statistics.message_count == sum(i["steps"] + 1 for i in infos)
+    assert [r["name"] for r in records] == [i["name"] for i in infos]
+    assert [r["controller"] for r in records] == [i["controller"] for i in infos]
+    assert {r["robot"] for r in records} == {"SEA snake, 16 modules, 6 windows"}
+    assert all(r["source_file"].endswith(".snake") and r["date"].startswith("unknown")
+               for r in records)  # fmt: skip
+    assert records[0]["log_time_start"] == "2000-01-01T00:00:00.000Z"
+
+
 def test_the_database_is_package_data_next_to_the_compose_file() -> None:
     assert TRIAL_DB.parent.parent == COMPOSE_FILE.parent
     assert TRIAL_DB.is_file() and 1_000_000 < TRIAL_DB.stat().st_size < 10_000_000

@@ -232,3 +232,52 @@ def test_any_finite_float64_round_trips_exactly(values: np.ndarray) -> None:
     (back,) = read_trials(trials_to_bytes([trial]))
     np.testing.assert_array_equal(back.tau_ext, values)
     assert np.signbit(back.angles).tolist() == np.signbit(-values).tolist()  # -0.0 survives
+
+
+def test_the_standard_mcap_reader_sees_the_summary_clock_and_one_metadata_record_per_trial(
+    tmp_path: Path,
+) -> None:
+    """What Foxglove and the ``mcap`` library show: a summary with statistics, one
+    ``seasnake.trial`` record per trial (robot, controller, source file, date), the stated
+    synthetic clock from 2000-01-01, and a real start where a trial knows it."""
+    import dataclasses
+    import datetime
+
+    from mcap.reader import make_reader
+
+    from seasnake.common.trial_db import SYNTHETIC_EPOCH, write_trials
+
+    recorded_at = datetime.datetime(2026, 12, 18, 9, 30, tzinfo=datetime.UTC).timestamp()
+    live = dataclasses.replace(
+        make_trial("live", n=7, seed=5), extra={"recorded_unix_s": recorded_at}
+    )
+    trials = [make_trial("a", n=40), make_trial("b", n=5, learned=True), live]
+    path = tmp_path / "db.mcap"
+    write_trials(path, trials)
+    with path.open("rb") as stream:
+        reader = make_reader(stream)
+        summary = reader.get_summary()
+        assert summary is not None and summary.statistics is not None
+        assert summary.statistics.message_count == sum(t.steps + 1 for t in trials)
+        assert summary.statistics.metadata_count == 4
+        assert len(summary.metadata_indexes) == 4
+        records = [(m.name, m.metadata) for m in reader.iter_metadata()]
+        starts = {
+            json.loads(message.data)["name"]: message.log_time
+            for _, channel, message in reader.iter_messages(topics=["/trial"])
+        }
+    assert [name for name, _ in records] == ["seasnake.trial"] * 3 + ["seasnake.clock"]
+    first, second, third = (values for _, values in records[:3])
+    assert first["name"] == "a" and first["controller"] == "compliant"
+    assert first["robot"] == "SEA snake, 16 modules, 6 windows (PyBullet simulation)"
+    assert first["source_file"] == "/data/a.snake" and first["date"] == "simulated (seed 0)"
+    assert first["log_time_start"] == "2000-01-01T00:00:00.000Z" == records[3][1]["synthetic_epoch"]
+    assert second["controller"] == "learned" and second["date"].startswith("unknown")
+    assert third["clock"] == "recorded" and third["date"] == "2026-12-18T09:30:00.000Z"
+    dt_ns = round(trials[0].params.dt * 1e9)
+    assert starts["a"] == SYNTHETIC_EPOCH
+    assert starts["b"] == SYNTHETIC_EPOCH + 41 * dt_ns + 1_000_000_000  # 1 s after a ends
+    assert starts["live"] == round(recorded_at * 1e9)
+    assert records[3][1]["trials"] == "3" and records[3][1]["trials_at_recorded_time"] == "1"
+    assert [t.name for t in read_trials(path)] == ["a", "b", "live"]  # still reads back
+    assert trials_to_bytes(trials) == path.read_bytes()  # same trials, same bytes
