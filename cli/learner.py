@@ -80,6 +80,8 @@ def learner(
     connect_timeout: Annotated[
         float | None, option(S, "connect_timeout_s", "--connect-timeout")
     ] = None,
+    metrics_port: Annotated[int | None, option(S, "metrics_port")] = None,
+    metrics_host: Annotated[str | None, option(S, "metrics_host")] = None,
     connect: Annotated[
         str | None, typer.Option(help="Zenoh endpoints to connect to (comma-separated).")
     ] = None,

@@ -21,6 +21,8 @@ from seasnake.services.replay.__main__ import (
     DataDirOption,
     ImportRootOption,
     IngestOption,
+    MetricsHostOption,
+    MetricsPortOption,
     SegmentBytesOption,
 )
 
@@ -85,13 +87,16 @@ def serve_command(
     capacity: CapacityOption = None,
     segment_bytes: SegmentBytesOption = None,
     import_root: ImportRootOption = None,
+    metrics_port: MetricsPortOption = None,
+    metrics_host: MetricsHostOption = None,
 ) -> None:
     """Run the replay server (without a subcommand) until Ctrl-C / SIGTERM."""
     if ctx.invoked_subcommand is not None:
         return
     from seasnake.services.replay.__main__ import main
 
-    main(data_dir, ingest, allow_unverified, capacity, segment_bytes, import_root)
+    main(data_dir, ingest, allow_unverified, capacity, segment_bytes, import_root, metrics_port,
+         metrics_host)  # fmt: skip
 
 
 @app.command("ingest")

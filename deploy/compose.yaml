@@ -24,6 +24,8 @@
 # (services/actors/identity_pool.py), so `--scale actor=N` works up to the pool's size.
 # Insecure (plain TCP, no access control; a trusted network only), said explicitly:
 #   docker compose -f deploy/compose.yaml -f deploy/compose.insecure.yaml up -d
+# Prometheus text endpoints of the learner and replay (opt-in, host loopback only):
+#   docker compose -f deploy/compose.yaml -f deploy/compose.metrics.yaml up -d
 
 # Every service's defaults (an actor's: router, learner and replay replace environment, secrets
 # and volumes with their own).

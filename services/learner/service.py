@@ -403,9 +403,17 @@ def run_learner(settings: LearnerSettings, bus: BusSettings | None = None) -> Le
         service.stop()
 
     previous = {sig: signal.signal(sig, _on_signal) for sig in (signal.SIGTERM, signal.SIGINT)}
+    metrics = None
+    if settings.metrics_port is not None:  # Prometheus text of the status (common/metrics.py)
+        from seasnake.common.metrics import serve_metrics
+
+        metrics = serve_metrics(settings.metrics_port, settings.metrics_host, service.status,
+                                "learner")  # fmt: skip
     try:
         service.run()
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
+        if metrics is not None:
+            metrics.close()
     return service

@@ -100,6 +100,16 @@ class LearnerSettings(ProcessSettings):
     connect_timeout_s: float = Field(
         default=30.0, ge=0, description="keep retrying the router this long at start"
     )
+    metrics_port: int | None = Field(
+        default=None,
+        ge=0,
+        le=65535,
+        description="serve the status numbers as Prometheus text at http://METRICS_HOST:PORT/"
+        "metrics (0: any free port; default: off)",
+    )
+    metrics_host: str = Field(
+        default="127.0.0.1", description="address of the metrics endpoint (0.0.0.0 in a container)"
+    )
 
     # persistence and logs ------------------------------------------------------------------
     checkpoint_dir: Path | None = Field(

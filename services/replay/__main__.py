@@ -73,6 +73,12 @@ def serve(
         server.stop()
         log.error("the Zenoh session failed: %s", zenoh_error_reason(exc))
         raise SystemExit(3) from None
+    metrics = None
+    if started and settings.metrics_port is not None:  # Prometheus text (common/metrics.py)
+        from seasnake.common.metrics import serve_metrics
+
+        metrics = serve_metrics(settings.metrics_port, settings.metrics_host, server.status,
+                                "replay")  # fmt: skip
     try:
         if started:
             # timed: a SIGTERM that lands on one of Zenoh's threads only sets a flag the main
@@ -80,6 +86,8 @@ def serve(
             while not stop.wait(0.5):
                 pass
     finally:
+        if metrics is not None:
+            metrics.close()
         server.stop()
 
 
@@ -88,11 +96,14 @@ def settings_from_flags(
     capacity: int | None,
     segment_bytes: int | None,
     import_root: Path | None = None,
+    metrics_port: int | None = None,
+    metrics_host: str | None = None,
 ) -> ReplaySettings:
     """The environment's settings with the given flags on top."""
     return ReplaySettings.from_flags(
-        data_dir=data_dir, capacity=capacity, segment_bytes=segment_bytes, import_root=import_root
-    )
+        data_dir=data_dir, capacity=capacity, segment_bytes=segment_bytes, import_root=import_root,
+        metrics_port=metrics_port, metrics_host=metrics_host,
+    )  # fmt: skip
 
 
 # The server's flags, declared once for ``python -m seasnake.services.replay`` and ``seasnake
@@ -108,6 +119,8 @@ AllowUnverifiedOption = Annotated[
 CapacityOption = Annotated[int | None, option(ReplaySettings, "capacity")]
 SegmentBytesOption = Annotated[int | None, option(ReplaySettings, "segment_bytes")]
 ImportRootOption = Annotated[Path | None, option(ReplaySettings, "import_root")]
+MetricsPortOption = Annotated[int | None, option(ReplaySettings, "metrics_port")]
+MetricsHostOption = Annotated[str | None, option(ReplaySettings, "metrics_host")]
 
 
 def main(
@@ -117,10 +130,14 @@ def main(
     capacity: CapacityOption = None,
     segment_bytes: SegmentBytesOption = None,
     import_root: ImportRootOption = None,
+    metrics_port: MetricsPortOption = None,
+    metrics_host: MetricsHostOption = None,
 ) -> None:
     """Run the replay server: durable MCAP storage, trial ingest and sampling over Zenoh."""
     serve(
-        settings_from_flags(data_dir, capacity, segment_bytes, import_root),
+        settings_from_flags(
+            data_dir, capacity, segment_bytes, import_root, metrics_port, metrics_host
+        ),
         BusSettings(),
         ingest=list(ingest or []),
         allow_unverified=allow_unverified,

@@ -91,6 +91,16 @@ class ReplaySettings(ProcessSettings):
     connect_timeout_s: float = Field(
         default=30.0, ge=0, description="keep retrying the router this long at start"
     )
+    metrics_port: int | None = Field(
+        default=None,
+        ge=0,
+        le=65535,
+        description="serve the status numbers as Prometheus text at http://METRICS_HOST:PORT/"
+        "metrics (0: any free port; default: off)",
+    )
+    metrics_host: str = Field(
+        default="127.0.0.1", description="address of the metrics endpoint (0.0.0.0 in a container)"
+    )
     sample_timeout_s: float = Field(
         default=1.0, ge=0, description="a rate-limited sample waits this long, then errors"
     )
