@@ -90,3 +90,36 @@ def test_export_refuses_a_missing_checkpoint_and_a_bad_format(tmp_path: Path) ->
         )  # fmt: skip
         assert result.returncode == 2, args
         assert message in result.stderr, (args, result.stderr)
+
+
+def test_continuous_policies_export_their_greedy_action(tmp_path: Path) -> None:
+    """A Gaussian ActorCritic exports its clipped mean, a DDPG/TD3 actor its output: the
+    actions ``act(obs, greedy=True)`` gives, on 1,000 states."""
+    from gymnasium import spaces
+
+    from seasnake.common.deterministic_actor import DeterministicActor, deterministic_spec
+    from seasnake.common.export import export_policy
+    from seasnake.common.model import ModelSpec
+
+    observation = spaces.Box(-10, 10, shape=(5,))
+    action = spaces.Box(-0.5, 0.5, shape=(2,))
+    torch.manual_seed(4)
+    networks = [
+        ActorCritic(ModelSpec.from_spaces(observation, action)),
+        DeterministicActor(deterministic_spec(observation, action, (32, 32))),
+    ]
+    with torch.no_grad():  # a mean that goes past the bounds, so the clip is exercised
+        for parameter in networks[0].actor.parameters():
+            parameter.mul_(4.0)
+    states = np.random.default_rng(6).normal(0.0, 3.0, size=(1000, 5)).astype(np.float32)
+    for k, network in enumerate(networks):
+        network.eval()
+        expected = np.stack([network.act(s, greedy=True) for s in states])
+        out = tmp_path / f"net{k}.onnx"
+        assert export_policy(network, out, "onnx") == ["action"]
+        session = onnxruntime.InferenceSession(str(out), providers=["CPUExecutionProvider"])
+        (actions,) = session.run(None, {"obs": states})
+        np.testing.assert_allclose(actions, expected, rtol=0, atol=1e-5)  # float32 sums
+        assert actions.min() >= -0.5 and actions.max() <= 0.5
+        if k == 0:
+            assert (np.abs(actions) == 0.5).any()  # the mean went past the bounds: clipped
