@@ -279,7 +279,7 @@ def offline_command(
             run_offline(
                 ctx, s.window, episodes_per_gradient=s.episodes, length=s.length,
                 source=s.trial_source, seed=s.seed, settings=s.a3c(), clients=s.replay_client,
-                learner_settings=s.learner_client,
+                learner_settings=s.learner_client, reward=s.reward, labels=s.labels,
             )
         )  # fmt: skip
 

@@ -1,7 +1,11 @@
 """``seasnake eval``: the paper's evaluation (cycles per metre over seeded simulated arrays).
 
-Every controller named (``--policy`` and each ``--compare``) runs the same arrays from identical
-starts. ``--json`` prints ``{"controllers": {NAME: {"trials": [...], "mean", "variance"}}}``.
+Every controller named (``--policy`` and each ``--compare``: ``compliant``, ``open-loop`` or a
+checkpoint) runs the same arrays from identical starts. The first is compared with each other
+one array by array (``common/comparison.py``: mean and median, Wilcoxon signed-rank p, a
+bootstrap 95 % interval of the ratio of means). A learned policy acts greedily (``--sample``:
+sampled; ``--sampled-too``: both rows). ``--json`` prints ``{"controllers": {NAME: {"trials":
+[...], "mean", "median", "variance"}}, "comparisons": {NAME: {...}}}``.
 """
 
 from __future__ import annotations
@@ -16,7 +20,9 @@ EXIT_BAD_INPUT = 2
 
 def eval_command(
     policy: str = typer.Option(
-        "compliant", "--policy", help="'compliant' or a checkpoint file of a learned policy"
+        "compliant",
+        "--policy",
+        help="'compliant', 'open-loop' or a checkpoint file (or folder) of a learned policy",
     ),
     compare: list[str] = typer.Option(
         [], "--compare", help="another controller to run on the same arrays (repeatable)"
@@ -25,29 +31,40 @@ def eval_command(
     seed: int = typer.Option(0, "--seed", help="evaluation seed (the arrays and starts)"),
     seconds: float = typer.Option(15.0, "--seconds", min=4.0, help="length of each trial, s"),
     sample: bool = typer.Option(False, "--sample", help="sample actions instead of greedy"),
+    sampled_too: bool = typer.Option(
+        False, "--sampled-too", help="score each learned policy greedy and sampled"
+    ),
     plot: Path | None = typer.Option(None, "--plot", help="write the Figure-4 bar chart PNG"),
     as_json: bool = typer.Option(False, "--json", help="machine-readable output"),
 ) -> None:
     """Score controllers in simulation: per trial cycles/m (lower is better), mean, variance."""
-    from seasnake.common.evaluation import evaluate, plot_results
+    from seasnake.common.comparison import describe, paired, summary
+    from seasnake.common.evaluation import COMPLIANT, OPEN_LOOP, evaluate, plot_results
 
     if plot is not None and not plot.parent.is_dir():  # before minutes of simulation
         typer.echo(f"error: --plot {plot}: no folder {plot.parent}", err=True)
         raise typer.Exit(EXIT_BAD_INPUT)
     names = [policy, *(c for c in compare if c != policy)]
-    results = []
+    runs: list[tuple[str, bool]] = []  # (controller, greedy)
     for name in names:
+        runs.append((name, not sample))
+        if sampled_too and name not in (COMPLIANT, OPEN_LOOP):
+            runs.append((name, sample))
+    results = []
+    for name, greedy in runs:
         try:
-            results.append(
-                evaluate(name, trials=trials, seed=seed, greedy=not sample, seconds=seconds)
-            )
+            result = evaluate(name, trials=trials, seed=seed, greedy=greedy, seconds=seconds)
         except (OSError, ValueError, KeyError) as error:
             typer.echo(f"error: {name}: {error}", err=True)
             raise typer.Exit(EXIT_BAD_INPUT) from None
-    controllers = {}
-    for name, result in zip(names, results, strict=True):
-        result.name = name if name == "compliant" else Path(name).name
-        controllers[result.name] = result.to_json()
+        label = name if name in (COMPLIANT, OPEN_LOOP) else Path(name).name
+        if sampled_too and name not in (COMPLIANT, OPEN_LOOP):
+            label += " (greedy)" if greedy else " (sampled)"
+        result.name = label
+        results.append(result)
+    controllers = {r.name: {**r.to_json(), **summary(r.trials)} for r in results}
+    first = results[0]
+    comparisons = {other.name: paired(first.trials, other.trials) for other in results[1:]}
     if plot is not None:
         try:
             plot_results(results, plot)
@@ -55,12 +72,19 @@ def eval_command(
             typer.echo(f"error: --plot {plot}: cannot write ({error.strerror or error})", err=True)
             raise typer.Exit(EXIT_BAD_INPUT) from None
     if as_json:
-        typer.echo(json.dumps({"controllers": controllers, "seed": seed}, allow_nan=False))
+        document = {"controllers": controllers, "comparisons": comparisons, "seed": seed}
+        typer.echo(json.dumps(document, allow_nan=False))
         return
     for result in results:
         row = " ".join(f"{v:.2f}" for v in result.trials)
+        stats = controllers[result.name]
         typer.echo(f"{result.name}: {row}")
-        typer.echo(f"  mean {result.mean:.3f}  variance {result.variance:.3f} cycles/m")
+        typer.echo(
+            f"  mean {result.mean:.3f}  median {stats['median']:.3f}  variance "
+            f"{result.variance:.3f} cycles/m (lower is better)"
+        )
+    for name, comparison in comparisons.items():
+        typer.echo(describe(first.name, comparison, name))
 
 
 def register(app: typer.Typer) -> None:

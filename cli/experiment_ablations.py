@@ -35,11 +35,13 @@ def ablations(
         run, out, variants=variant, episodes_per_worker=episodes, budget_s=budget,
         echo=typer.echo,
     )  # fmt: skip
+    from seasnake.common.comparison import fewer_or_more
+
     compliant = document["compliant"]["mean"]
     for name, entry in document["variants"].items():
         typer.echo(
             f"{name}: {entry['learned']['mean']:.2f} vs compliant {compliant:.2f} "
-            f"({100 * entry['verdict']['gain']:.1f} % fewer cycles/m; stopped by "
+            f"({fewer_or_more(entry['verdict']['gain'])} cycles/m; stopped by "
             f"{entry['stop_reason']})"
         )
     typer.echo(f"results: {out / 'ablations.json'}, {out / 'ablations.png'}")

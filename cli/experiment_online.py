@@ -41,6 +41,8 @@ def online(
         run, out, budget_s=budget, workers=workers, checkpoint_every=checkpoint_every,
         recorder_seconds=recorder_seconds, echo=typer.echo,
     )  # fmt: skip
+    from seasnake.common.comparison import describe, fewer_or_more
+
     v = document["verdict"]
     training, database = document["training"], document["database"]
     typer.echo(
@@ -51,9 +53,10 @@ def online(
     typer.echo(
         f"set A: online {document['online']['mean']:.2f}, offline {document['offline']['mean']:.2f}"
         f", compliant {document['compliant']['mean']:.2f} cycles/m; vs offline "
-        f"{100 * v['vs_offline']['gain']:.1f} % fewer cycles/m, vs compliant "
-        f"{100 * v['vs_compliant']['gain']:.1f} %"
+        f"{fewer_or_more(v['vs_offline']['gain'])} cycles/m"
     )
+    if v["vs_compliant"] is not None:
+        typer.echo("  " + describe("online", v["vs_compliant"], "compliant"))
     typer.echo(f"results: {out / 'online.json'}, {out / 'online.png'}")
 
 

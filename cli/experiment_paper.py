@@ -52,6 +52,8 @@ def paper(
         settings = PaperSettings.quick_settings(out, **overrides)
     else:
         settings = PaperSettings.model_validate({"out": out, **overrides})
+    from seasnake.common.comparison import describe
+
     results = run_paper(settings, echo=typer.echo)
     evaluation = results["evaluation"]
     typer.echo(f"results: {settings.out / 'results.json'}")
@@ -63,9 +65,10 @@ def paper(
             f"{entry['learned']['variance']:.2f}), compliant {entry['compliant']['mean']:.2f} "
             f"(var {entry['compliant']['variance']:.2f})"
             + (f", open loop {open_loop['mean']:.2f}" if open_loop else "")
-            + f"; {100 * v['gain']:.1f} % fewer cycles/m, "
-            f"better on {v['better_trials']} of {len(entry['learned']['trials'])}"
         )
+        typer.echo("  " + describe("learned", v, "compliant"))
+        if entry.get("vs_open_loop"):
+            typer.echo("  " + describe("learned", entry["vs_open_loop"], "open loop"))
     typer.echo(
         "target (>= 24 % fewer cycles/m, smaller variance, both sets): "
         + ("reached" if evaluation["target_reached"] else "not reached")

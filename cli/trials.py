@@ -198,18 +198,21 @@ def episode_command(
     window: int = typer.Option(..., "--window", help="window index j (0 = head)"),
     start: int = typer.Option(..., "--start", help="first step k0 (0-based)"),
     length: int = typer.Option(89, "--length", help="episode length L"),
-    plain: bool = typer.Option(False, "--plain-distance", help="reward on plain distances"),
+    reward: str = typer.Option(
+        "progress", "--reward", help="progress (default), squared or distance (window_mdp)"
+    ),
+    labels: str = typer.Option("resync", "--labels", help="resync (default) or tracker"),
     as_json: bool = typer.Option(False, "--json", help="machine-readable output"),
 ) -> None:
     """One window's (state, action, reward) episode cut from a stored trial."""
-    from seasnake.common.window_mdp import EpisodeError, cut_episode
+    from seasnake.common.window_mdp import cut_episode
 
     found = next(iter(_trials(db, names=[trial_name])), None)
     if found is None:
         _fail(f"{db}: no trial named {trial_name!r}")
     try:
-        episode = cut_episode(found, window, start, length, squared=not plain)
-    except EpisodeError as error:
+        episode = cut_episode(found, window, start, length, reward=reward, labels=labels)
+    except ValueError as error:  # EpisodeError, or an unknown reward or label kind
         _fail(str(error))
     if as_json:
         _print_json(

@@ -1,9 +1,12 @@
 """The paper's actor-critic, built from gymnasium spaces, with flat views for the wire.
 
-Actor: hidden ReLU layers (two by default; ``actor_hidden`` sets any depth), then a softmax over
-discrete actions (or a Gaussian for continuous actions). Critic: one hidden ReLU layer and, as in
-the paper, a ReLU on the value output (rewards are rarely negative there;
-``value_activation="none"`` for other problems).
+Inputs are standardised first, ``(obs - obs_shift) / obs_scale`` with fixed statistics that are
+part of the spec (so they travel with the weights, into checkpoints and to every actor; the
+window policy's come from the trial database, ``window_mdp.WINDOW_STATE_SHIFT``). Actor: hidden
+ReLU layers (two by default; ``actor_hidden`` sets any depth), then a softmax over discrete
+actions (or a Gaussian for continuous actions). Critic: one hidden ReLU layer and a linear value
+output (``value_activation="relu"`` is the paper's choice: a ReLU there is dead, V = 0 and no
+gradient, wherever its input is negative, which is how the main job's critic died).
 
 Per-row spaces: the windows' observation ``Box(shape=(6, 7))`` with ``MultiDiscrete([9] * 6)`` is
 one 7-input, 9-way policy shared by the 6 rows, which is how the paper's 6 workers share one
@@ -19,7 +22,7 @@ from typing import Literal
 import numpy as np
 import torch
 from gymnasium import spaces
-from pydantic import BaseModel, Field
+from pydantic import BaseModel, Field, model_validator
 from torch import nn
 from torch.distributions import Categorical, Distribution, Normal
 
@@ -43,7 +46,26 @@ class ModelSpec(BaseModel):
         description="actor hidden widths, any depth up to MAX_DEPTH",
     )
     critic_hidden: int = 64
-    value_activation: Literal["relu", "none"] = "relu"
+    value_activation: Literal["relu", "none"] = "none"
+    obs_shift: list[float] = Field(
+        default_factory=list, description="input standardisation: subtracted (empty: none)"
+    )
+    obs_scale: list[float] = Field(
+        default_factory=list, description="input standardisation: divided by (empty: none)"
+    )
+
+    @model_validator(mode="after")
+    def _check_standardisation(self) -> ModelSpec:
+        for name in ("obs_shift", "obs_scale"):
+            values = getattr(self, name)
+            if values and len(values) != self.obs_dim:
+                raise ValueError(f"{name} needs {self.obs_dim} values, got {len(values)}")
+            if not all(math.isfinite(v) for v in values):
+                raise ValueError(f"{name} must be finite")
+        if any(not v > 0 for v in self.obs_scale):
+            raise ValueError("obs_scale must be positive")
+        return self
+
     action_low: list[float] = Field(default_factory=list)
     action_high: list[float] = Field(default_factory=list)
     policy: Literal["actor_critic", "deterministic"] = Field(
@@ -138,6 +160,11 @@ class ActorCritic(FlatParams, nn.Module):
     def __init__(self, spec: ModelSpec) -> None:
         super().__init__()
         self.spec = spec
+        # Derived from the spec, so not saved in state dicts (old checkpoints load unchanged).
+        shift = spec.obs_shift or [0.0] * spec.obs_dim
+        scale = spec.obs_scale or [1.0] * spec.obs_dim
+        self.register_buffer("obs_shift", torch.tensor(shift), persistent=False)
+        self.register_buffer("obs_scale", torch.tensor(scale), persistent=False)
         out = spec.n_actions if spec.action_kind == "discrete" else spec.action_dim
         self.actor = mlp([spec.obs_dim, *spec.actor_hidden, out])
         critic: list[nn.Module] = [
@@ -153,11 +180,16 @@ class ActorCritic(FlatParams, nn.Module):
 
     def forward(self, obs: torch.Tensor) -> tuple[Distribution, torch.Tensor]:
         """Action distribution and state value for a batch of observations ``(..., obs_dim)``."""
-        logits = self.actor(obs)
-        value = self.critic(obs).squeeze(-1)
+        x = self.standardise(obs)
+        logits = self.actor(x)
+        value = self.critic(x).squeeze(-1)
         if self.spec.action_kind == "discrete":
             return Categorical(logits=logits), value
         return Normal(logits, self.log_std.exp().expand_as(logits)), value
+
+    def standardise(self, obs: torch.Tensor) -> torch.Tensor:
+        """The network's input: ``(obs - obs_shift) / obs_scale`` (identity when unset)."""
+        return (obs - self.obs_shift) / self.obs_scale
 
     @torch.no_grad()
     def act(self, obs: np.ndarray, greedy: bool = False) -> np.ndarray:
@@ -201,10 +233,20 @@ def window_policy_spec(n_windows: int = 6, **widths: object) -> ModelSpec:
     """The paper's network: a window's 7-number state in, its 9 shape increments out.
 
     This is the spec of ``seasnake/SnakeWindows-v0`` (one policy shared by the window rows),
-    available without building the simulator.
+    available without building the simulator, with the window states' fixed standardisation.
     """
-    from seasnake.common.window_mdp import N_ACTIONS, STATE_SIZE
+    from seasnake.common.window_mdp import (
+        N_ACTIONS,
+        STATE_SIZE,
+        WINDOW_STATE_SCALE,
+        WINDOW_STATE_SHIFT,
+    )
 
+    fields: dict[str, object] = {
+        "obs_shift": list(WINDOW_STATE_SHIFT),
+        "obs_scale": list(WINDOW_STATE_SCALE),
+        **widths,
+    }
     return ModelSpec(
-        obs_dim=STATE_SIZE, action_kind="discrete", n_actions=N_ACTIONS, rows=n_windows, **widths
+        obs_dim=STATE_SIZE, action_kind="discrete", n_actions=N_ACTIONS, rows=n_windows, **fields
     )

@@ -42,11 +42,14 @@ class NumpyActor:
             for layer in layers
         ]
         self.obs_dim = model.spec.obs_dim
+        # the model's input standardisation, as ActorCritic.standardise applies it
+        self.shift = model.obs_shift.detach().numpy().astype(np.float64)
+        self.scale = model.obs_scale.detach().numpy().astype(np.float64)
         self.rng = rng if rng is not None else np.random.default_rng()
 
     def logits(self, obs: np.ndarray) -> np.ndarray:
         """``(rows, n_actions)`` logits of ``(rows, obs_dim)`` observations (or one row)."""
-        x = np.asarray(obs, dtype=np.float64).reshape(-1, self.obs_dim)
+        x = (np.asarray(obs, dtype=np.float64).reshape(-1, self.obs_dim) - self.shift) / self.scale
         last = len(self.layers) - 1
         for k, (weight, bias) in enumerate(self.layers):
             x = x @ weight + bias

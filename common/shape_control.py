@@ -43,7 +43,7 @@ NO_CHANGE = 4
 _MIN_AMPLITUDE = 0.0
 _MIN_FREQUENCY = 1.0 / 3.0
 #: Clamp applied to every O_j after the update (in x itself).
-_FREQUENCY_FLOOR = 0.01
+FREQUENCY_FLOOR = 0.01
 #: ACTION_INCREMENTS as Python floats, for the per-step update.
 _INCREMENTS = [tuple(row) for row in ACTION_INCREMENTS.tolist()]
 
@@ -275,7 +275,7 @@ class ShapeController:
         else:
             self._x = self._apply_actions(actions)
         x = self._x
-        np.maximum(x[w:], _FREQUENCY_FLOOR, out=x[w:])
+        np.maximum(x[w:], FREQUENCY_FLOOR, out=x[w:])
         self._theta += self._phase_step
         commanded = x.copy()
         self._Ac, self._Oc = commanded[:w], commanded[w:]

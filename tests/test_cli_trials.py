@@ -154,9 +154,11 @@ def _spec_episode(trial, window: int, start: int, length: int) -> dict:
     "name, window, start", [("forward-50443", 2, 300), ("forward-91003", 5, 70)]
 )
 def test_episode_matches_the_spec(database: Path, name: str, window: int, start: int) -> None:
+    """The spec's definitions (Eq. 11 from the episode's start, the released code's label
+    tracker) stay available as options; the defaults are tests/test_training_signal.py's."""
     result = seasnake(
         "trials", "episode", database, "--trial", name, "--window", window,
-        "--start", start, "--length", 89, "--json",
+        "--start", start, "--length", 89, "--reward", "squared", "--labels", "tracker", "--json",
     )  # fmt: skip
     assert result.returncode == 0, result.stderr
     episode = json.loads(result.stdout)

@@ -17,13 +17,13 @@ import torch
 from processes import REPO, session_killed_after, sigterm_expect_130, wait_until
 
 from seasnake.common.checkpoints import checkpoint_name, save_checkpoint
+from seasnake.common.comparison import summary as _stats
 from seasnake.common.evaluation import evaluate_many, evaluation_seeds
 from seasnake.common.model import ActorCritic, window_policy_spec
 from seasnake.common.sim_trials import run_compliant_trial, trial_seed
 from seasnake.common.trial_db import TrialWriter, trial_infos
 from seasnake.deploy import TRIAL_DB
 from seasnake.services.experiments.online import RECORDER_SEED, STAGES, run_online
-from seasnake.services.experiments.paper import _stats
 from seasnake.services.experiments.settings import PaperSettings
 from seasnake.services.experiments.stages import write_json
 

@@ -1,6 +1,7 @@
 """`make up`'s session (`seasnake up`, default preset) is the snake: offline window workers train
-the window policy from the shipped trial database through the real services, then the policy
-and the compliant controller are scored on simulated peg arrays, both printed, Figure 4 written."""
+the window policy from the shipped hardware trials and a cached simulated database through the
+real services, then the policy, the compliant controller and the open loop are scored on the
+same simulated peg arrays, all printed with a paired comparison, Figure 4 written."""
 
 from __future__ import annotations
 
@@ -16,7 +17,9 @@ from processes import REPO
 from session_helpers import processes_with_env
 
 
-@pytest.mark.timeout(900)  # 25 s of training, then 6 simulated 15-s trials on a busy machine
+# the simulated database (40 trials, once per machine), 25 s of training, then 30 simulated 15-s
+# trials on a busy machine
+@pytest.mark.timeout(1500)
 def test_default_session_trains_the_window_policy_and_scores_it_against_compliant(
     tmp_path: Path, namespace: str
 ) -> None:
@@ -24,7 +27,7 @@ def test_default_session_trains_the_window_policy_and_scores_it_against_complian
     result = subprocess.run(
         [sys.executable, "-m", "seasnake.cli.app", "up", "--duration", "25", "--listen",
          endpoint, "--run-dir", str(tmp_path), "--namespace", namespace],
-        cwd=REPO, env={**os.environ}, capture_output=True, text=True, timeout=880,
+        cwd=REPO, env={**os.environ}, capture_output=True, text=True, timeout=1450,
     )  # fmt: skip
     output = result.stdout + result.stderr
     assert result.returncode == 0, output
@@ -32,16 +35,28 @@ def test_default_session_trains_the_window_policy_and_scores_it_against_complian
     assert re.search(r"stopped: .*offline\.1=0, offline\.2=0", output), output
     learner = re.search(r"learner: version (\d+), (\d+) updates", output)
     assert learner and int(learner.group(2)) > 0, output
-    scores = re.search(
-        r"evaluation: 3 simulated 15-s trials, cycles/m \(lower is better\): "
-        r"learned (\d+\.\d+) \(var [\d.]+\), compliant (\d+\.\d+)",
+    assert "replay" in output and "simulated trials: " in output
+    verdict = re.search(
+        r"evaluation: 10 simulated 15-s arrays \(seed 0\), cycles/m, lower is better: learned "
+        r"vs compliant: (\d+\.\d) % (fewer|more) cycles/m \(ratio (\d\.\d+), 95 % CI "
+        r"(\d\.\d+)-(\d\.\d+)\).* better on (\d+) of 10 arrays, Wilcoxon p = ([\d.e-]+)",
         output,
     )
-    assert scores, output
-    # a finite score above 1 (the regex takes no inf/nan); no upper bound for a policy trained
-    # for 25 s, which may jam in an array (the calibrated simulator's open loop reaches 48)
-    assert float(scores.group(1)) > 1.0 and 1.0 < float(scores.group(2)) < 10.0
-    assert len(re.search(r"per trial, learned: +([\d. ]+)", output).group(1).split()) == 3
+    assert verdict, output
+    ratio, low, high = (float(verdict.group(k)) for k in (3, 4, 5))
+    assert low <= ratio <= high
+    assert (verdict.group(2) == "fewer") == (ratio <= 1.0)  # said plainly, never "-317 % fewer"
+    assert re.search(r"learned vs open loop: \d+\.\d % (fewer|more) cycles/m", output), output
+    rows = {
+        name: [float(v) for v in values.split()]
+        for name, values in re.findall(r"^ +(learned|compliant|open loop): mean .*\| ([\d. ]+)$",
+                                       output, flags=re.MULTILINE)
+    }  # fmt: skip
+    assert set(rows) == {"learned", "compliant", "open loop"}, output
+    # finite scores above 1 on every array; no upper bound for a policy trained for 25 s,
+    # which may jam in an array (the calibrated simulator's open loop reaches 48)
+    assert all(len(v) == 10 and min(v) > 1.0 for v in rows.values()), rows
+    assert 1.0 < sum(rows["compliant"]) / 10 < 10.0
     figure = tmp_path / "fig4.png"
     assert f"figure: {figure}" in output
     assert figure.read_bytes()[:4] == b"\x89PNG"

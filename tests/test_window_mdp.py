@@ -90,9 +90,9 @@ def _hand_trial(n: int = 6, logged: bool = False) -> Trial:
     )
 
 
-def test_hand_checked_episode() -> None:
+def test_hand_checked_episode_with_the_released_codes_definitions() -> None:
     trial = _hand_trial()
-    episode = cut_episode(trial, window=1, start=1, length=3)
+    episode = cut_episode(trial, window=1, start=1, length=3, reward="squared", labels="tracker")
     np.testing.assert_array_equal(episode.states, trial.window_states[1:4, 1])
     # A: d=1.0 -> +0.004 (>= half step: +) d=1.005 -> +0.0024 (< half: 0) -> -0.0101 (-)
     # O: d=9.0 -> 0 (0) -> +0.03 (+) d=9.012 -> +0.0065 (+)
@@ -102,6 +102,23 @@ def test_hand_checked_episode() -> None:
     expected = [math.tanh(100 * 1e-4), math.tanh(100 * 4e-4), math.tanh(-100 * 4e-4)]
     np.testing.assert_allclose(episode.rewards, expected, rtol=1e-12)
     assert len(episode) == 3 and episode.dones.tolist() == [False, False, True]
+
+
+def test_hand_checked_episode_with_the_default_definitions() -> None:
+    trial = _hand_trial()
+    episode = cut_episode(trial, window=1, start=1, length=3)
+    # resync: each step's own change. A: +0.004 (>= half step: +), +0.0034 (+), -0.0125 (-)
+    # O: 0 (0), +0.03 (+), -0.0115 (-); the tracker gave 0 and + for the second step
+    assert episode.actions.tolist() == [3 * 2 + 1, 3 * 2 + 2, 3 * 0 + 0]
+    # progress along the direction from p(0) (reference, a run younger than a cycle) to p(t):
+    # t=1: p(1) - p(0) has no ground displacement -> 0; t=2: u = (0.01, 0) from p(0), the step
+    # (0, 0.02) is across it -> 0; t=3: u = (0.01, 0.02)/|.|, step (-0.01, -0.01)
+    u = np.array([0.01, 0.02]) / math.hypot(0.01, 0.02)
+    expected = [0.0, 0.0, math.tanh(100 * float(np.dot([-0.01, -0.01], u)))]
+    np.testing.assert_allclose(episode.rewards, expected, rtol=1e-12, atol=1e-15)
+    episode = cut_episode(trial, window=1, start=1, length=3, reward="distance")
+    expected = [math.tanh(100 * 0.01), math.tanh(100 * (math.hypot(0.01, 0.02) - 0.01))]
+    np.testing.assert_allclose(episode.rewards[:2], expected, rtol=1e-12)
 
 
 def test_first_step_episode_starts_from_the_initial_shape() -> None:

@@ -2,7 +2,7 @@
 
 - ``seasnake/SnakeWindows-v0``: the paper's decentralized window MDP on the simulated snake
   (:class:`seasnake.common.envs.snake_windows.SnakeWindowsEnv`); ``gymnasium.make`` kwargs:
-  ``peg_density``, ``seed``, ``episode_seconds``, ``render_mode``, ``squared_reward``.
+  ``peg_density``, ``seed``, ``episode_seconds``, ``render_mode``, ``reward``.
 - ``seasnake/Snake3Joint-v0`` / ``seasnake/Snake2Joint-v0``: the online Q-learning seed's cube
   snake (:class:`seasnake.common.envs.snake3joint.CubeSnakeEnv`); kwargs ``horizon``, ``axis``.
 - ``seasnake/SnakeTarget-v0``: a joint-level 10-link planar snake crawling to a target

@@ -3,9 +3,12 @@
 One row per window: the observation is the (6, 7) window states of ``shape-control.md``
 ``(tau_mod, A_j, O_j, F_j, F_{6+j}, A0, ws0)``, the action one of the 9 shape increments per
 window (``MultiDiscrete([9] * 6)``, the robot's limits applied), and the reward the windows'
-shared one, ``tanh(100 (|X_t - X_0|^2 - |X_{t-1} - X_0|^2))`` (``squared_reward=False``: plain
-distances). An episode is ``episode_seconds`` of control steps (15 s = 764 steps by default) in a
-fresh randomized peg array; it is truncated, never terminated, unless the physics goes unstable.
+shared one, :func:`seasnake.common.window_mdp.progress_reward` by default: this step's progress
+along the direction of travel of the last gait cycle, the same function offline learning uses
+on stored trials (``reward="squared"`` / ``"distance"``: the paper's Eq. 11 with the episode's
+start as origin, kept for the ablation). An episode is ``episode_seconds`` of control steps
+(15 s = 764 steps by default) in a fresh randomized peg array; it is truncated, never
+terminated, unless the physics goes unstable.
 
 Arrays are reproducible: ``reset(seed=s)`` seeds the environment, and each reset draws its
 arena from the environment's generator; ``reset(options={"arena_seed": k})`` picks the arena of
@@ -19,6 +22,7 @@ distance from the episode's start, m) and ``arena_seed``.
 from __future__ import annotations
 
 import math
+from collections import deque
 from typing import Any, ClassVar
 
 import gymnasium as gym
@@ -30,7 +34,16 @@ from seasnake.common.shape_params import ShapeParams
 from seasnake.common.sim.peg_array import PegArraySpec, sample_arena
 from seasnake.common.sim.robot import SimulatedSnake, start_angles
 from seasnake.common.sim.world import SnakeWorld, WorldSpec
-from seasnake.common.window_mdp import shared_reward
+from seasnake.common.window_mdp import (
+    DEFAULT_REWARD,
+    DIRECTION_STEPS,
+    REWARD_KINDS,
+    WINDOW_STATE_SCALE,
+    WINDOW_STATE_SHIFT,
+    RewardKind,
+    progress_reward,
+    shared_reward,
+)
 
 #: Arena seeds drawn by resets without ``arena_seed`` stay below this.
 _ARENA_SEEDS = 2**31 - 1
@@ -40,6 +53,11 @@ class SnakeWindowsEnv(gym.Env):
     """Six window agents adapting the serpenoid of the simulated snake in a peg array."""
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 15}
+    #: The fixed (shift, scale) a network applies to each observation row (ModelSpec.obs_shift).
+    obs_standardisation: ClassVar[tuple[tuple[float, ...], tuple[float, ...]]] = (
+        WINDOW_STATE_SHIFT,
+        WINDOW_STATE_SCALE,
+    )
 
     def __init__(
         self,
@@ -47,7 +65,7 @@ class SnakeWindowsEnv(gym.Env):
         seed: int | None = None,
         episode_seconds: float = 15.0,
         render_mode: str | None = None,
-        squared_reward: bool = True,
+        reward: RewardKind = DEFAULT_REWARD,
         params: ShapeParams | None = None,
         world: WorldSpec | None = None,
         pegs: PegArraySpec | None = None,
@@ -62,8 +80,10 @@ class SnakeWindowsEnv(gym.Env):
         if peg_density is not None:
             peg_spec = peg_spec.model_copy(update={"peg_density": float(peg_density)})
         self.peg_spec = PegArraySpec.model_validate(peg_spec.model_dump())
+        if reward not in REWARD_KINDS:
+            raise ValueError(f"reward must be one of {', '.join(REWARD_KINDS)}, got {reward!r}")
         self.render_mode = render_mode
-        self.squared_reward = squared_reward
+        self.reward_kind = reward
         self.episode_steps = max(1, round(episode_seconds / self.params.dt))
         w = self.params.n_windows
         self.observation_space = spaces.Box(
@@ -83,6 +103,8 @@ class SnakeWindowsEnv(gym.Env):
         self._origin = np.zeros(3)
         self._position = np.zeros(3)
         self._arena_seed: int | None = None
+        # positions of the last gait cycle (the progress reward's direction of travel)
+        self._recent: deque[np.ndarray] = deque(maxlen=DIRECTION_STEPS + 1)
 
     # --------------------------------------------------------------- episode
 
@@ -104,6 +126,8 @@ class SnakeWindowsEnv(gym.Env):
         self._steps = 0
         self._origin = self._world.position()
         self._position = self._origin
+        self._recent.clear()
+        self._recent.append(self._origin)
         return self._observation(), self._info()
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
@@ -125,7 +149,12 @@ class SnakeWindowsEnv(gym.Env):
             # Unstable physics: end the episode instead of feeding NaN to a learner.
             info["unstable"] = True
             return np.zeros_like(obs), 0.0, True, False, info
-        reward = shared_reward(previous, self._position, self._origin, squared=self.squared_reward)
+        if self.reward_kind == "progress":
+            reward = progress_reward(previous, self._position, self._recent[0])
+        else:
+            squared = self.reward_kind == "squared"
+            reward = shared_reward(previous, self._position, self._origin, squared=squared)
+        self._recent.append(self._position)
         truncated = self._steps >= self.episode_steps
         return obs, reward, False, truncated, info
 

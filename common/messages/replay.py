@@ -65,6 +65,12 @@ class EpisodeRequest(Message):
     trial: str | None = None
     start: int | None = Field(default=None, ge=0)
     seed: int | None = None
+    reward: Literal["progress", "squared", "distance"] = Field(
+        default="progress", description="the reward definition (common/window_mdp.py)"
+    )
+    labels: Literal["resync", "tracker"] = Field(
+        default="resync", description="how compliant trials' actions are labelled"
+    )
 
 
 class EpisodeBatch(Message):

@@ -1,17 +1,25 @@
 # The README's `make up`: the project's main job, in short. The learner trains the paper's
-# window policy (Adam 1e-4, the compose default) through the real services from the shipped
-# hardware trial database (deploy/trials/hardware-trials.mcap, which compose's replay ingests):
-# two `offline` workers sample 89-step episodes of all 6 windows of random trials and starts.
-# At the end the final policy meets the compliant controller on 3 simulated 15-s peg arrays
-# from identical starts; both scores are printed and Figure 4 goes to <run-dir>/fig4.png.
+# window policy (Adam 1e-4, the compose default) through the real services, offline, from two
+# databases replay ingests: the shipped 16 hardware trials (deploy/trials/hardware-trials.mcap)
+# and 40 simulated compliant trials with randomized gains, generated on the first run (about a
+# minute on 2 cores) and cached (services/launcher/sim_database.py). Two `offline` workers
+# sample 89-step episodes of all 6 windows of random trials and starts. At the end the final
+# policy (greedy) meets the compliant controller and the open loop on 10 simulated 15-s peg
+# arrays from identical starts; all three are printed with a paired comparison, and Figure 4
+# goes to <run-dir>/fig4.png. Why the simulated trials: docs/results.md, "The main job".
 # The whole experiment is `seasnake experiment paper --out DIR` (docs/results.md).
-description: the snake's window policy trained offline on the shipped trials, then vs compliant
+description: the snake's window policy trained offline on robot + simulated trials, then vs compliant and open loop
 duration: 120
 services: [learner, replay, offline]
 overrides:
   offline:
     replicas: 2
+sim_database:
+  trials: 40
+  seconds: 15
+  seed: 1
 evaluation:
   kind: snake
-  trials: 3
+  trials: 10
   seconds: 15
+  seed: 0

@@ -2,15 +2,15 @@
 
 Paper (Sartoretti et al. 2018, after Mnih et al. 2016), for a rollout s_0..s_{T-1}:
 
-* Bootstrapped discounted return (Eq. 9's target)::
+* Bootstrapped discounted return (the target of Eq. 10)::
 
       R_t = r_t + gamma * R_{t+1},   R_T = V(s_T)  (0 if the episode terminated)
 
-* Value loss (Eq. 9)::
+* Value loss (Eq. 10)::
 
       L_V = mean_t (R_t - V(s_t))^2
 
-* Policy loss with entropy bonus (Eq. 10), advantage A_t = R_t - V(s_t) held constant::
+* Policy loss with entropy bonus (Eq. 9), advantage A_t = R_t - V(s_t) held constant::
 
       L_pi = -mean_t [ w_t log pi(a_t | s_t) + beta H(pi(. | s_t)) ]
 

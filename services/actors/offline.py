@@ -21,7 +21,15 @@ import zenoh
 from seasnake.common.codec import FrameError, require
 from seasnake.common.messages.replay import EpisodeRequest
 from seasnake.common.model import ActorCritic, window_policy_spec
-from seasnake.common.window_mdp import EPISODE_LENGTH, N_ACTIONS, STATE_SIZE
+from seasnake.common.window_mdp import (
+    DEFAULT_LABELS,
+    DEFAULT_REWARD,
+    EPISODE_LENGTH,
+    N_ACTIONS,
+    STATE_SIZE,
+    LabelKind,
+    RewardKind,
+)
 from seasnake.services.actors.a3c import (
     compute_gradient,
     discounted_returns,
@@ -77,6 +85,8 @@ def run_offline(
     learner_settings: LearnerClientSettings | None = None,
     max_gradients: int | None = None,
     log_every_s: float = 10.0,
+    reward: RewardKind = DEFAULT_REWARD,
+    labels: LabelKind = DEFAULT_LABELS,
 ) -> dict[str, Any]:
     """Learn from replayed trial episodes until stopped; return the counters.
 
@@ -106,6 +116,8 @@ def run_offline(
                 window=window,
                 source=source,
                 seed=int(rng.integers(2**31)),
+                reward=reward,
+                labels=labels,
             )
             problem = ""
             try:

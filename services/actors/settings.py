@@ -4,7 +4,7 @@ Sartoretti et al. (ICRA 2018): gamma 0.995, entropy weight 0.01, a global update
 each 89-step episode. The learning rate (Adam, 1e-4 in the paper) belongs to the learner
 (``seasnake learner --lr``), because the actors only compute gradients.
 
-The paper applied its on-policy loss (Eq. 10) to the logged actions of compliant trials too. On
+The paper applied its on-policy loss (Eq. 9) to the logged actions of compliant trials too. On
 logged data that loss has no minimum (a logged action with a negative advantage is pushed towards
 log pi = -inf) and our offline training diverged with it (``docs/results.md``), so actors that
 learn from logged trials use ``offline_policy_loss``, a weighted imitation of the logged actions
@@ -22,10 +22,16 @@ from pydantic import BaseModel, Field
 from pydantic_settings import SettingsConfigDict
 
 from seasnake.common.settings import ProcessSettings
-from seasnake.common.window_mdp import EPISODE_LENGTH
+from seasnake.common.window_mdp import (
+    DEFAULT_LABELS,
+    DEFAULT_REWARD,
+    EPISODE_LENGTH,
+    LabelKind,
+    RewardKind,
+)
 from seasnake.services.learner.client_settings import LearnerClientSettings
 
-#: ``a3c``: the paper's ``log pi(a|s) A`` (Eq. 10), for on-policy rollouts.
+#: ``a3c``: the paper's ``log pi(a|s) A`` (Eq. 9), for on-policy rollouts.
 #: ``awr``: advantage-weighted regression, ``min(exp(z / beta), max_weight) log pi``, z the
 #: batch-standardized advantage ``(A - mean A) / std A``.
 #: ``crr_binary``: critic-regularized regression's indicator, ``1[A > 0] log pi``.
@@ -156,6 +162,12 @@ class OfflineActorSettings(A3CActorSettings):
         default=None, description="sample trials of this source only (default: any)"
     )
     seed: int | None = Field(default=None, description="seed of the episode sampling")
+    reward: RewardKind = Field(
+        default=DEFAULT_REWARD, description="the episodes' reward (window_mdp.REWARD_KINDS)"
+    )
+    labels: LabelKind = Field(
+        default=DEFAULT_LABELS, description="compliant trials' action labels (resync, tracker)"
+    )
 
     def a3c(self) -> A3CSettings:
         return super().a3c().model_copy(update={"n_steps": self.length})

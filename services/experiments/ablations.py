@@ -11,7 +11,7 @@ The variants are fixed here, before any of them is run:
 
 - ``both``: hardware and simulated trials, the bounded offline loss (the run's own setup);
 - ``hardware-only`` and ``sim-only``: one database each;
-- ``both-paper-loss``: both databases, the paper's Eq. 10 on logged actions (``a3c``).
+- ``both-paper-loss``: both databases, the paper's Eq. 9 on logged actions (``a3c``).
 
 Each variant is a resumable stage (``<out>/<variant>/ablation.json``), so an interrupted
 sweep continues where it stopped.
@@ -39,6 +39,12 @@ VARIANTS: dict[str, tuple[tuple[str, ...], dict[str, str]]] = {
     "hardware-only": (("hardware",), {}),
     "sim-only": (("sim",), {}),
     "both-paper-loss": (("hardware", "sim"), {"SEASNAKE_OFFLINE_POLICY_LOSS": "a3c"}),
+    # the training signal before it was made sound: Eq. 11 from the episode's start, and the
+    # released code's label tracker (the critic's inputs stay standardised)
+    "both-old-signal": (
+        ("hardware", "sim"),
+        {"SEASNAKE_REWARD": "squared", "SEASNAKE_LABELS": "tracker"},
+    ),
 }
 
 
@@ -104,8 +110,8 @@ def _variant(
     budget_s: float,
     echo: Callable[[str], None],
 ) -> None:
+    from seasnake.common import comparison
     from seasnake.common.evaluation import evaluate_many
-    from seasnake.services.experiments.paper import _stats, verdict
     from seasnake.services.experiments.training import TrainingPlan, run_training
 
     databases, extra_env = VARIANTS[name]
@@ -128,7 +134,7 @@ def _variant(
         workers=settings.workers,
     )
     compliant = read_json(run / "calibration.json")["sets"]["set_a"]["compliant"]
-    scores = _stats(learned.trials)
+    scores = comparison.summary(learned.trials)
     result = {
         "databases": list(databases),
         "worker_env": extra_env,
@@ -138,11 +144,12 @@ def _variant(
         "episodes_by_worker": summary["episodes_by_worker"],
         "checkpoint": str(final),
         "learned": scores,
-        "verdict": verdict(scores, compliant),
+        "verdict": comparison.verdict(learned.trials, compliant["trials"]),
     }
+    gain = comparison.fewer_or_more(result["verdict"]["gain"])
     echo(
         f"  {name}: learned {scores['mean']:.2f} vs compliant {compliant['mean']:.2f} "
-        f"({100 * result['verdict']['gain']:.1f} % fewer cycles/m), {summary['updates']} updates"
+        f"({gain} cycles/m), {summary['updates']} updates"
     )
     write_json(out / "ablation.json", result)
 

@@ -349,8 +349,8 @@ def _midway(checkpoints: list[Path], first: int, last: int) -> Path | None:
 
 
 def _evaluation_stage(settings: PaperSettings, out: Path, echo: Callable[[str], None]) -> None:
+    from seasnake.common.comparison import summary
     from seasnake.common.evaluation import evaluate_many
-    from seasnake.services.experiments.paper import _stats
 
     start = read_json(out / "start.json")
     training = read_json(out / "training.json")
@@ -366,7 +366,7 @@ def _evaluation_stage(settings: PaperSettings, out: Path, echo: Callable[[str], 
     )  # fmt: skip
     seconds = time.monotonic() - t0
     scored = [
-        {"checkpoint": str(p), "version": _version(p), **_stats(r.trials), "progress": r.progress}
+        {"checkpoint": str(p), "version": _version(p), **summary(r.trials), "progress": r.progress}
         for p, r in zip(chosen, results, strict=True)
     ]
     write_json(
@@ -411,7 +411,7 @@ def _against(online: dict[str, Any], other: dict[str, Any]) -> dict[str, Any]:
 
 
 def _document(run: Path, out: Path, settings: PaperSettings) -> dict[str, Any]:
-    from seasnake.services.experiments.paper import verdict
+    from seasnake.common.comparison import verdict
 
     start = read_json(out / "start.json")
     training = read_json(out / "training.json")
@@ -480,7 +480,7 @@ def _document(run: Path, out: Path, settings: PaperSettings) -> dict[str, Any]:
         else {k: midway[k] for k in ("checkpoint", "version", "trials", "mean", "variance")},
         "verdict": {
             "vs_offline": _against(scores["online"], offline),
-            "vs_compliant": verdict(scores["online"], compliant)
+            "vs_compliant": verdict(scores["online"]["trials"], compliant["trials"])
             if scores["online"]["mean"] is not None and compliant["mean"]
             else None,  # no finite score on any array: nothing to compare
         },

@@ -31,23 +31,13 @@ from typing import Any
 
 import numpy as np
 
+from seasnake.common.comparison import describe, paired, summary, verdict
 from seasnake.common.interrupts import sigterm_as_interrupt
 from seasnake.common.process_pool import pool_map
 from seasnake.services.experiments.settings import PaperSettings
 from seasnake.services.experiments.stages import StageRunner, read_json, write_json
 
-TARGET_GAIN = 0.24  # the paper's hardware means: 1 - 3.27 / 4.28
 LATERAL = slice(0, 16, 2)  # joints 1, 3, ..., 15 (0-based columns 0, 2, ...)
-
-
-def _stats(values: list[float]) -> dict[str, Any]:
-    finite = [v for v in values if v is not None and math.isfinite(v)]
-    return {
-        "trials": [None if v is None or not math.isfinite(v) else float(v) for v in values],
-        "mean": float(np.mean(finite)) if finite else None,
-        "variance": float(np.var(finite)) if finite else None,
-        "median": float(np.median(finite)) if finite else None,
-    }
 
 
 def _percentiles(values: np.ndarray) -> dict[str, float]:
@@ -80,7 +70,7 @@ def hardware_stage(settings: PaperSettings, out: Path) -> None:
     document: dict[str, Any] = {"source": str(source)}
     results = []
     for controller, rows in sorted(by_controller.items()):
-        stats = _stats([s for _, s in rows])
+        stats = summary([s for _, s in rows])
         document[controller] = {"names": [n for n, _ in rows], **stats}
         results.append(EvalResult(name=f"{controller} (robot)", trials=[s for _, s in rows]))
     compliant = document.get("compliant", {}).get("mean")
@@ -280,7 +270,7 @@ def calibration_stage(settings: PaperSettings, out: Path, echo: Callable[[str], 
             "seconds": seconds,
             "arena_seeds": seeds,
             "compliant": {
-                **_stats([c[0] for c in compliant]),
+                **summary([c[0] for c in compliant]),
                 "progress": [c[1] for c in compliant],
             },
             "open_loop": None,
@@ -291,7 +281,7 @@ def calibration_stage(settings: PaperSettings, out: Path, echo: Callable[[str], 
             (open_loop,) = evaluate_many(
                 [OPEN_LOOP], trials=trials, seed=seed, seconds=seconds, workers=settings.workers
             )
-            entry["open_loop"] = {**_stats(open_loop.trials), "progress": open_loop.progress}
+            entry["open_loop"] = {**summary(open_loop.trials), "progress": open_loop.progress}
             o_mean = entry["open_loop"]["mean"]
             if c_mean and o_mean:
                 entry["open_loop_gain"] = 1.0 - o_mean / c_mean
@@ -412,7 +402,7 @@ def curves_stage(settings: PaperSettings, out: Path, echo: Callable[[str], None]
         chosen, trials=trials, seed=seed, seconds=seconds, workers=settings.workers
     )
     points = [
-        {"version": _checkpoint_version(p), "checkpoint": str(p), **_stats(r.trials)}
+        {"version": _checkpoint_version(p), "checkpoint": str(p), **summary(r.trials)}
         for p, r in zip(chosen, results, strict=True)
     ]
     tensorboard_dir = out / "training" / "tensorboard"
@@ -498,23 +488,33 @@ def evaluation_stage(settings: PaperSettings, out: Path, echo: Callable[[str], N
     document: dict[str, Any] = {"checkpoint": str(final), "sets": {}}
     for name in ("set_a", "set_b"):
         seed, trials, seconds = _eval_sets(settings)[name]
-        (learned,) = evaluate_many(
-            [final], trials=trials, seed=seed, seconds=seconds, workers=settings.workers
-        )
+        greedy, sampled = (
+            evaluate_many(
+                [final], trials=trials, seed=seed, seconds=seconds, greedy=mode,
+                workers=settings.workers,
+            )[0]
+            for mode in (True, False)
+        )  # fmt: skip
         reference = calibration["sets"][name]
         entry = {
             "seed": seed,
             "seconds": seconds,
-            "arena_seeds": learned.arena_seeds,
-            "learned": {**_stats(learned.trials), "progress": learned.progress},
+            "arena_seeds": greedy.arena_seeds,
+            "learned": {**summary(greedy.trials), "progress": greedy.progress},
+            "learned_sampled": {**summary(sampled.trials), "progress": sampled.progress},
             "compliant": reference["compliant"],
             "open_loop": reference["open_loop"],
         }
-        entry["verdict"] = verdict(entry["learned"], entry["compliant"])
+        compliant_trials = reference["compliant"]["trials"]
+        entry["verdict"] = verdict(greedy.trials, compliant_trials)
+        entry["verdict_sampled"] = verdict(sampled.trials, compliant_trials)
+        if reference["open_loop"] is not None:
+            entry["vs_open_loop"] = paired(greedy.trials, reference["open_loop"]["trials"])
         document["sets"][name] = entry
         results = [
-            EvalResult(name="learned", trials=learned.trials),
-            EvalResult(name="compliant", trials=_floats(reference["compliant"]["trials"])),
+            EvalResult(name="learned", trials=greedy.trials),
+            EvalResult(name="learned (sampled)", trials=sampled.trials),
+            EvalResult(name="compliant", trials=_floats(compliant_trials)),
         ]
         if reference["open_loop"] is not None:
             results.append(
@@ -523,35 +523,22 @@ def evaluation_stage(settings: PaperSettings, out: Path, echo: Callable[[str], N
         label = f"A (seed {seed})" if name == "set_a" else f"B, held out (seed {seed})"
         plot_results(results, out / f"fig4-{name.replace('_', '-')}.png",
                      title=f"simulation, evaluation set {label}: cycles per metre")  # fmt: skip
-        v = entry["verdict"]
+        learned_stats = entry["learned"]
         echo(
-            f"  {name}: learned {entry['learned']['mean']:.2f} (var "
-            f"{entry['learned']['variance']:.2f}) vs compliant {entry['compliant']['mean']:.2f} "
-            f"(var {entry['compliant']['variance']:.2f}): {100 * v['gain']:.1f} % fewer cycles/m"
+            f"  {name}: learned mean {learned_stats['mean']:.2f} median "
+            f"{learned_stats['median']:.2f} (var {learned_stats['variance']:.2f}); compliant "
+            f"{entry['compliant']['mean']:.2f} (var {entry['compliant']['variance']:.2f})"
         )
+        echo("    " + describe("greedy", entry["verdict"], "compliant"))
+        echo("    " + describe("sampled", entry["verdict_sampled"], "compliant"))
+        if "vs_open_loop" in entry:
+            echo("    " + describe("greedy", entry["vs_open_loop"], "open loop"))
     document["target_reached"] = all(s["verdict"]["target"] for s in document["sets"].values())
     write_json(out / "evaluation.json", document)
 
 
 def _floats(values: list[float | None]) -> list[float]:
     return [math.nan if v is None else float(v) for v in values]
-
-
-def verdict(learned: dict[str, Any], compliant: dict[str, Any]) -> dict[str, Any]:
-    """The issue's target on one set: >= 24 % fewer cycles/m than compliant, smaller variance."""
-    gain = 1.0 - learned["mean"] / compliant["mean"]
-    better = sum(
-        1
-        for a, b in zip(learned["trials"], compliant["trials"], strict=True)
-        if a is not None and b is not None and a < b
-    )
-    smaller = learned["variance"] < compliant["variance"]
-    return {
-        "gain": gain,
-        "smaller_variance": smaller,
-        "better_trials": better,
-        "target": gain >= TARGET_GAIN and smaller,
-    }
 
 
 # ---------------------------------------------------------------------------------------------

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 from typing import Any
 
+from seasnake.common.comparison import describe
+
 
 def _f(value: Any, digits: int = 2) -> str:
     return "-" if value is None else f"{value:.{digits}f}"
@@ -92,16 +94,19 @@ def markdown(results: dict[str, Any]) -> str:
         add("")
         add("| controller | per trial | mean | variance |")
         add("|---|---|---|---|")
-        add(_row("learned", entry["learned"]))
+        add(_row("learned (greedy)", entry["learned"]))
+        if entry.get("learned_sampled"):
+            add(_row("learned (sampled)", entry["learned_sampled"]))
         add(_row("compliant", entry["compliant"]))
         if entry.get("open_loop"):
             add(_row("open loop", entry["open_loop"]))
         add("")
-        add(
-            f"{100 * v['gain']:.1f} % fewer cycles/m than compliant, better on "
-            f"{v['better_trials']} of {len(entry['learned']['trials'])}, smaller variance: "
-            f"{v['smaller_variance']}; target met: {v['target']}."
-        )
+        add(f"- {describe('greedy', v, 'compliant')}; smaller variance: {v['smaller_variance']};"
+            f" target met: {v['target']}.")  # fmt: skip
+        if entry.get("verdict_sampled"):
+            add(f"- {describe('sampled', entry['verdict_sampled'], 'compliant')}.")
+        if entry.get("vs_open_loop"):
+            add(f"- {describe('greedy', entry['vs_open_loop'], 'open loop')}.")
         add("")
     add(f"Target reached on both sets: {evaluation['target_reached']}.")
     return "\n".join(lines) + "\n"

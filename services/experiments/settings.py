@@ -2,8 +2,9 @@
 
 Sartoretti et al. (ICRA 2018): 310 compliant trials of about 15 s in randomized peg arrays, the
 diagonal terms of M, B, K from U[0.5, 5]; 6 offline workers, one per window, 50,000 episodes of
-89 steps each; Adam 1e-4; 15 evaluation trials per controller. ``quick()`` is the same pipeline
-cut to fit a fresh 2-core machine in well under 15 minutes.
+89 steps each; Adam 1e-4; 15 evaluation trials per controller (here 30 per set, with a paired
+test: ``common/comparison.py``; the validation curve has 10 arrays of its own). ``quick()`` is
+the same pipeline cut to fit a fresh 2-core machine in well under 15 minutes.
 """
 
 from __future__ import annotations
@@ -30,12 +31,12 @@ class PaperSettings(BaseModel):
     windows: list[int] = Field(default_factory=lambda: list(range(6)))
     lr: float = Field(default=1e-4, gt=0)
     checkpoint_every: int = Field(default=10_000, ge=1, description="updates between points")
-    max_validation_points: int = Field(default=4, ge=1)
-    validation_trials: int = Field(default=3, ge=1)
+    max_validation_points: int = Field(default=6, ge=1)
+    validation_trials: int = Field(default=10, ge=1)
     validation_seconds: float = Field(default=15.0, gt=0)
     validation_seed: int = Field(default=7, description="evaluation_seeds stream, fixed")
     # (c) evaluation: set A (the project's standing seed 0) and held-out set B
-    eval_trials: int = Field(default=15, ge=1)
+    eval_trials: int = Field(default=30, ge=1)
     eval_seconds: float = Field(default=15.0, gt=0)
     eval_seed: int = 0
     heldout_seed: int = Field(default=20261215, description="never used to choose anything")

@@ -13,6 +13,8 @@ from typing import Literal
 import yaml
 from pydantic import BaseModel, Field, ValidationError
 
+from seasnake.services.launcher.sim_database import SimDatabaseSpec
+
 
 class ServiceOverride(BaseModel):
     replicas: int | None = Field(default=None, ge=0)
@@ -32,6 +34,8 @@ class EvaluationSpec(BaseModel):
     episodes: int = Field(default=5, ge=1, description="gym: greedy episodes")
     trials: int = Field(default=2, ge=1, description="snake: trials per controller")
     seconds: float = Field(default=5.0, gt=0, description="snake: length of each trial")
+    seed: int = Field(default=0, description="snake: evaluation seed (common/evaluation.py)")
+    workers: int = Field(default=2, ge=1, description="snake: simulation processes")
 
 
 class Preset(BaseModel):
@@ -41,6 +45,10 @@ class Preset(BaseModel):
     services: list[str] | None = Field(default=None, description="services to run (all: None)")
     overrides: dict[str, ServiceOverride] = Field(default_factory=dict)
     evaluation: EvaluationSpec = Field(default_factory=EvaluationSpec)
+    sim_database: SimDatabaseSpec | None = Field(
+        default=None,
+        description="simulated compliant trials generated once (cached) and ingested by replay",
+    )
 
 
 class PresetError(ValueError):

@@ -44,6 +44,7 @@ from seasnake.services.launcher.credentials import (
 from seasnake.services.launcher.monitor import SessionMonitor, status_line
 from seasnake.services.launcher.plan import ProcessSpec, build_plan
 from seasnake.services.launcher.presets import Preset, PresetError, load_preset
+from seasnake.services.launcher.sim_database import database_path, ensure_database
 from seasnake.services.launcher.summary import checkpoint_dir_of, summarize
 from seasnake.services.launcher.supervisor import Supervisor
 
@@ -83,6 +84,11 @@ def prepare(options: SessionOptions) -> tuple[list[ProcessSpec], Preset, Path, s
             services, preset, router_endpoint=options.listen, run_dir=run_dir.resolve(),
             namespace=namespace, scale=options.scale,
         )  # fmt: skip
+        if preset.sim_database is not None:  # replay ingests it beside the shipped trials
+            database = str(database_path(preset.sim_database).resolve())
+            for spec in plan:
+                if spec.service == "replay":
+                    spec.argv = [*spec.argv, "--ingest", database]
         if options.insecure:
             plan = without_credentials(plan)
         else:
@@ -126,6 +132,8 @@ def run_session(options: SessionOptions, echo: Callable[[str], None] = print) ->
         stop.set()
 
     run_dir.mkdir(parents=True, exist_ok=True)
+    if preset.sim_database is not None:  # before the router and the signal handlers: Ctrl-C
+        ensure_database(preset.sim_database, echo)  # here ends the command, keeping no half file
     credentials = None if options.insecure else _make_credentials(options, plan, run_dir)
     try:
         router = start_router([options.listen], credentials=credentials)

@@ -1,9 +1,10 @@
 """The end of a session: which checkpoint it left and how good that policy is.
 
 Gym presets (CartPole) run a few greedy episodes of the final checkpoint; snake presets score it
-against the compliant controller with ``seasnake.common.evaluation.evaluate`` on a few simulated
-peg arrays from identical starts (cycles per metre, lower is better), print both scores and draw
-the paper's Figure 4 next to the checkpoints (``<run-dir>/fig4.png``). When that is not possible
+(greedy) against the compliant controller and the open loop on simulated peg arrays from
+identical starts (cycles per metre, lower is better), print all three with the paired comparison
+of ``common/comparison.py`` ("fewer" or "more" said plainly) and draw the paper's Figure 4 next
+to the checkpoints (``<run-dir>/fig4.png``). When that is not possible
 the learner's recent mean return stands in, and the reason is said.
 """
 
@@ -82,27 +83,44 @@ def summarize(
                 f"max {max(returns):.0f})"
             )
         else:
-            from seasnake.common.evaluation import evaluate
-
-            learned = evaluate(checkpoint, trials=spec.trials, seed=0, seconds=spec.seconds)
-            compliant = evaluate("compliant", trials=spec.trials, seed=0, seconds=spec.seconds)
-            learned.name = "learned"
-            yield "  per trial, learned:   " + " ".join(f"{v:.2f}" for v in learned.trials)
-            yield "  per trial, compliant: " + " ".join(f"{v:.2f}" for v in compliant.trials)
-            gain = 100.0 * (1.0 - learned.mean / compliant.mean)
-            line = (
-                f"evaluation: {spec.trials} simulated {spec.seconds:.0f}-s trials, cycles/m "
-                f"(lower is better): learned {learned.mean:.2f} (var {learned.variance:.2f}), "
-                f"compliant {compliant.mean:.2f} (var {compliant.variance:.2f}); "
-                f"{gain:.0f} % fewer cycles/m"
-            )
-            figure = _figure(checkpoint_dir, learned, compliant)
-            if figure is not None:
-                line += f"\nfigure: {figure}"
+            lines = _snake_evaluation(checkpoint, checkpoint_dir, spec)
+            yield from lines[:-1]
+            line = lines[-1]
     except Exception as exc:  # reported; the session still ends cleanly
         log.warning("evaluation failed", exc_info=True)
         line = f"evaluation: not available ({type(exc).__name__}: {exc})"
     yield line
+
+
+def _snake_evaluation(
+    checkpoint: Path, checkpoint_dir: Path | None, spec: EvaluationSpec
+) -> list[str]:
+    """The final policy (greedy), the compliant controller and the open loop on the same
+    ``spec.trials`` simulated arrays from identical starts, compared array by array."""
+    from seasnake.common.comparison import describe, paired, summary
+    from seasnake.common.evaluation import COMPLIANT, OPEN_LOOP, evaluate_many
+
+    learned, compliant, open_loop = evaluate_many(
+        [checkpoint, COMPLIANT, OPEN_LOOP], trials=spec.trials, seed=spec.seed,
+        seconds=spec.seconds, workers=spec.workers, names=["learned", COMPLIANT, "open loop"],
+    )  # fmt: skip
+    lines = []
+    for result in (learned, compliant, open_loop):
+        stats = summary(result.trials)
+        lines.append(
+            f"  {result.name:>9}: mean {stats['mean']:.2f}, median {stats['median']:.2f}, "
+            f"var {stats['variance']:.2f} | " + " ".join(f"{v:.2f}" for v in result.trials)
+        )
+    vs_compliant = paired(learned.trials, compliant.trials)
+    vs_open_loop = paired(learned.trials, open_loop.trials)
+    lines.append("  " + describe("learned", vs_open_loop, "open loop"))
+    figure = _figure(checkpoint_dir, learned, compliant, open_loop)
+    verdict = (
+        f"evaluation: {spec.trials} simulated {spec.seconds:.0f}-s arrays (seed {spec.seed}), "
+        f"cycles/m, lower is better: " + describe("learned", vs_compliant, "compliant")
+    )
+    lines.append(verdict + (f"\nfigure: {figure}" if figure is not None else ""))
+    return lines
 
 
 def _figure(checkpoint_dir: Path | None, *results: object) -> Path | None:
@@ -113,7 +131,9 @@ def _figure(checkpoint_dir: Path | None, *results: object) -> Path | None:
 
     path = checkpoint_dir.parent / "fig4.png"
     try:
-        plot_results(list(results), path, title="seasnake up: learned vs compliant, simulation")
+        plot_results(
+            list(results), path, title="seasnake up: learned vs compliant vs open loop, simulation"
+        )
     except OSError as exc:
         log.warning("cannot write %s: %s", path, exc)
         return None

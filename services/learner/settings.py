@@ -169,6 +169,11 @@ def spec_from_env(env_id: str, **widths: object) -> ModelSpec:
     except gymnasium.error.Error as exc:
         raise ValueError(f"cannot build environment {env_id!r}: {exc}") from None
     try:
+        # an environment may declare its inputs' fixed standardisation (SnakeWindows-v0 does)
+        standardisation = getattr(env.unwrapped, "obs_standardisation", None)
+        if standardisation is not None:
+            shift, scale = standardisation
+            widths = {"obs_shift": list(shift), "obs_scale": list(scale), **widths}
         return ModelSpec.from_spaces(env.observation_space, env.action_space, **widths)
     finally:
         env.close()

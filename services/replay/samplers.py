@@ -89,7 +89,7 @@ class UniformEpisodeSampler:
         """Choose and cut the episodes (the table holds its lock around this)."""
         keys = self.choose(trials, request, rng)
         chosen = {key.trial: trials.get(key.trial) for key in keys}
-        sample = self.cut(chosen, keys, request.length)
+        sample = self.cut(chosen, keys, request)
         header = EpisodeBatch(
             trials=[key.trial for key in keys],
             windows=[key.window for key in keys],
@@ -139,11 +139,14 @@ class UniformEpisodeSampler:
             raise SampleError(f"window {request.window} out of range (0..{n_windows - 1})")
         return [request.window]
 
-    def cut(self, trials: dict[str, Trial], keys: list[EpisodeKey], length: int) -> EpisodeSample:
+    def cut(
+        self, trials: dict[str, Trial], keys: list[EpisodeKey], request: EpisodeRequest
+    ) -> EpisodeSample:
         """Cut the chosen episodes with the project's one cutter
-        (``seasnake.common.window_mdp``)."""
+        (``seasnake.common.window_mdp``), with the request's reward and label definitions."""
         from seasnake.common.window_mdp import EpisodeError, cut_episode
 
+        length = request.length
         reply_bytes = len(keys) * length * (7 + 1 + 1) * 8
         if self.max_bytes is not None and reply_bytes > self.max_bytes:
             raise SampleError(
@@ -154,7 +157,15 @@ class UniformEpisodeSampler:
         episodes = []
         for key in keys:
             try:
-                episodes.append(cut_episode(trials[key.trial], key.window, key.start, length))
+                episode = cut_episode(
+                    trials[key.trial],
+                    key.window,
+                    key.start,
+                    length,
+                    reward=request.reward,
+                    labels=request.labels,
+                )
+                episodes.append(episode)
             except EpisodeError as exc:
                 raise SampleError(str(exc)) from None
         return EpisodeSample(keys, episodes)
