@@ -76,7 +76,7 @@ def run_offline(
     ctx: ActorContext,
     window: int | None,
     *,
-    episodes_per_gradient: int = 1,
+    episodes_per_gradient: int = 6,
     length: int = EPISODE_LENGTH,
     source: Literal["hardware", "sim"] | None = None,
     seed: int | None = None,

@@ -156,7 +156,12 @@ class OfflineActorSettings(A3CActorSettings):
     """``seasnake actor offline``: A3C gradients on trial episodes sampled from replay."""
 
     window: int | None = Field(default=None, ge=0, lt=64, description="window (default: all)")
-    episodes: int = Field(default=1, ge=1, description="episodes per gradient")
+    episodes: int = Field(
+        default=6,
+        ge=1,
+        description="random starts per gradient (each of all windows, or of --window): the "
+        "awr weights rank a batch's advantages, so it must span several trials",
+    )
     length: int = Field(default=EPISODE_LENGTH, ge=1, description="episode length")
     trial_source: Literal["hardware", "sim"] | None = Field(
         default=None, description="sample trials of this source only (default: any)"

@@ -361,6 +361,9 @@ def training_stage(settings: PaperSettings, out: Path, echo: Callable[[str], Non
         budget_s=settings.budget_s,
         lr=settings.lr,
         checkpoint_every=settings.checkpoint_every,
+        extra_env={}
+        if settings.train_source is None
+        else {"SEASNAKE_TRIAL_SOURCE": settings.train_source},
     )
     summary = run_training(plan, out / "training", echo=echo)
     write_json(out / "training.json", summary)

@@ -10,6 +10,7 @@ the same pipeline cut to fit a fresh 2-core machine in well under 15 minutes.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Literal
 
 from pydantic import BaseModel, Field
 
@@ -29,8 +30,14 @@ class PaperSettings(BaseModel):
     budget_s: float = Field(default=1800.0, gt=0, description="training wall-clock at most")
     episodes_per_worker: int = Field(default=50_000, ge=1)
     windows: list[int] = Field(default_factory=lambda: list(range(6)))
+    train_source: Literal["hardware", "sim"] | None = Field(
+        default="sim",
+        description="trials the workers learn from (None: both); both are ingested. Default "
+        "sim: the robot's motion-capture positions jump by up to 20 cm between steps, so its "
+        "per-step rewards are mostly noise (docs/results.md, 'The training signal')",
+    )
     lr: float = Field(default=1e-4, gt=0)
-    checkpoint_every: int = Field(default=10_000, ge=1, description="updates between points")
+    checkpoint_every: int = Field(default=5_000, ge=1, description="updates between points")
     max_validation_points: int = Field(default=6, ge=1)
     validation_trials: int = Field(default=10, ge=1)
     validation_seconds: float = Field(default=15.0, gt=0)
