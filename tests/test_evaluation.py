@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 import torch
 from processes import REPO
 
@@ -83,6 +84,37 @@ def test_cli_eval_json_compare_and_plot(tmp_path: Path) -> None:
         assert all(v is not None and v > 0 for v in entry["trials"])
         assert entry["mean"] > 0 and entry["variance"] >= 0
     assert plot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_cli_eval_open_loop_sampled_too_and_paired_comparisons(tmp_path: Path) -> None:
+    from seasnake.common.checkpoints import save_checkpoint
+
+    torch.manual_seed(0)
+    checkpoint = save_checkpoint(
+        tmp_path / "policy.pt", model=ActorCritic(window_policy_spec()), optimizer=None,
+        version=1, counters={},
+    )  # fmt: skip
+    result = run_eval(
+        "--policy", str(checkpoint), "--compare", "compliant", "--compare", "open-loop",
+        "--sampled-too", "--trials", "2", "--seconds", "4", "--seed", "3", "--json",
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    document = json.loads(result.stdout)
+    controllers = document["controllers"]
+    assert list(controllers) == ["policy.pt (greedy)", "policy.pt (sampled)", "compliant",
+                                 "open-loop"]  # fmt: skip
+    for entry in controllers.values():
+        assert len(entry["trials"]) == 2 and entry["median"] > 0
+    comparisons = document["comparisons"]
+    assert set(comparisons) == {"policy.pt (sampled)", "compliant", "open-loop"}
+    greedy = controllers["policy.pt (greedy)"]["trials"]
+    for name, comparison in comparisons.items():
+        other = controllers[name]["trials"]
+        assert comparison["ratio"] == pytest.approx(sum(greedy) / sum(other))
+        assert comparison["n"] == 2 and comparison["wilcoxon_p"] is None  # under 6 pairs
+    # the open loop is every window choosing "no change": the same run as the env's action 4
+    direct = evaluate("open-loop", trials=2, seed=3, seconds=4.0)
+    assert controllers["open-loop"]["trials"] == pytest.approx(direct.trials)
 
 
 def test_cli_eval_compliant_three_trials_and_bad_checkpoint(tmp_path: Path) -> None:
