@@ -205,3 +205,24 @@ def test_offline_training_fits_the_returns() -> None:
         _, values = model(torch.as_tensor(obs, dtype=torch.float32).reshape(-1, 7))
     value_loss = float(((torch.as_tensor(returns).reshape(-1) - values) ** 2).mean())
     assert value_loss < 0.5 * float(np.var(returns))
+
+
+def test_the_standardisation_travels_with_a_checkpoint(tmp_path, hardware_trials) -> None:
+    from seasnake.common.checkpoints import load_policy, save_checkpoint
+    from seasnake.common.numpy_policy import NumpyActor
+
+    torch.manual_seed(1)
+    model = ActorCritic(window_policy_spec())
+    path = save_checkpoint(tmp_path / "p.pt", model=model, optimizer=None, version=3)
+    loaded = load_policy(path)
+    assert loaded.spec.obs_shift == list(WINDOW_STATE_SHIFT)
+    states = torch.as_tensor(hardware_trials[0].window_states[:50].reshape(-1, 7))
+    states = states.to(torch.float32)
+    (dist, value), (dist2, value2) = model(states), loaded(states)
+    torch.testing.assert_close(dist.logits, dist2.logits)
+    torch.testing.assert_close(value, value2)
+    numpy_probs = NumpyActor(loaded).probs(states.numpy())
+    np.testing.assert_allclose(numpy_probs, dist.probs.detach().numpy(), rtol=1e-4, atol=1e-6)
+    raw = ActorCritic(window_policy_spec(obs_shift=[], obs_scale=[]))
+    raw.load_state_dict(model.state_dict())  # same weights, no standardisation: other logits
+    assert not torch.allclose(raw(states)[0].logits, dist.logits)
