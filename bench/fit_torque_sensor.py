@@ -51,6 +51,7 @@ import json
 import math
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -147,12 +148,13 @@ def _kurtosis(values: np.ndarray) -> float:
     return float(np.mean(z**4))
 
 
-def fit_torque_sensor(paths: Sequence[Path | str]) -> dict[str, object]:
+def fit_torque_sensor(paths: Sequence[Path | str | Any]) -> dict[str, object]:
     """Fit the sensor model to the compliant logs at ``paths``: ``{"spec": ..., "evidence": ...}``
-    where ``spec`` holds :class:`TorqueSensorSpec` fields (unrounded)."""
+    where ``spec`` holds :class:`TorqueSensorSpec` fields (unrounded). An item may also be an
+    imported :class:`~seasnake.common.trial_db.Trial` (e.g. from the shipped trial database)."""
     from seasnake.common.hardware_import import import_snake_file
 
-    trials = [import_snake_file(Path(p)) for p in paths]
+    trials = [p if hasattr(p, "tau_ext") else import_snake_file(Path(p)) for p in paths]
     if len(trials) < 3:
         raise ValueError(f"the fit needs at least 3 compliant logs, got {len(trials)}")
     fresh = [fresh_rows(t.tau_ext) for t in trials]

@@ -1,4 +1,4 @@
-"""Shared fixtures: the shared data folder, a real Zenoh router, service processes."""
+"""Shared fixtures: the shipped robot logs, a real Zenoh router, service processes."""
 
 from __future__ import annotations
 
@@ -11,19 +11,20 @@ import pytest
 from processes import free_port, router
 
 REPO = Path(__file__).resolve().parents[1]
-SHARED = Path(os.environ.get("SEASNAKE_SHARED", REPO.parent / "shared"))
-HARDWARE_TRIALS = SHARED / "data" / "hardware-trials"
-
-
-@pytest.fixture(scope="session")
-def shared_dir() -> Path:
-    assert SHARED.is_dir(), f"the shared folder is missing at {SHARED} (set SEASNAKE_SHARED)"
-    return SHARED
+#: the example raw logs that ship in the repository (3 of the robot's 16: compliant/reverse-50639,
+#: learned/reverse-50640, learned/forward-50445); all 16 are in deploy/trials/hardware-trials.mcap
+HARDWARE_TRIALS = REPO / "examples" / "hardware-trials"
+#: the compose specification's JSON schema (a copy, tests/fixtures/README.md says where from)
+COMPOSE_SCHEMA = REPO / "tests" / "fixtures" / "compose-spec.json"
+#: an optional extra source of all 16 raw logs (CI lays it beside the clone); never required
+SHARED_TRIALS = (
+    Path(os.environ.get("SEASNAKE_SHARED", REPO.parent / "shared")) / "data" / "hardware-trials"
+)
 
 
 @pytest.fixture(scope="session")
 def hardware_trials() -> Path:
-    assert HARDWARE_TRIALS.is_dir(), f"hardware trials missing at {HARDWARE_TRIALS}"
+    assert HARDWARE_TRIALS.is_dir(), f"the shipped robot logs are missing at {HARDWARE_TRIALS}"
     return HARDWARE_TRIALS
 
 

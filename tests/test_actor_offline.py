@@ -11,6 +11,7 @@ from processes import start, stop, wait_until
 
 from seasnake.common.bus import query_json
 from seasnake.common.keys import Keys
+from seasnake.deploy import TRIAL_DB
 
 
 def _record(status: dict, actor_id: str) -> dict:
@@ -18,14 +19,14 @@ def _record(status: dict, actor_id: str) -> dict:
 
 
 def test_offline_workers_learn_from_trials_and_the_recorder_adds_trials(
-    tmp_path: Path, bus_env: dict[str, str], bus_session, namespace: str, hardware_trials: Path
+    tmp_path: Path, bus_env: dict[str, str], bus_session, namespace: str
 ) -> None:
     keys = Keys(namespace)
     procs = {
         "learner": start(["-m", "seasnake.cli.app", "learner"], env=bus_env),
         "replay": start(
             ["-m", "seasnake.cli.app", "replay", "--data-dir", str(tmp_path / "rp"),
-             "--ingest", str(hardware_trials)],
+             "--ingest", str(TRIAL_DB)],
             env=bus_env,
         ),
     }  # fmt: skip

@@ -47,7 +47,7 @@ def database(hardware_trials: Path, unseen_logs: Path, tmp_path_factory) -> Path
     out = tmp_path_factory.mktemp("db") / "trials.mcap"
     result = seasnake("trials", "import", hardware_trials, unseen_logs, "--out", out)
     assert result.returncode == 0, result.stderr
-    assert "wrote 19 trials" in result.stderr
+    assert "wrote 6 trials" in result.stderr
     assert "\x1b" not in result.stderr  # no progress bar when stderr is not a terminal
     return out
 
@@ -60,18 +60,18 @@ def _info(database: Path) -> list[dict]:
 
 def test_info_lists_every_trial_with_its_reproduction(database: Path) -> None:
     trials = _info(database)
-    assert len(trials) == 19
+    assert len(trials) == 6
     assert all(
         set(t) == {"name", "source", "controller", "steps", "reproduction_error", "verified"}
         for t in trials
     )
     compliant = [t for t in trials if t["controller"] == "compliant"]
-    assert len(compliant) == 8 + 2
+    assert len(compliant) == 1 + 2
     assert all(t["reproduction_error"] <= 1e-9 and t["verified"] is True for t in compliant)
     learned = [t for t in trials if t["controller"] == "learned"]
     assert all(t["reproduction_error"] is None and t["verified"] is False for t in learned)
     by_name = {t["name"]: t for t in trials}
-    assert by_name["forward-50444"]["steps"] == 1215 and by_name["forward-91001"]["steps"] == 400
+    assert by_name["reverse-50639"]["steps"] == 467 and by_name["forward-91001"]["steps"] == 400
     assert by_name["forward-91003"]["controller"] == "learned"
     assert {t["source"] for t in trials} == {"hardware"}
 
@@ -111,7 +111,7 @@ def test_score_matches_the_spec(database: Path, hardware_trials: Path, unseen_lo
     result = seasnake("trials", "score", database, "--json")
     assert result.returncode == 0, result.stderr
     report = json.loads(result.stdout)
-    assert len(report["trials"]) == 19
+    assert len(report["trials"]) == 6
     files = {p.stem: p for p in [*hardware_trials.rglob("*.snake"), *unseen_logs.glob("*.snake")]}
     scores = []
     for row in report["trials"]:
@@ -151,7 +151,7 @@ def _spec_episode(trial, window: int, start: int, length: int) -> dict:
 
 
 @pytest.mark.parametrize(
-    "name, window, start", [("forward-50443", 2, 300), ("forward-91003", 5, 70)]
+    "name, window, start", [("reverse-50639", 2, 300), ("forward-91003", 5, 70)]
 )
 def test_episode_matches_the_spec(database: Path, name: str, window: int, start: int) -> None:
     result = seasnake(

@@ -13,6 +13,7 @@ from pathlib import Path
 import jsonschema
 import pytest
 import yaml
+from conftest import COMPOSE_SCHEMA
 
 from seasnake.deploy import TRIAL_DB
 from seasnake.services.launcher.compose import interpolate, load_services
@@ -25,8 +26,8 @@ INSECURE = REPO / "deploy" / "compose.insecure.yaml"
 ENDPOINT = "tcp/127.0.0.1:17999"  # only written into plans, never bound
 
 
-def test_compose_file_matches_the_compose_spec(shared_dir: Path) -> None:
-    schema = json.loads((shared_dir / "schemas" / "compose-spec.json").read_text())
+def test_compose_file_matches_the_compose_spec() -> None:
+    schema = json.loads(COMPOSE_SCHEMA.read_text())
     for path in (COMPOSE, INSECURE):
         jsonschema.Draft7Validator(schema).validate(yaml.safe_load(path.read_text()))
     for preset in (REPO / "deploy" / "presets").glob("*.yaml"):

@@ -26,14 +26,14 @@ def hardware_imports(hardware_trials: Path):
     return {path.stem: import_snake_file(path) for path in files}
 
 
-def test_finds_all_shared_logs(hardware_trials: Path) -> None:
+def test_finds_all_shipped_logs(hardware_trials: Path) -> None:
     files = find_snake_files([hardware_trials, hardware_trials / "compliant"])
-    assert len(files) == 16  # folders are searched recursively, duplicates dropped
+    assert len(files) == 3  # folders are searched recursively, duplicates dropped
 
 
 def test_every_compliant_log_reproduces(hardware_imports) -> None:
     compliant = [t for t in hardware_imports.values() if t.controller == "compliant"]
-    assert len(compliant) == 8
+    assert len(compliant) == 1  # the other 7 reproduce in test_shipped_trials (with ../shared)
     for trial in compliant:
         assert trial.verified, trial.name
         assert trial.reproduction_error <= REPRODUCTION_TOLERANCE, trial.name

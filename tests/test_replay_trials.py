@@ -23,8 +23,8 @@ from seasnake.common.window_mdp import cut_episode, valid_starts
 from seasnake.services.replay.client import ReplayClient
 
 FILES = (
-    "compliant/forward-50443.snake",
-    "compliant/reverse-50625.snake",
+    "compliant/reverse-50639.snake",
+    "learned/reverse-50640.snake",
     "learned/forward-50445.snake",
 )
 
@@ -72,9 +72,9 @@ def test_ingest_sample_and_restart(bus_env, bus_session, namespace, tmp_path, lo
 
         # the deterministic form: exactly the cutter's episode
         for name, window, start in [
-            ("forward-50443", 2, 100),
+            ("reverse-50639", 2, 100),
             ("forward-50445", 5, 37),
-            ("reverse-50625", 0, 0),
+            ("reverse-50640", 0, 0),
         ]:
             request = EpisodeRequest(trial=name, window=window, start=start)
             header, arrays = replay.sample_episodes(request)
@@ -103,12 +103,12 @@ def test_ingest_sample_and_restart(bus_env, bus_session, namespace, tmp_path, lo
         header, _ = replay.sample_episodes(EpisodeRequest(trial="nope", window=0, start=0))
         assert "no trial named 'nope'" in header.error
         header, _ = replay.sample_episodes(
-            EpisodeRequest(trial="forward-50443", window=0, start=10_000)
+            EpisodeRequest(trial="reverse-50639", window=0, start=10_000)
         )
         assert header.error.startswith("bad_sample")
 
         # an upload of a database (a renamed copy is new content, the same bytes again are not)
-        copy = dataclasses.replace(trials["forward-50443"], name="forward-50443-copy")
+        copy = dataclasses.replace(trials["reverse-50639"], name="reverse-50639-copy")
         database = trials_to_bytes([copy])
         assert replay.upload_trials(database, actor_id="rec", seq=0).status == "stored"
         assert replay.upload_trials(database, actor_id="rec", seq=1).status == "duplicate"
@@ -126,7 +126,7 @@ def test_ingest_sample_and_restart(bus_env, bus_session, namespace, tmp_path, lo
 
 def test_cli_sample_prints_what_trials_episode_prints(bus_env, tmp_path, logs, trials):
     database = tmp_path / "db.mcap"
-    write_trials(database, [trials["forward-50443"]])
+    write_trials(database, [trials["reverse-50639"]])
     away = seasnake("replay", "ingest", str(database), env=bus_env)  # no server yet
     assert away.returncode == 3 and "no replay server answered" in away.stderr
     no_router = {**bus_env, "SEASNAKE_ZENOH_CONNECT": f"tcp/127.0.0.1:{free_port()}"}
@@ -136,7 +136,7 @@ def test_cli_sample_prints_what_trials_episode_prints(bus_env, tmp_path, logs, t
         assert result.returncode == 3 and result.stderr.count("\n") == 1, result.stderr
         assert "cannot reach the Zenoh router" in result.stderr
     with running_server(bus_env, tmp_path / "data", "--ingest", str(database)):
-        args = ["--trial", "forward-50443", "--window", "3", "--start", "211", "--length", "40"]
+        args = ["--trial", "reverse-50639", "--window", "3", "--start", "211", "--length", "40"]
         local = seasnake("trials", "episode", str(database), *args, "--json", env=bus_env)
         assert local.returncode == 0, local.stderr
 

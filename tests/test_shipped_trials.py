@@ -8,6 +8,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+from conftest import SHARED_TRIALS
+
 from seasnake.common.trial_db import read_trials, trial_infos
 from seasnake.deploy import COMPOSE_FILE, TRIAL_DB
 from seasnake.services.launcher.compose import load_services
@@ -17,23 +19,39 @@ from seasnake.services.launcher.presets import available_presets, load_preset
 REPO = Path(__file__).resolve().parents[1]
 
 
-def test_reimporting_the_raw_logs_reproduces_the_shipped_database(
-    tmp_path: Path, hardware_trials: Path
-) -> None:
-    fresh = tmp_path / "fresh.mcap"
+def _reimport(folders: list[Path], out: Path) -> dict[str, str]:
     result = subprocess.run(
-        [sys.executable, "-m", "seasnake.cli.app", "trials", "import", str(hardware_trials),
-         "--out", str(fresh), "--quiet"],
+        [sys.executable, "-m", "seasnake.cli.app", "trials", "import", *map(str, folders),
+         "--out", str(out), "--quiet"],
         capture_output=True, text=True, timeout=240,
     )  # fmt: skip
     assert result.returncode == 0, result.stderr
-    assert trial_infos(fresh) == trial_infos(TRIAL_DB)
-    shipped = [(t.name, t.content_digest()) for t in read_trials(TRIAL_DB)]
-    again = [(t.name, t.content_digest()) for t in read_trials(fresh)]
-    assert again == shipped
-    assert len(shipped) == 16 == len(list(hardware_trials.rglob("*.snake")))
+    return {t.name: t.content_digest() for t in read_trials(out)}
+
+
+def test_reimporting_the_raw_logs_reproduces_the_shipped_database(
+    tmp_path: Path, hardware_trials: Path
+) -> None:
+    """The example logs in examples/hardware-trials import to exactly their trials of the shipped
+    database; with all 16 raw logs beside the clone (CI's ../shared), the whole database."""
+    shipped = {t.name: t.content_digest() for t in read_trials(TRIAL_DB)}
+    assert len(shipped) == 16
     controllers = [info["controller"] for info in trial_infos(TRIAL_DB)]
     assert controllers.count("compliant") == 8 and controllers.count("learned") == 8
+    examples = _reimport([hardware_trials], tmp_path / "examples.mcap")
+    assert sorted(examples) == ["forward-50445", "reverse-50639", "reverse-50640"]
+    assert examples == {name: shipped[name] for name in examples}
+    if SHARED_TRIALS.is_dir():  # the optional extra source: every raw log
+        assert len(list(SHARED_TRIALS.rglob("*.snake"))) == 16
+        fresh = tmp_path / "fresh.mcap"
+        assert _reimport([SHARED_TRIALS], fresh) == shipped
+        assert trial_infos(fresh) == trial_infos(TRIAL_DB)
+
+
+def test_the_shipped_example_logs_are_small() -> None:
+    files = sorted((REPO / "examples" / "hardware-trials").rglob("*.snake"))
+    assert len(files) == 3 and all(f.stat().st_size < 1_000_000 for f in files)
+    assert sum(f.stat().st_size for f in files) < 2_000_000
 
 
 def test_the_database_is_package_data_next_to_the_compose_file() -> None:

@@ -240,11 +240,17 @@ def _fit_module():
     return module
 
 
-def test_fit_on_the_robot_logs_recovers_the_defaults(hardware_trials):
+def test_fit_on_the_robot_logs_recovers_the_defaults():
+    """On the 8 compliant trials of the shipped database (the robot's logs, imported)."""
+    from seasnake.common.trial_db import read_trials
+    from seasnake.deploy import TRIAL_DB
+
     fit_module = _fit_module()
-    paths = sorted((hardware_trials / "compliant").glob("*.snake"))
-    assert len(paths) == 8
-    fit = fit_module.fit_torque_sensor(paths)
+    trials = sorted(
+        (t for t in read_trials(TRIAL_DB) if t.controller == "compliant"), key=lambda t: t.name
+    )
+    assert len(trials) == 8
+    fit = fit_module.fit_torque_sensor(trials)
     fitted = TorqueSensorSpec.model_validate(fit_module.rounded_spec(fit["spec"]))
     default = TorqueSensorSpec()
     for kind in ("lateral", "dorsal"):
