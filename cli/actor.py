@@ -56,19 +56,25 @@ Credentials = Annotated[
 
 
 def _bus(connect: str | None, namespace: str | None, credentials: str | None = None) -> Any:
-    from seasnake.common.bus_settings import BusSettings
+    """Flags, then ``SEASNAKE_*``, then the latest ``seasnake up`` session
+    (``common/session_file.py``): with no flags an actor joins that session with one of its
+    spare identities (``RUN_DIR/guests``)."""
+    import os
 
-    overrides: dict[str, Any] = {}
-    if connect:
-        overrides["zenoh_connect"] = connect
-    if namespace:
-        overrides["namespace"] = namespace
-    if credentials:
-        overrides["credentials"] = credentials
+    from seasnake.common.session_file import client_bus, read_latest_session
+    from seasnake.services.actors.identity_pool import CLAIMS_ENV
+
     try:
-        return BusSettings(**overrides)
+        bus = client_bus(
+            "actor", connect=connect or None, namespace=namespace or None,
+            credentials=credentials or None, note=lambda line: typer.echo(line, err=True),
+        )  # fmt: skip
     except ValueError as exc:
         raise typer.BadParameter(str(exc).splitlines()[0]) from None
+    record = read_latest_session()
+    if record is not None and record.actors is not None and bus.credentials == record.actors:
+        os.environ.setdefault(CLAIMS_ENV, str(record.actor_claims))  # this session's claims
+    return bus
 
 
 def _settings(cls: type[S], **flags: Any) -> S:

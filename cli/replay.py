@@ -55,23 +55,29 @@ def _ask_server(
     no server answers."""
     import zenoh
 
-    from seasnake.common.bus import session_scope, zenoh_error_reason
-    from seasnake.common.bus_settings import BusSettings
+    from seasnake.common.bus import connect_failure_hint, session_scope, zenoh_error_reason
+    from seasnake.common.credentials import CredentialsError
     from seasnake.common.keys import Keys
+    from seasnake.common.session_file import client_bus
     from seasnake.services.replay.client import ReplayClient, ReplayUnavailable
 
-    given = {"zenoh_connect": connect, "namespace": namespace}
-    bus = BusSettings(**{k: v for k, v in given.items() if v is not None})
+    # flags, then SEASNAKE_* (SEASNAKE_CREDENTIALS too), then the latest `seasnake up` session
+    bus = client_bus(
+        "operator", connect=connect, namespace=namespace,
+        note=lambda line: typer.echo(line, err=True),
+    )  # fmt: skip
     try:
         with session_scope(bus) as session:
             return request(ReplayClient(session, Keys(bus.namespace)))
     except zenoh.ZError as exc:
         router = ",".join(bus.zenoh_connect)
         _fail(
-            f"cannot reach the Zenoh router at {router} ({zenoh_error_reason(exc)});"
-            " check SEASNAKE_ZENOH_CONNECT",
+            f"cannot reach the Zenoh router at {router} ({zenoh_error_reason(exc)}); "
+            f"{connect_failure_hint(bus)} (check SEASNAKE_ZENOH_CONNECT)",
             EXIT_UNAVAILABLE,
         )
+    except CredentialsError as exc:
+        _fail(f"{exc}", EXIT_UNAVAILABLE)
     except ReplayUnavailable as exc:
         _fail(f"{exc}; start one with `seasnake replay`", EXIT_UNAVAILABLE)
 

@@ -192,15 +192,15 @@ def status(
     from rich.console import Console
     from rich.live import Live
 
-    from seasnake.common.bus import open_session, zenoh_error_reason
-    from seasnake.common.bus_settings import BusSettings
+    from seasnake.common.bus import connect_failure_hint, open_session, zenoh_error_reason
     from seasnake.common.credentials import CredentialsError
     from seasnake.common.keys import Keys
+    from seasnake.common.session_file import client_bus
 
-    bus_given = {"zenoh_connect": connect, "namespace": namespace, "credentials": credentials}
-    bus = BusSettings(**{k: v for k, v in bus_given.items() if v is not None})
-    if insecure:
-        bus.credentials = None
+    bus = client_bus(
+        "reader", connect=connect, namespace=namespace, credentials=credentials,
+        insecure=insecure, note=lambda line: typer.echo(line, err=True),
+    )  # fmt: skip
     keys = Keys(bus.namespace)
     via = ",".join(bus.zenoh_connect)
     nobody = (
@@ -219,16 +219,9 @@ def status(
         typer.echo(f"error: {exc}", err=True)
         raise typer.Exit(2) from None
     except zenoh.ZError as exc:
-        hint = (
-            "A secure session (the default of `seasnake up`) needs --credentials "
-            "RUN_DIR/credentials/reader."
-            if bus.credentials is None
-            else "Do these credentials belong to that session's router?"
-        )
         typer.echo(
             f"error: cannot reach the Zenoh router at {','.join(bus.zenoh_connect)} "
-            f"({zenoh_error_reason(exc)}). Is `seasnake up` running? Check "
-            f"SEASNAKE_ZENOH_CONNECT (or --connect). {hint}",
+            f"({zenoh_error_reason(exc)}). {connect_failure_hint(bus)}",
             err=True,
         )
         raise typer.Exit(1) from None

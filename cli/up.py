@@ -48,8 +48,12 @@ def up(
         float | None, typer.Option(help="stop after this many seconds (default: the preset's)")
     ] = None,
     listen: Annotated[
-        str, typer.Option(help="endpoint of the embedded router")
-    ] = "tcp/127.0.0.1:7447",
+        str | None,
+        typer.Option(
+            help="endpoint of the embedded router (default tls/127.0.0.1:7447; with --insecure "
+            "tcp/127.0.0.1:7447)"
+        ),
+    ] = None,
     namespace: Annotated[
         str | None, typer.Option(help="training namespace (env SEASNAKE_NAMESPACE)")
     ] = None,
@@ -76,22 +80,43 @@ def up(
             max=100,
         ),
     ] = 2,
+    tensorboard: Annotated[
+        bool,
+        typer.Option(
+            "--tensorboard/--no-tensorboard",
+            help="the learner's TensorBoard scalars in RUN_DIR/tensorboard/learner (view: "
+            "tensorboard --logdir RUN_DIR/tensorboard)",
+        ),
+    ] = True,
 ) -> None:
     """Run a local training session: embedded router + the compose file's services."""
     import logging
 
-    from seasnake.services.launcher.session import SessionError, SessionOptions, run_session
+    from seasnake.services.launcher.session import (
+        DEFAULT_LISTEN,
+        SessionError,
+        SessionOptions,
+        run_session,
+    )
 
     logging.basicConfig(level=logging.WARNING, format="%(name)s %(levelname)s %(message)s")
     if not file.is_file():
         raise typer.BadParameter(
             f"no compose file at {file}; run from the repository root or pass -f FILE"
         )
+    if listen is None:
+        listen = DEFAULT_LISTEN
+    elif not insecure and listen.startswith("tcp/"):
+        typer.echo(
+            f"seasnake up: --listen {listen}: a secure session (the default) speaks TLS only, so "
+            f"it listens on tls/{listen.removeprefix('tcp/')} (add --insecure for an open tcp bus)",
+            err=True,
+        )
     try:
         options = SessionOptions(
             compose_file=file, preset=preset, scale=_parse_scale(scale or []), duration=duration,
             listen=listen, namespace=namespace, run_dir=run_dir, print_plan=print_plan,
-            insecure=insecure, guests=guests,
+            insecure=insecure, guests=guests, tensorboard=tensorboard,
         )  # fmt: skip
         code = run_session(options, echo=typer.echo)
     except SessionError as exc:

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import json
 import logging
+import socket
 import threading
 import time
 from collections.abc import Iterator
@@ -96,6 +97,39 @@ def client_config(settings: BusSettings) -> zenoh.Config:
     }
     config.insert_json5("transport/link/tls", json.dumps(tls))
     return config
+
+
+def _listening(address: str, timeout_s: float = 0.5) -> bool:
+    """Whether something accepts TCP connections at ``HOST:PORT`` (a plain socket, no Zenoh)."""
+    host, _, port = address.rpartition(":")
+    try:
+        with socket.create_connection((host.strip("[]"), int(port)), timeout=timeout_s):
+            return True
+    except (OSError, ValueError):
+        return False
+
+
+def connect_failure_hint(settings: BusSettings) -> str:
+    """One sentence on why a session could not open: nobody listens, or a secure router was
+    asked without credentials (or with credentials it does not accept)."""
+    addresses = [e.partition("/")[2] for e in settings.zenoh_connect if "/" in e]
+    if not any(_listening(a) for a in addresses):
+        return (
+            f"Nothing listens at {', '.join(addresses) or settings.zenoh_connect}: is "
+            "`seasnake up` (or a router) running there?"
+        )
+    if settings.credentials is None:
+        return (
+            f"Something listens at {', '.join(addresses)} but refuses an open tcp session: a "
+            "secure session (the default of `seasnake up`) speaks TLS and needs --credentials "
+            "RUN_DIR/credentials/reader (an actor: RUN_DIR/guests); from the directory "
+            "`seasnake up` was started in, it is found with no flags (runs/latest-session.json)."
+        )
+    return (
+        f"The router at {', '.join(addresses)} refused the TLS session with the credentials "
+        f"{settings.credentials}: are they that session's (RUN_DIR/credentials/...)? A session "
+        "started with --insecure speaks open tcp (then pass --insecure)."
+    )
 
 
 def open_session(settings: BusSettings | None = None) -> zenoh.Session:
@@ -188,7 +222,10 @@ def connect_with_backoff(
             reason = zenoh_error_reason(exc)
             if deadline is not None and time.monotonic() >= deadline:
                 raise ConnectTimeout(settings.zenoh_connect, reason) from None
-            log.warning("%s: no router at %s (%s); retrying", who, settings.zenoh_connect, reason)
+            log.warning(
+                "%s: no router at %s (%s); retrying. %s",
+                who, settings.zenoh_connect, reason, connect_failure_hint(settings),
+            )  # fmt: skip
         if stop.wait(delay):
             return None
         delay = min(delay * 2, max_delay_s)

@@ -9,6 +9,13 @@ evaluation of the final checkpoint.
 Secure by default: throwaway credentials under ``<run-dir>/credentials`` (one identity per
 process, ``services/launcher/credentials.py``), the router on TLS with the access control of
 ``common/access_policy.py``; ``--insecure`` keeps the open ``tcp`` bus for loopback experiments.
+
+Found, not typed: the session records its endpoint and its client identities (``reader``,
+``operator``, a pool of spare actor identities in ``<run-dir>/guests``) in
+``<run-dir>/session.json`` and in ``runs/latest-session.json`` (``common/session_file.py``), so
+``seasnake status``, ``seasnake actor ...`` and ``seasnake replay ...`` from another shell find
+it with no flags. The learner writes TensorBoard scalars to ``<run-dir>/tensorboard/learner``
+unless the preset names its own directory or ``--no-tensorboard`` is given.
 """
 
 from __future__ import annotations
@@ -30,10 +37,17 @@ from seasnake.common.bus import open_session, query_json, start_router, tls_endp
 from seasnake.common.bus_settings import BusSettings
 from seasnake.common.credentials import CredentialsError
 from seasnake.common.keys import Keys
+from seasnake.common.session_file import (
+    SessionRecord,
+    latest_session_path,
+    remove_session_record,
+    write_session_record,
+)
 from seasnake.deploy import COMPOSE_FILE
 from seasnake.services.launcher.compose import ComposeError, load_services
 from seasnake.services.launcher.credentials import (
     CREDENTIALS_DIR,
+    OPERATOR,
     READER,
     guest_names,
     role_of,
@@ -48,7 +62,10 @@ from seasnake.services.launcher.summary import checkpoint_dir_of, summarize
 from seasnake.services.launcher.supervisor import Supervisor
 
 log = logging.getLogger("seasnake.launcher")
-DEFAULT_LISTEN = "tcp/127.0.0.1:7447"
+DEFAULT_LISTEN = "tcp/127.0.0.1:7447"  # spoken as tls/127.0.0.1:7447 unless --insecure
+GUESTS_DIR = "guests"  # the pool of spare actor identities a joining actor claims one of
+TENSORBOARD_DIR = "tensorboard"
+LEARNER_TENSORBOARD_ENV = "SEASNAKE_LEARNER_TENSORBOARD_DIR"
 INTERRUPTED_EXIT = 130  # 128 + SIGINT, what a shell reports for a Ctrl-C
 
 
@@ -66,6 +83,7 @@ class SessionOptions(BaseModel):
     stop_timeout_s: float = Field(default=30.0, gt=0)
     insecure: bool = False
     guests: int = Field(default=2, ge=0, le=100)
+    tensorboard: bool = True
 
 
 class SessionError(RuntimeError):
@@ -83,6 +101,8 @@ def prepare(options: SessionOptions) -> tuple[list[ProcessSpec], Preset, Path, s
             services, preset, router_endpoint=options.listen, run_dir=run_dir.resolve(),
             namespace=namespace, scale=options.scale,
         )  # fmt: skip
+        if options.tensorboard:
+            plan = with_tensorboard(plan, services, run_dir.resolve() / TENSORBOARD_DIR)
         if options.insecure:
             plan = without_credentials(plan)
         else:
@@ -91,6 +111,19 @@ def prepare(options: SessionOptions) -> tuple[list[ProcessSpec], Preset, Path, s
     except (ComposeError, PresetError, CredentialsError) as exc:
         raise SessionError(str(exc)) from None
     return plan, preset, run_dir, namespace
+
+
+def with_tensorboard(plan: list[ProcessSpec], services: dict, directory: Path) -> list[ProcessSpec]:
+    """Learner processes write TensorBoard scalars under ``directory/<process>`` (a preset's own
+    ``--tensorboard-dir`` flag or variable wins: flags beat the environment)."""
+    out = []
+    for spec in plan:
+        service = services.get(spec.service)
+        if service is not None and role_of(service) == "learner":
+            env = {LEARNER_TENSORBOARD_ENV: str(directory / spec.name), **spec.env}
+            spec = spec.model_copy(update={"env": env})
+        out.append(spec)
+    return out
 
 
 def router_endpoint(options: SessionOptions) -> str:
@@ -105,9 +138,35 @@ def _make_credentials(options: SessionOptions, plan: list[ProcessSpec], run_dir:
     roles = {name: role_of(service) for name, service in services.items()}
     try:
         session_credentials(plan, root, roles, guests=options.guests)
+        pool = run_dir.resolve() / GUESTS_DIR
+        pool.mkdir(parents=True, exist_ok=True)
+        for name in guest_names(options.guests):  # the pool a joining actor claims one of
+            link = pool / name
+            if link.is_symlink():  # a run directory used again
+                link.unlink()
+            link.symlink_to(root / name, target_is_directory=True)
     except (CredentialsError, OSError) as exc:
         raise SessionError(f"cannot write the session's credentials in {root}: {exc}") from None
     return root
+
+
+def session_record(
+    options: SessionOptions, run_dir: Path, namespace: str, credentials: Path | None
+) -> SessionRecord:
+    """What a client needs to find this session (``common/session_file.py``)."""
+    guests = run_dir.resolve() / GUESTS_DIR
+    return SessionRecord(
+        endpoint=router_endpoint(options),
+        namespace=namespace,
+        secure=credentials is not None,
+        run_dir=run_dir.resolve(),
+        pid=os.getpid(),
+        started_at=time.time(),
+        reader=None if credentials is None else credentials / READER,
+        operator=None if credentials is None else credentials / OPERATOR,
+        actors=guests if credentials is not None and options.guests else None,
+        actor_claims=run_dir.resolve() / "claims",
+    )
 
 
 def run_session(options: SessionOptions, echo: Callable[[str], None] = print) -> int:
@@ -142,6 +201,12 @@ def run_session(options: SessionOptions, echo: Callable[[str], None] = print) ->
     session = open_session(bus)
     keys = Keys(namespace)
     monitor = SessionMonitor(session, keys)
+    record = session_record(options, run_dir, namespace, credentials)
+    try:
+        latest = write_session_record(record)
+    except OSError as exc:  # a read-only working directory: the session runs, flags are needed
+        latest = None
+        log.warning("cannot record the session in %s: %s", latest_session_path(), exc)
     echo(
         f"seasnake up: preset {preset.name!r}, {len(plan)} processes, router {endpoint}"
         f", namespace {namespace}, logs in {run_dir / 'logs'}"
@@ -149,12 +214,15 @@ def run_session(options: SessionOptions, echo: Callable[[str], None] = print) ->
     if credentials is None:
         echo("seasnake up: --insecure: the bus is open to anyone who can reach it")
     else:
-        guests = guest_names(options.guests)
+        echo(f"seasnake up: credentials in {credentials} (TLS + access control)")
+    if latest is not None:
         echo(
-            f"seasnake up: credentials in {credentials} (TLS + access control); "
-            f"`seasnake status --connect {endpoint} --credentials {credentials / READER}`"
-            + (f"; join an actor with --credentials {credentials / guests[0]}" if guests else "")
+            f"seasnake up: session recorded in {latest}: from another shell in this directory, "
+            "`seasnake status` and `seasnake actor env` find it with no flags"
+            + ("" if credentials is None or options.guests else " (no --guests: no actor joins)")
         )
+    if options.tensorboard:
+        echo(f"seasnake up: TensorBoard: tensorboard --logdir {run_dir / TENSORBOARD_DIR}")
     end = None if duration is None else time.monotonic() + duration
     try:
         healthy: set[str] = set()
@@ -195,6 +263,8 @@ def run_session(options: SessionOptions, echo: Callable[[str], None] = print) ->
         monitor.close()
         session.close()
         router.close()
+        if latest is not None:
+            remove_session_record(record)
         for sig, handler in previous.items():
             signal.signal(sig, handler)
     bad = {name: code for name, code in codes.items() if code not in (0, None, -15, 143)}
