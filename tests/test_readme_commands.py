@@ -117,7 +117,7 @@ def test_every_using_it_command_runs_as_written(tmp_path: Path) -> None:
         "trials import", "trials info", "trials score", "trials episode", "trials generate",
         "eval --policy",
     ]  # fmt: skip
-    assert names[6:] == ["up", "status", "actor env", "eval --policy"]
+    assert names[6:] == ["up", "status", "actor env", "replay sample", "eval --policy"]
     clone = Clone(tmp_path / "clone")
 
     # the offline commands, one after the other
@@ -132,8 +132,9 @@ def test_every_using_it_command_runs_as_written(tmp_path: Path) -> None:
     assert [len(episode[k]) for k in ("states", "actions", "rewards")] == [89, 89, 89]
     _ok(clone.run(shortened(commands[4])))
     assert (clone.root / "sim.mcap").is_file()
-    compliant = json.loads(_ok(clone.run(shortened(commands[5]))).stdout)
-    assert (clone.root / "fig4.png").read_bytes()[:4] == b"\x89PNG", compliant
+    compliant = json.loads(_ok(clone.run(shortened(commands[5]))).stdout)["controllers"]
+    assert len(compliant["compliant"]["trials"]) == 1
+    assert (clone.root / "fig4.png").read_bytes()[:4] == b"\x89PNG"
 
     # a session, then status and one more actor from "other shells", as written
     port = free_port()
@@ -172,6 +173,10 @@ def test_every_using_it_command_runs_as_written(tmp_path: Path) -> None:
         actor_log = (tmp_path / "actor.log").read_text()
         assert "using the session of" in actor_log and "guest-1: connected" in actor_log
 
+        # the session's replay serves what `trials episode` cut from the local database
+        served = json.loads(_ok(clone.run(commands[9])).stdout)
+        assert served == episode
+
         # Ctrl-C ends the session; a second Ctrl-C skips the evaluation (the session says so)
         os.killpg(up.pid, signal.SIGINT)
         wait_until(lambda: "evaluating the final checkpoint" in up_log.read_text(), 120, 0.5,
@@ -198,6 +203,9 @@ def test_every_using_it_command_runs_as_written(tmp_path: Path) -> None:
     assert steps == sorted(steps) and steps[-1] >= 1  # the step is the learner's version
 
     # the last command evaluates the session's checkpoints (runs/<time> is that run directory)
-    evaluate = [a.replace("runs/<time>", str(run_dir.relative_to(clone.root))) for a in commands[9]]
-    report = json.loads(_ok(clone.run(shortened(evaluate))).stdout)
-    assert report, report
+    evaluate = [
+        a.replace("runs/<time>", str(run_dir.relative_to(clone.root))) for a in commands[10]
+    ]
+    controllers = json.loads(_ok(clone.run(shortened(evaluate))).stdout)["controllers"]
+    assert sorted(controllers) == ["checkpoints", "compliant"], controllers
+    assert all(len(c["trials"]) == 1 and math.isfinite(c["mean"]) for c in controllers.values())
