@@ -72,6 +72,17 @@ def learner(
     queue_size: Annotated[int | None, option(S, "queue_size")] = None,
     queue_max_bytes: Annotated[int | None, option(S, "queue_max_bytes")] = None,
     max_frame_bytes: Annotated[int | None, option(S, "max_frame_bytes")] = None,
+    actor_queue: Annotated[int | None, option(S, "actor_queue")] = None,
+    fair_share: Annotated[float | None, option(S, "fair_share")] = None,
+    share_window_s: Annotated[float | None, option(S, "share_window_s")] = None,
+    actor_rate: Annotated[float | None, option(S, "actor_rate")] = None,
+    actor_burst: Annotated[int | None, option(S, "actor_burst")] = None,
+    max_env_steps_per_gradient: Annotated[
+        int | None, option(S, "max_env_steps_per_gradient")
+    ] = None,
+    max_metric_abs: Annotated[float | None, option(S, "max_metric_abs")] = None,
+    robust: Annotated[bool | None, option(S, "robust", "--robust/--no-robust")] = None,
+    robust_norm_factor: Annotated[float | None, option(S, "robust_norm_factor")] = None,
     actor_hidden: Annotated[str | None, option(S, "actor_hidden")] = None,
     critic_hidden: Annotated[int | None, option(S, "critic_hidden")] = None,
     seed: Annotated[int | None, option(S, "seed")] = None,

@@ -348,7 +348,7 @@ class TrialWriter:
         self._writer.finish()
         if self._path is not None and self._tmp is not None:
             self._stream.close()
-            os.chmod(self._tmp, 0o644)  # the temporary file was private (0600)
+            os.chmod(self._tmp, 0o666 & ~_umask())  # the temporary file was 0600: as open()
             os.replace(self._tmp, self._path)
 
     def abort(self) -> None:
@@ -612,3 +612,14 @@ def trial_infos(source: Path | str | bytes | BinaryIO) -> list[dict[str, Any]]:
                 raise TrialDBError(f"{what}: trial metadata lacks {key!r}")
         infos.append(info)
     return infos
+
+
+def _umask() -> int:
+    """This process's umask (from /proc: setting it to read it would race other threads)."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("Umask:"):
+                return int(line.split()[1], 8)
+    except (OSError, ValueError):
+        pass
+    return 0o022

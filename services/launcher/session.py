@@ -1,10 +1,11 @@
 """``seasnake up``: one local training session from the compose file.
 
-The launcher holds the embedded Zenoh router (standing in for the router container), starts the
-planned processes in dependency order (waiting on a dependency's status key when compose asks for
-``service_healthy``), prints a live status line, and ends after ``--duration`` or on Ctrl-C /
-SIGTERM: every process stopped in stop order (the learner checkpoints on SIGTERM), then a short
-evaluation of the final checkpoint.
+The launcher runs the Zenoh router as a supervised child (standing in for the router container;
+restarted if it dies: ``router_process.py``), starts the planned processes in dependency order
+(waiting on a dependency's status key when compose asks for ``service_healthy``), prints a
+live status line, and ends after ``--duration`` or on Ctrl-C / SIGTERM: every process stopped
+in stop order (the learner checkpoints on SIGTERM), then a short evaluation of the final
+checkpoint.
 
 Secure by default: throwaway credentials under ``<run-dir>/credentials`` (one identity per
 process, ``services/launcher/credentials.py``), the router on TLS with the access control of
@@ -23,13 +24,13 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-import zenoh
 from pydantic import BaseModel, Field
 
-from seasnake.common.bus import open_session, query_json, start_router, tls_endpoints
+from seasnake.common.bus import open_session, query_json, tls_endpoints
 from seasnake.common.bus_settings import BusSettings
 from seasnake.common.credentials import CredentialsError
 from seasnake.common.keys import Keys
+from seasnake.common.private_files import make_private
 from seasnake.deploy import COMPOSE_FILE
 from seasnake.services.launcher.compose import ComposeError, load_services
 from seasnake.services.launcher.credentials import (
@@ -44,6 +45,7 @@ from seasnake.services.launcher.credentials import (
 from seasnake.services.launcher.monitor import SessionMonitor, status_line
 from seasnake.services.launcher.plan import ProcessSpec, build_plan
 from seasnake.services.launcher.presets import Preset, PresetError, load_preset
+from seasnake.services.launcher.router_process import RouterStartError, SupervisedRouter
 from seasnake.services.launcher.summary import checkpoint_dir_of, summarize
 from seasnake.services.launcher.supervisor import Supervisor
 
@@ -125,11 +127,18 @@ def run_session(options: SessionOptions, echo: Callable[[str], None] = print) ->
         reason[0] = signal.Signals(signum).name
         stop.set()
 
-    run_dir.mkdir(parents=True, exist_ok=True)
+    make_private(run_dir)  # 0700/0600 for everything the session writes (docs/security.md)
     credentials = None if options.insecure else _make_credentials(options, plan, run_dir)
+    # the router is a supervised child, restarted if it dies (services/launcher/router_process)
+    router = SupervisedRouter(
+        options.listen,
+        None if credentials is None else credentials / "router",
+        run_dir / "logs" / "router.log",
+        echo,
+    )
     try:
-        router = start_router([options.listen], credentials=credentials)
-    except zenoh.ZError as exc:  # the endpoint is taken, or not a valid endpoint
+        router.start()
+    except RouterStartError as exc:  # the endpoint is taken, or not a valid endpoint
         raise SessionError(
             f"cannot listen on {options.listen} ({exc}); is another session running? "
             "Try --listen tcp/127.0.0.1:PORT with a free port."

@@ -28,11 +28,12 @@ class ActorRecord:
     packets: int = 0
     applied: int = 0
     rejected: int = 0
+    dropped: int = 0  # frames refused unread: this actor's queue was full (queue_full)
     env_steps: int = 0
     episodes: int = 0
     returns: deque[float] = field(default_factory=lambda: deque(maxlen=100))
 
-    def as_dict(self) -> dict[str, Any]:
+    def as_dict(self, total_applied: int = 0, recent_share: float = 0.0) -> dict[str, Any]:
         mean = sum(self.returns) / len(self.returns) if self.returns else None
         return {
             "id": self.id,
@@ -44,6 +45,9 @@ class ActorRecord:
             "packets": self.packets,
             "applied": self.applied,
             "rejected": self.rejected,
+            "dropped": self.dropped,
+            "share": round(self.applied / total_applied, 4) if total_applied else 0.0,
+            "recent_share": recent_share,
             "env_steps": self.env_steps,
             "episodes": self.episodes,
             "mean_return": mean,
@@ -101,8 +105,16 @@ class ActorRegistry:
         record.episodes += packet.episodes
         record.returns.extend(r for r in packet.episode_returns if math.isfinite(r))
 
-    def snapshot(self) -> list[dict[str, Any]]:
-        """Actors as plain dicts, alive ones first, then by id."""
+    def dropped(self, actor_id: str) -> None:
+        """One frame of ``actor_id`` refused unread (its queue was full)."""
+        self._record(actor_id).dropped += 1
+
+    def snapshot(self, shares: dict[str, float] | None = None) -> list[dict[str, Any]]:
+        """Actors as plain dicts, alive ones first, then by id. ``share``: of all applied
+        gradients; ``recent_share``: of the frames the inbox handed out lately (``shares``)."""
+        total = sum(r.applied for r in self._actors.values())
+        shares = shares or {}
         return [
-            r.as_dict() for r in sorted(self._actors.values(), key=lambda r: (not r.alive, r.id))
+            r.as_dict(total, shares.get(r.id, 0.0))
+            for r in sorted(self._actors.values(), key=lambda r: (not r.alive, r.id))
         ]

@@ -37,6 +37,8 @@ REJECTION_REASONS = (
     "stale",
     "duplicate",
     "queue_full",
+    "implausible_counters",
+    "outlier_norm",
 )
 
 

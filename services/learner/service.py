@@ -42,6 +42,7 @@ from seasnake.services.learner.actor_registry import ActorRegistry
 from seasnake.services.learner.checkpointing import CheckpointPolicy
 from seasnake.services.learner.inbox import Inbox
 from seasnake.services.learner.kind import LearnerKind, Rejected, make_kind
+from seasnake.services.learner.screen import PacketScreen
 from seasnake.services.learner.settings import LearnerSettings
 from seasnake.services.learner.status import LearnerStats
 from seasnake.services.learner.tensorboard import TensorBoardLog
@@ -72,12 +73,23 @@ class LearnerService(Learner, Saveable):
         self.keys = Keys(self.bus.namespace)
         self.algorithm: LearnerKind = make_kind(settings)
         self.stats = LearnerStats()
+        self.stats.max_metric_abs = settings.max_metric_abs
         self.actors = ActorRegistry()
         self.resumed_from: Path | None = None
         self.learner_id = uuid.uuid4().hex[:16]  # this run; actors see restarts through it
         self._lock = threading.Lock()
         self._stop = threading.Event()
-        self.inbox = Inbox(settings.queue_size, settings.queue_max_bytes, settings.max_frame_bytes)
+        self.inbox = Inbox(
+            settings.queue_size,
+            settings.queue_max_bytes,
+            settings.max_frame_bytes,
+            per_sender=settings.actor_queue,
+            fair_share=settings.fair_share,
+            window_s=settings.share_window_s,
+            rate=settings.actor_rate,
+            burst=settings.actor_burst,
+        )
+        self.screen = PacketScreen(settings)
         self.weights = WeightsPublisher(
             self.keys.learner_weights,
             self.algorithm.spec,
@@ -231,12 +243,14 @@ class LearnerService(Learner, Saveable):
             return
         with self._lock:
             try:
+                self.screen.check(packet, arrays)  # counters and (robust) norms: issue 25
                 applied = self.algorithm.apply_gradient(packet, arrays)
             except Rejected as exc:
                 self.stats.reject(exc.reason, exc.detail)
                 self.actors.packet(packet, applied=False)
                 return
             now = time.time()
+            self.screen.applied(applied.grad_norm)
             self.stats.record_applied(
                 packet, applied.lag, applied.grad_norm, applied.clipped, now, applied.own_lag
             )
@@ -283,7 +297,12 @@ class LearnerService(Learner, Saveable):
         """Queue one frame as the bus callback does; ``False`` (and counted) when refused."""
         with self._lock:
             self.stats.received += 1
-        return self.inbox.submit(frame, self._reject, sender)
+        return self.inbox.submit(frame, self._reject, sender, self._dropped)
+
+    def _dropped(self, sender: str | None) -> None:
+        if sender is not None:
+            with self._lock:
+                self.actors.dropped(sender)
 
     def _reject(self, reason: str, detail: str) -> None:
         with self._lock:
@@ -291,12 +310,20 @@ class LearnerService(Learner, Saveable):
 
     def _on_gradient(self, sample: zenoh.Sample) -> None:
         payload = sample.payload
+        sender = sender_of(sample.key_expr)
         if len(payload) > self.settings.max_frame_bytes:  # refuse before copying it
             with self._lock:
                 self.stats.received += 1
             self._reject("too_large", f"{len(payload)} bytes")
             return
-        self.submit(payload.to_bytes(), sender=sender_of(sample.key_expr))
+        if not self.inbox.has_room(sender):  # a flooding sender's frames: dropped uncopied
+            with self._lock:
+                self.stats.received += 1
+                self.stats.reject("queue_full", f"{sender}'s queue is full")
+                if sender is not None:
+                    self.actors.dropped(sender)
+            return
+        self.submit(payload.to_bytes(), sender=sender)
 
     # weights -------------------------------------------------------------------------------
     def _publish(self) -> None:
@@ -326,7 +353,7 @@ class LearnerService(Learner, Saveable):
                 max_own_lag=kind_status.get("max_own_lag"),
                 queued=len(self.inbox),
                 queue_size=self.settings.queue_size,
-                actors=self.actors.snapshot(),
+                actors=self.actors.snapshot(self.inbox.shares()),
                 config=self.settings.model_dump(mode="json"),
                 extra={
                     "namespace": self.bus.namespace,
@@ -340,6 +367,8 @@ class LearnerService(Learner, Saveable):
                 },
             )
             doc["gradients"]["queued_bytes"] = self.inbox.queued_bytes
+            doc["gradients"]["throttled"] = self.inbox.throttled
+            doc["gradients"]["screen"] = self.screen.status()
         return doc
 
     def _on_status(self, query: zenoh.Query) -> None:

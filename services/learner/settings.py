@@ -97,6 +97,53 @@ class LearnerSettings(ProcessSettings):
         default=16 * 1024 * 1024, gt=0, description="larger gradient frames are refused unread"
     )
 
+    # insiders: what one identity may take of the learner (docs/security.md) ----------------
+    actor_queue: int = Field(
+        default=1024,
+        ge=1,
+        description="frames queued per sending identity; past it that identity's frames are "
+        "dropped (queue_full), not the others'",
+    )
+    fair_share: float = Field(
+        default=1.0,
+        ge=0,
+        description="an identity is served only while its share of the frames handled in the "
+        "last share_window_s is at most fair_share x 1/(identities active) (+1 frame); "
+        "0 = off (plain round robin). Raise it when honest actors differ much in speed",
+    )
+    share_window_s: float = Field(
+        default=10.0, gt=0, description="the horizon of the fair-share bound and of status shares"
+    )
+    actor_rate: float = Field(
+        default=0.0,
+        ge=0,
+        description="most gradients handled per second per identity (token bucket, burst "
+        "actor_burst); 0 = no rate bound",
+    )
+    actor_burst: int = Field(default=16, ge=1, description="token bucket size of actor_rate")
+    max_env_steps_per_gradient: int = Field(
+        default=65_536,
+        ge=1,
+        description="a packet claiming more env steps than one gradient's batch can hold is "
+        "rejected (implausible_counters); episodes may not exceed its env steps",
+    )
+    max_metric_abs: float = Field(
+        default=1e6,
+        gt=0,
+        description="episode returns beyond this magnitude reject the packet "
+        "(implausible_counters); losses beyond it are left out of the status means",
+    )
+    robust: bool = Field(
+        default=False,
+        description="screen gradients against a running estimate of the norm (outlier_norm)",
+    )
+    robust_norm_factor: float = Field(
+        default=4.0,
+        gt=1,
+        description="robust: a gradient whose norm exceeds this x the running median norm of "
+        "the last 256 applied ones is rejected (outlier_norm)",
+    )
+
     connect_timeout_s: float = Field(
         default=30.0, ge=0, description="keep retrying the router this long at start"
     )

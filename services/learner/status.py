@@ -73,6 +73,9 @@ class LearnerStats:
         }
         self.last_error: str | None = None
         self.last_update_at: float | None = None
+        self.max_metric_abs = (
+            math.inf
+        )  # losses beyond it stay out of the means (the service sets it)
 
     # updates -------------------------------------------------------------------------------
     def reject(self, reason: str, detail: str | None = None) -> None:
@@ -115,7 +118,7 @@ class LearnerStats:
             (self.value_loss, packet.value_loss),
             (self.entropy, packet.entropy),
         ):
-            if math.isfinite(value):
+            if math.isfinite(value) and abs(value) <= self.max_metric_abs:
                 window.append(value)
 
     def mark_rate(self, updates: int) -> None:

@@ -1,9 +1,9 @@
 """Publishing the learner's weights (``learner/weights``): a put after updates, a get any time.
 
 Actors only use the newest weights, so while more input is already waiting the learner defers a
-put until the inbox drains or ``COALESCE_MAX`` updates pass (``coalesce``); the newest version
-always goes out once the learner is idle. The get (queryable) answers the current version: from
-the last published frame when it is current, else encoded on the spot.
+put until the inbox drains, ``COALESCE_MAX`` updates or ``COALESCE_MAX_S`` pass (``coalesce``);
+the newest version always goes out once the learner is idle. The get (queryable) answers the
+current version: from the last published frame when it is current, else encoded on the spot.
 
 Weights are put with Zenoh's default congestion control (DROP): only the newest matters, and the
 queryable serves it to anyone who missed a put.
@@ -12,6 +12,7 @@ queryable serves it to anyone who missed a put.
 from __future__ import annotations
 
 import threading
+import time
 
 import numpy as np
 import zenoh
@@ -21,6 +22,9 @@ from seasnake.common.messages.learner import WeightsMessage
 from seasnake.common.model import ModelSpec
 
 COALESCE_MAX = 32  # with a backlog, publish at least every this many updates
+# ... or this often: a backlog that never drains (a flooding sender held to its fair share)
+# must not hold the other actors' weights back by 32 slow updates (issue 25)
+COALESCE_MAX_S = 0.02
 
 
 class WeightsPublisher:
@@ -36,6 +40,7 @@ class WeightsPublisher:
         self.coalesce = coalesce
         self.published = 0  # puts
         self.published_version = -1
+        self._published_at = 0.0
         self._publisher: zenoh.Publisher | None = None
         self._lock = threading.Lock()
         self._cache: tuple[int, bytes] | None = None  # the last frame put
@@ -58,7 +63,9 @@ class WeightsPublisher:
         behind = version - self.published_version
         if behind < self.publish_every:
             return False
-        return not (self.coalesce and backlog and behind < COALESCE_MAX)
+        if not (self.coalesce and backlog and behind < COALESCE_MAX):
+            return True
+        return time.monotonic() - self._published_at >= COALESCE_MAX_S
 
     def publish(self, version: int, params: np.ndarray) -> None:
         """Put ``version`` (learner thread only: it is the only writer)."""
@@ -67,6 +74,7 @@ class WeightsPublisher:
         frame = self.frame(version, params)
         self._publisher.put(frame)
         self.published_version = version
+        self._published_at = time.monotonic()
         with self._lock:
             self._cache = (version, frame)
             self.published += 1

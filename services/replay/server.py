@@ -93,6 +93,8 @@ def build_tables(settings: ReplaySettings) -> Tables:
         defaults,
         list(settings.tables),
         max_tables=settings.max_tables,
+        tables_per_identity=settings.tables_per_identity,
+        env_ids=settings.env_ids,
         signature_from_env=settings.signature_from_env,
         max_sample_bytes=settings.max_sample_bytes,
     )
@@ -228,6 +230,7 @@ class ReplayServer:
                 continue
             self._seen.add(block.key)
             table.insert([block])
+            self.writer.quota.add(block)
             self.writer.stored_transitions += block.count
         self.trial_store.index_recovered(report.trials)
         report.blocks = []
@@ -447,4 +450,11 @@ class ReplayServer:
                 "stream_fsync_s": self.settings.stream_fsync_s,
             },
             "tables": {table.name: table.status() for table in self.tables.all()},
+            "quotas": {
+                "identity_bytes": writer.quota.status() if writer else None,
+                "tables_created": dict(self.tables.created_by),
+                "tables_per_identity": self.settings.tables_per_identity,
+                "max_value_abs": self.settings.max_value_abs,
+                "segment_bytes": self.settings.segment_bytes,
+            },
         }

@@ -38,6 +38,27 @@ class ReplaySettings(ProcessSettings):
         default=8 * 1024**3, ge=1024, description="Bytes of trials kept in the episode table"
     )
     max_tables: int = Field(default=16, ge=1, description="Most transition tables (one per env id)")
+    tables_per_identity: int = Field(
+        default=2,
+        ge=0,
+        description="Most transition tables one identity's inserts may create (0 = no bound)",
+    )
+    env_ids: list[str] = Field(
+        default_factory=list,
+        description="Env ids inserts may create tables for (declared tables too); empty: any",
+    )
+    identity_bytes: int = Field(
+        default=512 * 1024 * 1024,
+        ge=0,
+        description="Most transition bytes one identity may store (memory and disk, recovered "
+        "data included); past it its inserts are over_quota (0 = no bound)",
+    )
+    max_value_abs: float = Field(
+        default=1e6,
+        gt=0,
+        description="Floats of an insert (obs, action, reward; unbounded dimensions too) beyond "
+        "this magnitude are out_of_bounds",
+    )
     signature_from_env: bool = Field(
         default=True,
         description="A new env id's table signature from its gymnasium spaces (bounds "

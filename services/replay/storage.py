@@ -6,10 +6,12 @@ file once, and only then replies to those inserts. An acknowledged insert is on 
 (or a power cut after the fsync) cannot lose it. Many inserts share one fsync, which is what
 makes the acknowledged rate high.
 
-A segment is rotated (finished with its summary and footer, fsynced, closed) once it grows past
-``segment_bytes``; the next segment gets the next number. A new segment's directory entry is
-fsynced before any insert into it is acknowledged. After a restart the server never appends to
-an old segment: it starts a new one (recovery repairs a footerless segment first).
+A segment is rotated (finished with its summary and footer, fsynced, closed) before a record
+would take it past ``segment_bytes`` (within a group commit too; a record larger than that gets a
+segment of its own), and after a commit that reached it; the next segment gets the next
+number. A new segment's directory entry is fsynced before any insert into it is acknowledged.
+After a restart the server never appends to an old segment: it starts a new one (recovery
+repairs a footerless segment first).
 
 Trials are written with the trial format of :mod:`seasnake.common.trial_db` to a temporary name,
 fsynced, then renamed into place (and the directory fsynced): a trial file is either complete
@@ -78,6 +80,7 @@ class SegmentWriter:
         self._next_number = existing[-1][0] + 1 if existing else 0
         self._file: IO[bytes] | None = None
         self._writer: Writer | None = None
+        self._segment_written = 0  # record bytes in the open segment
         self._channel = 0
         self._sequence = 0
         self.path: Path | None = None
@@ -91,6 +94,7 @@ class SegmentWriter:
         self._writer = Writer(
             self._file, compression=CompressionType.NONE, chunk_size=4 * 1024 * 1024
         )
+        self._segment_written = 0
         self._writer.start(profile=PROFILE, library="seasnake-replay")
         schema = self._writer.register_schema(SCHEMA_NAME, "jsonschema", SCHEMA_BYTES)
         self._channel = self._writer.register_channel(TOPIC, "json", schema)
@@ -107,6 +111,12 @@ class SegmentWriter:
         now = time.time_ns()
         for block in blocks:
             data = encode_record(block)
+            if self._segment_written and self._segment_written + len(data) > self.segment_bytes:
+                self._finish()  # honour segment_bytes within a group too (issue 25)
+                self.rotations += 1
+                self._open()
+            assert self._writer is not None
+            self._segment_written += len(data)
             self._writer.add_message(
                 self._channel, log_time=now, publish_time=now, data=data, sequence=self._sequence
             )

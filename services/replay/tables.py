@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import logging
 import threading
+from collections import Counter
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any, Literal
 
@@ -304,8 +305,13 @@ class Tables:
         signature_from_env: bool = True,
         max_sample_bytes: int | None = None,
         on_new: Callable[[Table], None] | None = None,
+        tables_per_identity: int = 0,
+        env_ids: list[str] | None = None,
     ) -> None:
         self.episodes = episodes
+        self.tables_per_identity = tables_per_identity
+        self.env_ids = set(env_ids or ())
+        self.created_by: Counter[str] = Counter()
         self.defaults = defaults
         self.max_tables = max_tables
         self.signature_from_env = signature_from_env
@@ -343,13 +349,15 @@ class Tables:
         with self._lock:
             return list(self._transitions.values())
 
-    def for_insert(self, block: TransitionBlock) -> Table:
+    def for_insert(self, block: TransitionBlock, creator: str | None = None) -> Table:
         """The table of ``block.env_id``, made now if it is new; ``FrameError`` when no more
-        tables may be made."""
+        tables may be made (in all, by ``creator``, or for this env id)."""
         with self._lock:
             table = self._transitions.get(block.env_id)
             if table is not None:
                 return table
+            if creator is not None:
+                self._may_create(block.env_id, creator)
             if len(self._transitions) >= self.max_tables:
                 raise FrameError(
                     "too_many_tables",
@@ -358,7 +366,22 @@ class Tables:
             config = self._declared.get(block.env_id) or self.defaults.model_copy(
                 update={"name": block.env_id}
             )
-            return self._add(self._build(config, self._signature(config, block)))
+            table = self._add(self._build(config, self._signature(config, block)))
+            if creator is not None:
+                self.created_by[creator] += 1
+            return table
+
+    def _may_create(self, env_id: str, creator: str) -> None:
+        if self.env_ids and env_id not in self.env_ids and env_id not in self._declared:
+            raise FrameError(
+                "unknown_env", f"env {env_id!r} is not one of the session's {sorted(self.env_ids)}"
+            )
+        if self.tables_per_identity and self.created_by[creator] >= self.tables_per_identity:
+            raise FrameError(
+                "over_quota",
+                f"{creator} created {self.created_by[creator]} tables already "
+                f"(tables_per_identity {self.tables_per_identity}); no table for {env_id!r}",
+            )
 
     def _signature(self, config: TableConfig, block: TransitionBlock) -> Signature:
         if config.signature == "env" and self.signature_from_env and block.env_id:

@@ -23,6 +23,7 @@ import zenoh
 from seasnake.common.codec import FrameError, encode
 from seasnake.common.messages.replay import InsertAck
 from seasnake.services.replay.metrics import Rejections
+from seasnake.services.replay.quotas import IdentityBytes, check_magnitude
 from seasnake.services.replay.records import TransitionBlock
 from seasnake.services.replay.seen_keys import SeenKeys
 from seasnake.services.replay.settings import ReplaySettings
@@ -69,6 +70,7 @@ class InsertWriter:
         self.reply = reply
         self.ack_key = ack_key
         self.duplicates = 0
+        self.quota = IdentityBytes(settings.identity_bytes)
         self.stored_transitions = 0
         self.unsynced_batches = 0  # fire-and-forget batches flushed to the OS, not yet fsynced
         self.stream_fsyncs = 0  # fsyncs of the stream_fsync_s timer (no ack asked for them)
@@ -117,7 +119,8 @@ class InsertWriter:
         )
         if sender is not None and block.actor_id != sender:
             raise FrameError("identity_mismatch", f"actor_id {block.actor_id!r} sent as {sender!r}")
-        table = self.tables.for_insert(block)
+        check_magnitude(block, self.settings.max_value_abs)
+        table = self.tables.for_insert(block, creator=block.actor_id)
         table.check(block)
         return block, table
 
@@ -146,6 +149,13 @@ class InsertWriter:
                 ack = InsertAck(status="duplicate", actor_id=block.actor_id, seq=block.seq, count=0)
                 acks.append((item, ack, False))
                 continue
+            try:
+                self.quota.reserve(block)
+            except FrameError as exc:
+                self.rejected.add(exc.reason)
+                ack = InsertAck(status="rejected", reason=exc.reason, detail=exc.detail[:500])
+                acks.append((item, ack, False))
+                continue
             self.seen.add(block.key)
             accepted.append((block, table))
             ack = InsertAck(
@@ -164,6 +174,7 @@ class InsertWriter:
                 log.error("writing %d batches failed: %s", len(accepted), exc)
                 for block, _ in accepted:
                     self.seen.discard(block.key)
+                    self.quota.release(block)
                 self.rejected.add("storage_error")
                 failed = InsertAck(status="rejected", reason="storage_error", detail=str(exc))
                 acks = [(item, failed if stored else ack, False) for item, ack, stored in acks]

@@ -1,0 +1,151 @@
+"""Issue 25's "must show" figures, on real secure ``seasnake up -p cartpole`` sessions.
+
+1. ``malicious``: two sessions, one honest and one where ``guest-2`` pushes gradients of norm 39
+   (under the clip of 40) at ``--rate`` (20) per second from the moment both actors train. For
+   each: the wall seconds and learner env steps until the learner's mean episode return (its
+   last 100 episodes) first reaches ``--goal`` (195), and the guest's share of the applied
+   updates. Must show: the attacked session within 20 % of the honest one's time, the guest's
+   share at most its fair 1/3.
+2. ``flood``: one session; honest applied updates over ``--seconds`` quiet, then over as long
+   with ``guest-1`` and ``guest-2`` pushing zero gradients as fast as they can; the status
+   queries' answer times throughout. Must show: honest >= 80 % of the unflooded rate, every
+   status answered within 2 s.
+
+Timings depend on the machine's load: run it on a quiet machine (``cat /proc/loadavg``).
+
+    .venv/bin/python bench/bench_insiders.py malicious [--rate 20] [--goal 195]
+    .venv/bin/python bench/bench_insiders.py flood [--seconds 30]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+sys.path.insert(0, str(REPO / "tests"))
+
+from insider_helpers import HONEST, applied, push_gradients, up_session  # noqa: E402
+
+from seasnake.common.bus import query_json  # noqa: E402
+
+
+def to_goal(args: argparse.Namespace, attacked: bool) -> dict:
+    with tempfile.TemporaryDirectory(prefix="insiders-") as tmp:
+        run = Path(tmp) / "run"
+        session = up_session(run, Path(tmp) / "up.out", min_version=1)
+        try:
+            started = time.monotonic()
+            first = session.status()
+            sent: list[int] = []
+            stop_at = started + args.budget_s
+            guest = None
+            if attacked:
+                guest = threading.Thread(
+                    target=push_gradients,
+                    args=(session, "guest-2", stop_at, args.rate, 39.0, sent),
+                    daemon=True,
+                )
+                guest.start()
+            reached = None
+            status = first
+            while time.monotonic() < stop_at:
+                status = session.status()
+                mean = status["mean_episode_return"]
+                if mean is not None and mean >= args.goal:
+                    reached = time.monotonic() - started
+                    break
+                time.sleep(1.0)  # the sampling period of the curve
+            guest_applied = applied(status).get("guest-2", 0) - applied(first).get("guest-2", 0)
+            total = status["updates"] - first["updates"]
+            return {
+                "attacked": attacked,
+                "seconds_to_goal": None if reached is None else round(reached, 1),
+                "env_steps": status["env_steps"] - first["env_steps"],
+                "updates": total,
+                "guest_applied": guest_applied,
+                "guest_share": round(guest_applied / total, 3) if total else 0.0,
+                "rejected": status["gradients"]["rejected"],
+                "load": os.getloadavg()[0],
+            }
+        finally:
+            session.close()
+
+
+def flood(args: argparse.Namespace) -> dict:
+    with tempfile.TemporaryDirectory(prefix="insiders-") as tmp:
+        session = up_session(Path(tmp) / "run", Path(tmp) / "up.out")
+        try:
+            latencies: list[float | None] = []
+
+            def probe(until: float) -> None:
+                while time.monotonic() < until:
+                    for key in (session.keys.learner_status, session.keys.replay_status):
+                        t0 = time.monotonic()
+                        answer = query_json(session.reader, key, 2.0)
+                        latencies.append(time.monotonic() - t0 if answer is not None else None)
+                    time.sleep(0.25)
+
+            before = session.status()
+            probe(time.monotonic() + args.seconds)
+            quiet = session.status()
+            quiet_latencies, latencies[:] = list(latencies), []
+            sent: list[int] = []
+            stop_at = time.monotonic() + args.seconds
+            floods = [
+                threading.Thread(target=push_gradients, args=(session, g, stop_at, None, 0.0, sent))
+                for g in ("guest-1", "guest-2")
+            ]
+            for thread in floods:
+                thread.start()
+            probe(stop_at)
+            for thread in floods:
+                thread.join()
+            flooded = session.status()
+            honest_quiet = sum(applied(quiet)[a] - applied(before)[a] for a in HONEST)
+            honest_flooded = sum(applied(flooded)[a] - applied(quiet)[a] for a in HONEST)
+            answered = [x for x in latencies if x is not None]
+            return {
+                "seconds": args.seconds,
+                "sent": sum(sent),
+                "honest_quiet": honest_quiet,
+                "honest_flooded": honest_flooded,
+                "kept": round(honest_flooded / honest_quiet, 3) if honest_quiet else None,
+                "status_answered": f"{len(answered)}/{len(latencies)}",
+                "status_max_s": round(max(answered), 3) if answered else None,
+                "status_max_quiet_s": round(max(x for x in quiet_latencies if x), 3),
+                "queue_full": flooded["gradients"]["rejected"].get("queue_full", 0),
+                "load": os.getloadavg()[0],
+            }
+        finally:
+            session.close()
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("mode", choices=["malicious", "flood"])
+    parser.add_argument("--rate", type=float, default=20.0)
+    parser.add_argument("--goal", type=float, default=195.0)
+    parser.add_argument("--budget-s", type=float, default=900.0)
+    parser.add_argument("--seconds", type=float, default=30.0)
+    args = parser.parse_args()
+    if args.mode == "malicious":
+        honest = to_goal(args, attacked=False)
+        print(honest, flush=True)
+        attacked = to_goal(args, attacked=True)
+        print(attacked, flush=True)
+        if honest["seconds_to_goal"] and attacked["seconds_to_goal"]:
+            ratio = attacked["seconds_to_goal"] / honest["seconds_to_goal"]
+            print(f"attacked / honest time to {args.goal}: {ratio:.2f}")
+    else:
+        print(flood(args), flush=True)
+
+
+if __name__ == "__main__":
+    main()
