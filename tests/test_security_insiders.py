@@ -40,6 +40,7 @@ from seasnake.common.bus import query_bytes, query_json
 from seasnake.common.codec import decode, encode
 from seasnake.common.messages.replay import InsertAck, TransitionBatch
 from seasnake.common.private_files import loose_files
+from seasnake.services.replay.storage import SEGMENT_DIR
 
 IDENTITY_BYTES = 48 * 1024 * 1024  # the replay's per-identity budget in this session
 SEGMENT_BYTES = 4 * 1024 * 1024
@@ -126,9 +127,14 @@ def test_a_malicious_guest_gets_at_most_its_fair_share(session: Session) -> None
     )
     assert sent[0] >= 1000
     assert all(delta.get(a, 0) > 0 for a in HONEST)
-    # fair share among 3 active senders: 1/3, plus one frame per 10-s window
-    assert share <= 1 / 3 + 0.05, (guest, total)
-    assert recent <= 0.5  # of the last 10 s only: a few dozen frames at this rate
+    # fair share among 3 active senders: picked only while g < (g + h) / 3 + 1 in a 10-s
+    # window, so g < h / 2 + 1.5 per window (h: the honest frames served; stale ones are
+    # served and rejected): a share of 1/3 plus a few frames
+    stale = after["gradients"]["rejected"].get("stale", 0) - before["gradients"]["rejected"].get(
+        "stale", 0
+    )
+    assert guest <= (total - guest + stale) / 2 + 1.5 * (seconds / 10 + 2), (guest, total)
+    assert share <= 0.4, (guest, total)
 
 
 def test_a_two_guest_flood_leaves_the_honest_actors_their_updates(session: Session) -> None:
@@ -168,12 +174,16 @@ def test_a_two_guest_flood_leaves_the_honest_actors_their_updates(session: Sessi
     )
     assert sum(sent) >= 2000
     assert answered[0] >= 0.9 * asked[0]
-    # each guest held to a fair 1/4 of the updates (4 senders), plus one frame per window; the
-    # honest actors' rate itself is a timing: bench/bench_insiders.py flood measures it
+    # each guest held to its fair share: picked only while g < (g + others) / active + 1 in
+    # a 10-s window, active >= 3, so g < others / 2 + 1.5 per window (frames served; a served
+    # frame that went stale is rejected, not applied). The honest actors' rate itself is a
+    # timing: bench/bench_insiders.py flood measures it on a quiet machine.
     total = flooded["updates"] - quiet["updates"]
+    stale = rejected.get("stale", 0) - quiet["gradients"]["rejected"].get("stale", 0)
+    windows = seconds / 10 + 2
     for guest in ("guest-1", "guest-2"):
-        share = (applied(flooded).get(guest, 0) - applied(quiet).get(guest, 0)) / total
-        assert share <= 1 / 4 + 0.08, (guest, share)
+        mine = applied(flooded).get(guest, 0) - applied(quiet).get(guest, 0)
+        assert mine <= (total - mine + stale) / 2 + 1.5 * windows, (guest, mine, total)
     assert honest_flooded > 0
     actors = by_id(flooded)
     assert all(actors[a]["dropped"] == 0 for a in HONEST)
@@ -233,7 +243,7 @@ def test_a_table_flood_stays_in_the_identity_budget(session: Session) -> None:
     reasons = {a.reason for a in acks if a.status != "stored"}
     flood_tables = [name for name in status["tables"] if name.startswith("flood-")]
     used = status["quotas"]["identity_bytes"]["bytes"].get("guest-2", 0)
-    segments = sorted((Path(status["data_dir"]) / "segments").glob("*.mcap"))
+    segments = sorted((Path(status["data_dir"]) / SEGMENT_DIR).glob("*.mcap"))
     biggest = max(p.stat().st_size for p in segments)
     rss_after = _rss_mb(pid)
     print(

@@ -1,0 +1,224 @@
+"""The bounds of issue 25 one by one, in-process on the real objects: the learner's inbox (fair
+share, per-sender queue, rate), the packet screen (counters, robust norms), replay's quotas
+(tables and bytes per identity, value cap), segment sizes (real MCAP files) and private files.
+The same attacks against a real secure session: ``test_security_insiders.py``."""
+
+from __future__ import annotations
+
+import os
+from collections import Counter
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from seasnake.common.codec import FrameError
+from seasnake.common.messages.learner import GradientPacket
+from seasnake.common.private_files import loose_files, make_private
+from seasnake.services.learner.inbox import Inbox
+from seasnake.services.learner.kind import Rejected
+from seasnake.services.learner.screen import WARMUP, PacketScreen
+from seasnake.services.learner.settings import LearnerSettings
+from seasnake.services.replay.quotas import IdentityBytes, block_bytes, check_magnitude
+from seasnake.services.replay.records import TransitionBlock
+from seasnake.services.replay.server import build_tables
+from seasnake.services.replay.settings import ReplaySettings
+from seasnake.services.replay.storage import SegmentWriter
+from seasnake.services.replay.tables import Tables
+
+FRAME = b"x" * 100
+
+
+def _inbox(**kw) -> Inbox:
+    return Inbox(4096, 1 << 30, 1 << 20, **kw)
+
+
+def _refused() -> tuple[list[str], Callable[[str, str], None]]:
+    reasons: list[str] = []
+    return reasons, lambda reason, _detail: reasons.append(reason)
+
+
+def test_round_robin_serves_a_flooder_no_more_than_the_others() -> None:
+    inbox = _inbox(per_sender=256)
+    reasons, reject = _refused()
+    for _ in range(1000):
+        inbox.submit(FRAME, reject, "guest")
+    for _ in range(20):
+        inbox.submit(FRAME, reject, "actor-1")
+        inbox.submit(FRAME, reject, "actor-2")
+    assert Counter(reasons) == {"queue_full": 1000 - 256}  # only the flooder's own queue
+    served = Counter(inbox.take(0)[1] for _ in range(60))
+    assert served == {"guest": 20, "actor-1": 20, "actor-2": 20}
+
+
+def test_fair_share_holds_a_sender_even_when_the_learner_is_idle() -> None:
+    inbox = _inbox(fair_share=1.0, window_s=60.0)
+    _, reject = _refused()
+    served: Counter[str] = Counter()
+    for _ in range(10):  # two honest actors send one frame each per round; the guest ten
+        for sender in ("actor-1", "actor-2"):
+            inbox.submit(FRAME, reject, sender)
+        for _ in range(10):
+            inbox.submit(FRAME, reject, "guest")
+        while (item := inbox.take(0)) is not None:
+            served[item[1]] += 1
+    total = sum(served.values())
+    assert served["actor-1"] == served["actor-2"] == 10
+    # its fair third: g < (g + h) / 3 + 1 when picked, so g <= h / 2 + 2 (of 20 honest: 12)
+    assert served["guest"] <= served["actor-1"] + 2
+    assert len(inbox) == 100 - served["guest"]  # the rest waits (and would go stale)
+    assert inbox.empty()  # nothing may be handed out now: weights go out at once
+    assert inbox.throttled > 0
+    shares = inbox.shares()
+    assert shares["guest"] <= 1 / 3 + 2 / total
+
+
+def test_a_lone_sender_is_not_held() -> None:
+    inbox = _inbox(fair_share=1.0)
+    _, reject = _refused()
+    for _ in range(50):
+        inbox.submit(FRAME, reject, "actor-1")
+    assert sum(inbox.take(0) is not None for _ in range(60)) == 50
+
+
+def test_the_token_bucket_bounds_a_senders_rate() -> None:
+    inbox = _inbox(rate=1e-6, burst=3)  # three frames, then (practically) never again
+    _, reject = _refused()
+    for _ in range(10):
+        inbox.submit(FRAME, reject, "guest")
+        inbox.submit(FRAME, reject, "actor-1")
+    senders = [item[1] for _ in range(8) if (item := inbox.take(0)) is not None]
+    assert Counter(senders) == {"guest": 3, "actor-1": 3}
+    assert inbox.take(timeout=0.05) is None
+
+
+def _packet(**fields) -> GradientPacket:
+    return GradientPacket(actor_id="guest-2", seq=0, weights_version=0, **fields)
+
+
+@pytest.mark.parametrize(
+    "fields",
+    [
+        {"env_steps": 10**18},
+        {"env_steps": 20, "episodes": 1, "episode_returns": [1e300]},
+        {"env_steps": 3, "episodes": 50},
+        {"env_steps": 20, "episodes": 2, "episode_returns": [1.0] * 3},
+        {"env_steps": 20, "episodes": 1, "episode_returns": [float("nan")]},
+    ],
+)
+def test_implausible_counters_are_rejected(fields: dict) -> None:
+    screen = PacketScreen(LearnerSettings())
+    with pytest.raises(Rejected) as caught:
+        screen.check(_packet(**fields), {})
+    assert caught.value.reason == "implausible_counters"
+
+
+def test_plausible_counters_pass() -> None:
+    screen = PacketScreen(LearnerSettings())
+    screen.check(_packet(env_steps=20, episodes=2, episode_returns=[500.0, -3.0]), {})
+    screen.check(_packet(env_steps=65_536), {})  # an offline batch of 64 episodes x 1024
+
+
+def test_the_robust_screen_rejects_norms_far_above_the_running_median() -> None:
+    screen = PacketScreen(LearnerSettings(robust=True))
+    rng = np.random.default_rng(0)
+    honest = [float(x) for x in rng.uniform(6.0, 10.0, WARMUP)]
+    for norm in honest:
+        screen.applied(norm)
+    median = float(np.median(honest))
+    grad = np.full(100, 39.0 / 10.0, np.float32)  # norm 39
+    with pytest.raises(Rejected) as caught:
+        screen.check(_packet(), {"grad": grad})
+    assert caught.value.reason == "outlier_norm" and screen.screened == 1
+    ok = np.full(100, 2.0 * median / 10.0, np.float32)
+    screen.check(_packet(), {"grad": ok})
+    assert screen.status()["median_norm"] == pytest.approx(median)
+
+
+def _block(actor: str, env: str, rows: int = 8, width: int = 4, value: float = 1.0, seq: int = 0):
+    obs = np.full((rows, width), value, np.float32)
+    arrays = {
+        "obs": obs, "action": np.zeros(rows, np.int64), "reward": np.ones(rows, np.float32),
+        "next_obs": obs.copy(), "terminated": np.zeros(rows, bool),
+        "truncated": np.zeros(rows, bool),
+    }  # fmt: skip
+    return TransitionBlock(actor_id=actor, actor_kind="env", env_id=env, seq=seq, arrays=arrays)
+
+
+def _tables(**kw) -> Tables:
+    return build_tables(ReplaySettings(signature_from_env=False, **kw))
+
+
+def test_an_identity_creates_at_most_its_tables() -> None:
+    tables = _tables(tables_per_identity=2)
+    for env in ("a", "b"):
+        tables.for_insert(_block("guest-2", env), creator="guest-2")
+    with pytest.raises(FrameError) as caught:
+        tables.for_insert(_block("guest-2", "c"), creator="guest-2")
+    assert caught.value.reason == "over_quota"
+    tables.for_insert(_block("guest-2", "a"), creator="guest-2")  # its own tables: still fine
+    tables.for_insert(_block("actor-1", "c"), creator="actor-1")  # another identity: its own
+    assert dict(tables.created_by) == {"guest-2": 2, "actor-1": 1}
+
+
+def test_only_the_sessions_env_ids_get_tables() -> None:
+    tables = _tables(env_ids=["CartPole-v1"])
+    tables.for_insert(_block("actor-1", "CartPole-v1"), creator="actor-1")
+    with pytest.raises(FrameError) as caught:
+        tables.for_insert(_block("guest-2", "flood-0"), creator="guest-2")
+    assert caught.value.reason == "unknown_env"
+
+
+def test_identity_bytes_are_a_budget_per_identity() -> None:
+    block = _block("guest-2", "a", rows=64, width=256)
+    size = block_bytes(block)
+    quota = IdentityBytes(3 * size)
+    for _ in range(3):
+        quota.reserve(block)
+    with pytest.raises(FrameError) as caught:
+        quota.reserve(block)
+    assert caught.value.reason == "over_quota" and quota.refused == 1
+    quota.reserve(_block("actor-1", "a", rows=64, width=256))  # the others are not affected
+    quota.release(block)
+    quota.reserve(block)
+    assert quota.status()["bytes"] == {"guest-2": 3 * size, "actor-1": size}
+
+
+@pytest.mark.parametrize("value", [3e38, -3e38, 1e7])
+def test_floats_beyond_the_cap_are_out_of_bounds(value: float) -> None:
+    with pytest.raises(FrameError) as caught:
+        check_magnitude(_block("guest-2", "a", value=value), 1e6)
+    assert caught.value.reason == "out_of_bounds"
+    check_magnitude(_block("guest-2", "a", value=999_999.0), 1e6)
+
+
+def test_segments_honour_segment_bytes_within_one_group(tmp_path: Path) -> None:
+    limit = 1 << 20
+    writer = SegmentWriter(tmp_path, limit)
+    blocks = [_block("guest-2", "a", rows=64, width=1024, seq=i) for i in range(40)]  # ~700 KB
+    writer.write(blocks)  # one group commit of ~28 MB
+    writer.commit(fsync=True)
+    writer.close()
+    sizes = [p.stat().st_size for p in sorted(tmp_path.glob("*.mcap"))]
+    assert len(sizes) >= 20
+    assert max(sizes) <= limit + 64 * 1024  # a record never pushes a segment far past it
+
+
+def test_make_private_strips_a_reused_run_directory(tmp_path: Path) -> None:
+    run = tmp_path / "run"
+    (run / "logs").mkdir(parents=True)
+    (run / "logs" / "old.log").write_text("x")
+    os.chmod(run / "logs" / "old.log", 0o644)
+    os.chmod(run / "logs", 0o755)
+    os.chmod(run, 0o755)
+    previous = os.umask(0o022)
+    try:
+        make_private(run)
+        (run / "new.json").write_text("{}")
+        (run / "sub").mkdir()
+        assert loose_files(run) == []
+        assert (run / "new.json").stat().st_mode & 0o777 == 0o600
+        assert (run / "sub").stat().st_mode & 0o777 == 0o700
+    finally:
+        os.umask(previous)
