@@ -13,7 +13,7 @@
 
 Timings depend on the machine's load: run it on a quiet machine (``cat /proc/loadavg``).
 
-    .venv/bin/python bench/bench_insiders.py malicious [--rate 20] [--goal 195]
+    .venv/bin/python bench/bench_insiders.py malicious [--rate 20] [--goal 195] [--robust]
     .venv/bin/python bench/bench_insiders.py flood [--seconds 30]
 """
 
@@ -39,7 +39,8 @@ from seasnake.common.bus import query_json  # noqa: E402
 def to_goal(args: argparse.Namespace, attacked: bool) -> dict:
     with tempfile.TemporaryDirectory(prefix="insiders-") as tmp:
         run = Path(tmp) / "run"
-        session = up_session(run, Path(tmp) / "up.out", min_version=1)
+        env = {"SEASNAKE_LEARNER_ROBUST": "true"} if args.robust else {}
+        session = up_session(run, Path(tmp) / "up.out", env, min_version=1)
         try:
             started = time.monotonic()
             first = session.status()
@@ -66,12 +67,14 @@ def to_goal(args: argparse.Namespace, attacked: bool) -> dict:
             total = status["updates"] - first["updates"]
             return {
                 "attacked": attacked,
+                "robust": args.robust,
                 "seconds_to_goal": None if reached is None else round(reached, 1),
                 "env_steps": status["env_steps"] - first["env_steps"],
                 "updates": total,
                 "guest_applied": guest_applied,
                 "guest_share": round(guest_applied / total, 3) if total else 0.0,
                 "rejected": status["gradients"]["rejected"],
+                "screen": status["gradients"].get("screen"),
                 "load": os.getloadavg()[0],
             }
         finally:
@@ -134,6 +137,9 @@ def main() -> None:
     parser.add_argument("--goal", type=float, default=195.0)
     parser.add_argument("--budget-s", type=float, default=900.0)
     parser.add_argument("--seconds", type=float, default=30.0)
+    parser.add_argument(
+        "--robust", action="store_true", help="malicious: the learner's --robust norm screen on"
+    )
     args = parser.parse_args()
     if args.mode == "malicious":
         honest = to_goal(args, attacked=False)

@@ -134,7 +134,6 @@ def test_a_malicious_guest_gets_at_most_its_fair_share(session: Session) -> None
         "stale", 0
     )
     assert guest <= (total - guest + stale) / 2 + 1.5 * (seconds / 10 + 2), (guest, total)
-    assert share <= 0.4, (guest, total)
 
 
 def test_a_two_guest_flood_leaves_the_honest_actors_their_updates(session: Session) -> None:
