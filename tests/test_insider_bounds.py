@@ -74,6 +74,22 @@ def test_fair_share_holds_a_sender_even_when_the_learner_is_idle() -> None:
     assert shares["guest"] <= 1 / 3 + 2 / total
 
 
+def test_rejected_frames_do_not_count_toward_a_share() -> None:
+    inbox = _inbox(fair_share=1.0, window_s=60.0)
+    _, reject = _refused()
+    for _ in range(30):
+        inbox.submit(FRAME, reject, "guest")  # say, 30 frames the learner will reject
+    for sender in ("actor-1", "actor-2"):
+        inbox.submit(FRAME, reject, sender)
+    served: Counter[str] = Counter()
+    while (item := inbox.take(0)) is not None:
+        served[item[1]] += 1
+        if item[1] == "guest":
+            inbox.refund("guest")
+    assert served == {"guest": 30, "actor-1": 1, "actor-2": 1}  # none held back
+    assert "guest" not in inbox.shares()
+
+
 def test_a_lone_sender_is_not_held() -> None:
     inbox = _inbox(fair_share=1.0)
     _, reject = _refused()

@@ -9,10 +9,11 @@ Each frame travels with its *sender*: the identity chunk of the key it came on
 Fairness (issue 25): every sender has its own FIFO, and :meth:`Inbox.take` serves the senders
 round robin, skipping one that is over its bounds:
 
-- **fair share**: a sender whose share of the frames handed out in the last ``window_s``
+- **fair share**: a sender whose share of the frames applied from the last ``window_s``
   exceeds ``fair_share / n`` (``n`` = senders served in that window or waiting now) by more than
   one frame waits, even when the learner is idle: an actor sending faster than the others gets
-  no more than its share of the updates, whatever it sends;
+  no more than its share of the updates, whatever it sends (a frame the learner rejects is
+  refunded, :meth:`Inbox.refund`: it cost a decode, not an update);
 - **rate**: with ``rate`` > 0, a token bucket per sender (``burst`` tokens, ``rate`` per second).
 
 A frame that waits too long goes stale and is rejected by the learner's staleness check, so a
@@ -202,6 +203,15 @@ class Inbox:
                 if left is not None and wait is not None:
                     wait = min(wait, left)
                 self._cond.wait(wait)
+
+    def refund(self, sender: str | None) -> None:
+        """The last frame handed out for ``sender`` was rejected: it does not count toward its
+        share (the share bounds *updates*; a rejected frame only cost a decode)."""
+        with self._cond:
+            state = self._senders.get(sender)
+            if state is not None and state.served:
+                state.served.pop()
+                self._cond.notify()
 
     def shares(self) -> dict[str, float]:
         """Each sender's share of the frames handed out in the last ``window_s``."""

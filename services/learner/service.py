@@ -232,15 +232,20 @@ class LearnerService(Learner, Saveable):
 
     # updates -------------------------------------------------------------------------------
     def _handle(self, frame: bytes, sender: str | None = None) -> None:
-        """Decode, check and apply one gradient frame; count every outcome."""
+        """Decode, check and apply one gradient frame; count every outcome (a rejected frame
+        does not count toward its sender's share of the updates)."""
+        if not self._apply_frame(frame, sender):
+            self.inbox.refund(sender)
+
+    def _apply_frame(self, frame: bytes, sender: str | None) -> bool:
         try:
             packet, arrays = decode(frame, GradientPacket, max_bytes=self.settings.max_frame_bytes)
         except FrameError as exc:
             self._reject(exc.reason, exc.detail)
-            return
+            return False
         if sender is not None and sender != packet.actor_id:  # docs/security.md: binding
             self._reject("identity_mismatch", f"actor_id {packet.actor_id!r} sent as {sender!r}")
-            return
+            return False
         with self._lock:
             try:
                 self.screen.check(packet, arrays)  # counters and (robust) norms: issue 25
@@ -248,7 +253,7 @@ class LearnerService(Learner, Saveable):
             except Rejected as exc:
                 self.stats.reject(exc.reason, exc.detail)
                 self.actors.packet(packet, applied=False)
-                return
+                return False
             now = time.time()
             self.screen.applied(applied.grad_norm)
             self.stats.record_applied(
@@ -256,6 +261,7 @@ class LearnerService(Learner, Saveable):
             )
             self.actors.packet(packet, applied=True, now=now)
         self._after_update()
+        return True
 
     def _handle_safely(self, frame: bytes, sender: str | None = None) -> None:
         try:

@@ -107,8 +107,8 @@ class LearnerSettings(ProcessSettings):
     fair_share: float = Field(
         default=1.0,
         ge=0,
-        description="an identity is served only while its share of the frames handled in the "
-        "last share_window_s is at most fair_share x 1/(identities active) (+1 frame); "
+        description="an identity is served only while its share of the gradients applied in "
+        "the last share_window_s is at most fair_share x 1/(identities active) (+1 frame); "
         "0 = off (plain round robin). Raise it when honest actors differ much in speed",
     )
     share_window_s: float = Field(
