@@ -18,7 +18,7 @@ from seasnake.common.messages.learner import GradientPacket
 from seasnake.common.private_files import loose_files, make_private
 from seasnake.services.learner.inbox import Inbox
 from seasnake.services.learner.kind import Rejected
-from seasnake.services.learner.screen import WARMUP, PacketScreen
+from seasnake.services.learner.screen import MIN_NORMS, PacketScreen
 from seasnake.services.learner.settings import LearnerSettings
 from seasnake.services.replay.quotas import IdentityBytes, block_bytes, check_magnitude
 from seasnake.services.replay.records import TransitionBlock
@@ -136,20 +136,41 @@ def test_plausible_counters_pass() -> None:
     screen.check(_packet(env_steps=65_536), {})  # an offline batch of 64 episodes x 1024
 
 
-def test_the_robust_screen_rejects_norms_far_above_the_running_median() -> None:
+def _grad(norm: float, n: int = 100) -> dict[str, np.ndarray]:
+    return {"grad": np.full(n, norm / np.sqrt(n), np.float32)}
+
+
+def test_the_robust_screen_rejects_an_identity_far_above_the_others() -> None:
     screen = PacketScreen(LearnerSettings(robust=True))
     rng = np.random.default_rng(0)
-    honest = [float(x) for x in rng.uniform(6.0, 10.0, WARMUP)]
-    for norm in honest:
-        screen.applied(norm)
-    median = float(np.median(honest))
-    grad = np.full(100, 39.0 / 10.0, np.float32)  # norm 39
-    with pytest.raises(Rejected) as caught:
-        screen.check(_packet(), {"grad": grad})
-    assert caught.value.reason == "outlier_norm" and screen.screened == 1
-    ok = np.full(100, 2.0 * median / 10.0, np.float32)
-    screen.check(_packet(), {"grad": ok})
-    assert screen.status()["median_norm"] == pytest.approx(median)
+    rejected: Counter[str] = Counter()
+    for _ in range(200):
+        for actor, norm in (("actor-1", rng.uniform(6, 10)), ("actor-2", rng.uniform(6, 10)),
+                            ("guest-2", 39.0)):  # fmt: skip
+            try:
+                screen.check(_packet().model_copy(update={"actor_id": actor}), _grad(norm))
+            except Rejected as exc:
+                assert exc.reason == "outlier_norm"
+                rejected[actor] += 1
+    assert rejected["actor-1"] == rejected["actor-2"] == 0
+    assert rejected["guest-2"] >= 200 - MIN_NORMS  # all, once the votes are in
+    assert 6 <= screen.status()["median_norm"] <= 10
+
+
+def test_the_robust_estimate_follows_growing_honest_norms() -> None:
+    """Honest gradients that grow 10-fold over training are not locked out (the estimate
+    counts rejected norms too), and zero gradients of a flooding guest do not lower it to 0."""
+    screen = PacketScreen(LearnerSettings(robust=True))
+    rejected = 0
+    for step in range(600):
+        norm = 5.0 * 10 ** (step / 300)  # 5 -> 500
+        for actor in ("actor-1", "actor-2", "guest-1"):
+            grad = _grad(0.0) if actor == "guest-1" else _grad(norm)
+            try:
+                screen.check(_packet().model_copy(update={"actor_id": actor}), grad)
+            except Rejected:
+                rejected += 1
+    assert rejected == 0
 
 
 def _block(actor: str, env: str, rows: int = 8, width: int = 4, value: float = 1.0, seq: int = 0):

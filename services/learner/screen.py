@@ -8,10 +8,14 @@ to the learner's counters and, optionally, to its weights:
   this batch), at most ``episodes`` returns, every return within ``max_metric_abs``; otherwise
   the packet is rejected as ``implausible_counters`` and counts nowhere;
 - **robust** (``LearnerSettings.robust``): a gradient whose norm exceeds ``robust_norm_factor``
-  times the median norm of the last :data:`WINDOW` applied gradients is rejected as
-  ``outlier_norm`` (screening starts after :data:`WARMUP` applied gradients). The learner clips
-  to ``max_grad_norm`` anyway; this stops an actor that sends gradients just under the clip,
-  several times the honest ones' size.
+  times the *running estimate* is rejected as ``outlier_norm``. The estimate is a vote, one per
+  identity: each identity's median norm over its last :data:`WINDOW` gradients (accepted or
+  not, so the estimate follows honest gradients that grow as training goes on), and the median
+  of those medians over the identities with at least :data:`MIN_NORMS` of them (screening
+  starts once one identity has). An identity moves only its own vote, so with the
+  honest ones in the majority it cannot move the estimate, whatever it sends. The learner
+  clips to ``max_grad_norm`` anyway; this stops an actor that sends gradients just under the
+  clip, several times the honest ones' size.
 """
 
 from __future__ import annotations
@@ -29,8 +33,10 @@ from seasnake.services.learner.kind import Rejected
 if TYPE_CHECKING:
     from seasnake.services.learner.settings import LearnerSettings
 
-WINDOW = 256
-WARMUP = 32
+WINDOW = 64  # norms kept per identity
+MIN_NORMS = 8  # an identity votes once it sent this many
+REESTIMATE_EVERY = 16  # checks between two estimates
+MAX_IDENTITIES = 1024
 
 
 class PacketScreen:
@@ -41,8 +47,9 @@ class PacketScreen:
         self.max_metric_abs = settings.max_metric_abs
         self.robust = settings.robust
         self.factor = settings.robust_norm_factor
-        self.norms: deque[float] = deque(maxlen=WINDOW)
-        self._median: float | None = None
+        self.norms: dict[str, deque[float]] = {}
+        self._estimate: float | None = None
+        self._checks = 0
         self.screened = 0
 
     def check(self, packet: GradientPacket, arrays: Mapping[str, np.ndarray]) -> None:
@@ -66,25 +73,42 @@ class PacketScreen:
                     "implausible_counters",
                     f"episode return {value:.3g} beyond {self.max_metric_abs:.3g}",
                 )
-        if self.robust and self._median is not None:
-            grad = arrays.get("grad")
-            if isinstance(grad, np.ndarray) and grad.dtype == np.float32:
-                with np.errstate(over="ignore"):
-                    norm = float(np.sqrt(np.dot(grad, grad)))
-                if not norm <= self.factor * self._median:
-                    self.screened += 1
-                    raise Rejected(
-                        "outlier_norm",
-                        f"norm {norm:.3g} > {self.factor:g} x median {self._median:.3g}",
-                    )
+        if self.robust:
+            self._screen_norm(packet.actor_id, arrays.get("grad"))
 
-    def applied(self, norm: float) -> None:
-        """Account an applied gradient's norm in the running estimate."""
-        if not self.robust or not math.isfinite(norm):
+    def _screen_norm(self, actor_id: str, grad: object) -> None:
+        if not isinstance(grad, np.ndarray) or grad.dtype != np.float32 or grad.ndim != 1:
+            return  # the kind's own checks reject it
+        with np.errstate(over="ignore"):
+            norm = float(np.sqrt(np.dot(grad, grad)))
+        if not math.isfinite(norm):
             return
-        self.norms.append(norm)
-        if len(self.norms) >= WARMUP and (len(self.norms) % 8 == 0 or self._median is None):
-            self._median = float(np.median(np.fromiter(self.norms, np.float64)))
+        own = self.norms.get(actor_id)
+        if own is None:
+            if len(self.norms) >= MAX_IDENTITIES:
+                self.norms.pop(next(iter(self.norms)))
+            own = self.norms[actor_id] = deque(maxlen=WINDOW)
+        own.append(norm)
+        self._checks += 1
+        if self._estimate is None or self._checks % REESTIMATE_EVERY == 0:
+            self._estimate = self.estimate()
+        if self._estimate is not None and norm > self.factor * self._estimate:
+            self.screened += 1
+            raise Rejected(
+                "outlier_norm",
+                f"norm {norm:.3g} > {self.factor:g} x the identities' median {self._estimate:.3g}",
+            )
+
+    def estimate(self) -> float | None:
+        """The median over identities of each one's median norm (``None``: no votes yet, or
+        all of them zero)."""
+        votes = [
+            float(np.median(np.fromiter(norms, np.float64)))
+            for norms in self.norms.values()
+            if len(norms) >= MIN_NORMS
+        ]
+        middle = float(np.median(votes)) if votes else 0.0
+        return middle if middle > 0 else None
 
     def metric(self, value: float) -> bool:
         """Whether a reported metric (a loss) is within bounds."""
@@ -93,7 +117,8 @@ class PacketScreen:
     def status(self) -> dict[str, Any]:
         return {
             "robust": self.robust,
-            "median_norm": self._median,
+            "median_norm": self._estimate,
+            "voters": sum(len(n) >= MIN_NORMS for n in self.norms.values()),
             "outliers": self.screened,
             "max_env_steps_per_gradient": self.max_env_steps,
             "max_metric_abs": self.max_metric_abs,

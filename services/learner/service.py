@@ -255,7 +255,6 @@ class LearnerService(Learner, Saveable):
                 self.actors.packet(packet, applied=False)
                 return False
             now = time.time()
-            self.screen.applied(applied.grad_norm)
             self.stats.record_applied(
                 packet, applied.lag, applied.grad_norm, applied.clipped, now, applied.own_lag
             )
