@@ -32,6 +32,21 @@ __all__ = ["free_port"]  # tests import it from here too
 
 
 @pytest.fixture(scope="session")
+def default_sim_database() -> Path:
+    """The default preset's simulated trials, generated into the user's cache (where every
+    ``seasnake up`` of the default preset looks, whatever its environment) before a test
+    starts such a session, so a session's start-up is not timed against a first generation
+    (about 70 s on a quiet 2-core machine, minutes on a loaded one)."""
+    from seasnake.deploy import COMPOSE_FILE
+    from seasnake.services.launcher.presets import load_preset
+    from seasnake.services.launcher.sim_database import ensure_database
+
+    spec = load_preset("default", COMPOSE_FILE).sim_database
+    assert spec is not None, "the default preset has no simulated database"
+    return ensure_database(spec, echo=lambda _line: None)
+
+
+@pytest.fixture(scope="session")
 def zenoh_router() -> Iterator[str]:
     """A real Zenoh router (in this process) on a free loopback port; yields its endpoint.
 

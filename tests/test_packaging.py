@@ -90,7 +90,7 @@ print("REPORT", json.dumps({"at_start": at_start, "shape": list(obs.shape), "plu
     assert str(REPO) not in report["from"]  # the installed copy, not the repository
 
 
-def test_seasnake_up_runs_from_outside_the_repository(installed) -> None:
+def test_seasnake_up_runs_from_outside_the_repository(installed, default_sim_database) -> None:
     bin_dir, env, elsewhere = installed
     assert "--preset" in _run([str(bin_dir / "seasnake"), "up", "--help"], elsewhere, env)
     run_dir = elsewhere / "run"

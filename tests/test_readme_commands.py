@@ -109,7 +109,7 @@ def _stop(proc: subprocess.Popen, timeout: float = 30) -> int:
 
 
 @pytest.mark.timeout(600)
-def test_every_using_it_command_runs_as_written(tmp_path: Path) -> None:
+def test_every_using_it_command_runs_as_written(tmp_path: Path, default_sim_database) -> None:
     commands = using_it_commands()
     assert [c[0] for c in commands] == [".venv/bin/seasnake"] * len(commands)
     names = [" ".join(c[1:3]) for c in commands]

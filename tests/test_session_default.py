@@ -17,11 +17,11 @@ from processes import REPO
 from session_helpers import processes_with_env
 
 
-# the simulated database (40 trials, once per machine), 25 s of training, then 30 simulated 15-s
-# trials on a busy machine
+# 25 s of training, then 30 simulated 15-s trials on a busy machine (the simulated database is
+# the fixture's)
 @pytest.mark.timeout(1500)
 def test_default_session_trains_the_window_policy_and_scores_it_against_compliant(
-    tmp_path: Path, namespace: str
+    tmp_path: Path, namespace: str, default_sim_database: Path
 ) -> None:
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     result = subprocess.run(
@@ -35,7 +35,7 @@ def test_default_session_trains_the_window_policy_and_scores_it_against_complian
     assert re.search(r"stopped: .*offline\.1=0, offline\.2=0", output), output
     learner = re.search(r"learner: version (\d+), (\d+) updates", output)
     assert learner and int(learner.group(2)) > 0, output
-    assert "replay" in output and "simulated trials: " in output
+    assert f"simulated trials: {default_sim_database} (cached)" in output
     verdict = re.search(
         r"evaluation: 10 simulated 15-s arrays \(seed 0\), cycles/m, lower is better: learned "
         r"vs compliant: (\d+\.\d) % (fewer|more) cycles/m \(ratio (\d\.\d+), 95 % CI "
