@@ -75,6 +75,7 @@ def learner(
     actor_queue: Annotated[int | None, option(S, "actor_queue")] = None,
     fair_share: Annotated[float | None, option(S, "fair_share")] = None,
     share_window_s: Annotated[float | None, option(S, "share_window_s")] = None,
+    share_slack: Annotated[int | None, option(S, "share_slack")] = None,
     actor_rate: Annotated[float | None, option(S, "actor_rate")] = None,
     actor_burst: Annotated[int | None, option(S, "actor_burst")] = None,
     max_env_steps_per_gradient: Annotated[

@@ -10,8 +10,8 @@
 #
 # Actors on other machines: deploy/multi-host.md (their own router joined to this one).
 # `seasnake up` runs these same services as local processes (same commands, environment and
-# replicas; it ignores profiles) around an embedded router that stands in for `router`; see
-# deploy/presets/. Configuration is by SEASNAKE_* environment variables
+# replicas; it ignores profiles) around a supervised `seasnake router` child that stands in for
+# `router`; see deploy/presets/. Configuration is by SEASNAKE_* environment variables
 # (common/bus_settings.py, services/learner/settings.py, `seasnake actor KIND --help`).
 #
 # SECURE BY DEFAULT: the router speaks TLS only, every process authenticates with its own

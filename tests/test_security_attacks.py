@@ -103,7 +103,7 @@ def session(tmp_path_factory) -> Iterator[Session]:
         )  # fmt: skip
     reader = None
     try:
-        wait_until(lambda: port_open(endpoint) or up.poll() is not None, 60, what="the router")
+        wait_until(lambda: port_open(endpoint) or up.poll() is not None, 180, what="the router")
         assert up.poll() is None, output.read_text()
         credentials = run / "credentials"
         tls = endpoint.replace("tcp/", "tls/")

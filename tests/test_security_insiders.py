@@ -127,13 +127,13 @@ def test_a_malicious_guest_gets_at_most_its_fair_share(session: Session) -> None
     )
     assert sent[0] >= 1000
     assert all(delta.get(a, 0) > 0 for a in HONEST)
-    # fair share among 3 active senders: picked only while g < (g + h) / 3 + 1 in a 10-s
-    # window, so g < h / 2 + 1.5 per window (h: the honest frames served; stale ones are
-    # served and rejected): a share of 1/3 plus a few frames
+    # fair share among 3 active senders: picked only while g < (g + h) / 3 + slack (2) in a
+    # 10-s window, so g < h / 2 + 3 per window (h: the honest gradients applied; stale frames
+    # are refunded): a share of 1/3 plus a few frames
     stale = after["gradients"]["rejected"].get("stale", 0) - before["gradients"]["rejected"].get(
         "stale", 0
     )
-    assert guest <= (total - guest + stale) / 2 + 1.5 * (seconds / 10 + 2), (guest, total)
+    assert guest <= (total - guest + stale) / 2 + 3 * (seconds / 10 + 2), (guest, total)
 
 
 def test_a_two_guest_flood_leaves_the_honest_actors_their_updates(session: Session) -> None:
@@ -173,16 +173,15 @@ def test_a_two_guest_flood_leaves_the_honest_actors_their_updates(session: Sessi
     )
     assert sum(sent) >= 2000
     assert answered[0] >= 0.9 * asked[0]
-    # each guest held to its fair share: picked only while g < (g + others) / active + 1 in
-    # a 10-s window, active >= 3, so g < others / 2 + 1.5 per window (frames served; a served
-    # frame that went stale is rejected, not applied). The honest actors' rate itself is a
-    # timing: bench/bench_insiders.py flood measures it on a quiet machine.
+    # each guest held to its fair share: picked only while g < (g + others) / active + slack
+    # (2) in a 10-s window, active >= 3, so g < others / 2 + 3 per window. The honest actors'
+    # rate itself is a timing: bench/bench_insiders.py flood measures it on a quiet machine.
     total = flooded["updates"] - quiet["updates"]
     stale = rejected.get("stale", 0) - quiet["gradients"]["rejected"].get("stale", 0)
     windows = seconds / 10 + 2
     for guest in ("guest-1", "guest-2"):
         mine = applied(flooded).get(guest, 0) - applied(quiet).get(guest, 0)
-        assert mine <= (total - mine + stale) / 2 + 1.5 * windows, (guest, mine, total)
+        assert mine <= (total - mine + stale) / 2 + 3 * windows, (guest, mine, total)
     assert honest_flooded > 0
     actors = by_id(flooded)
     assert all(actors[a]["dropped"] == 0 for a in HONEST)
@@ -288,7 +287,8 @@ def _router_pid(up_pid: int) -> int | None:
             with contextlib.suppress(OSError):
                 stat = (proc / "stat").read_text().rsplit(")", 1)[1].split()
                 argv = (proc / "cmdline").read_bytes().split(b"\0")
-                if int(stat[1]) == up_pid and b"router" in argv and stat[0] != "Z":
+                child = any(b"router_child" in arg for arg in argv)
+                if int(stat[1]) == up_pid and child and stat[0] != "Z":
                     return int(proc.name)
     return None
 

@@ -1,11 +1,12 @@
 """The session's router as a supervised process of its own (issue 25).
 
 ``seasnake up`` used to hold the Zenoh router in the launcher process, so a kill -9 of it ended
-the session. Now the launcher runs ``seasnake router`` (the deployment's router, same
-configuration: TLS, mutual authentication, the ACL) as a child and a watcher thread restarts it
-on the same endpoint whenever it exits while the session runs; the services are Zenoh clients
-and reconnect on their own (``tests/test_faults.py`` covers a router restart). The child gets
-SIGTERM if the launcher dies (``PR_SET_PDEATHSIG``), like every other process of the session.
+the session. Now the launcher runs it as a child (``router_child.py``: the deployment router's
+configuration, TLS, mutual authentication, the ACL, with few imports) and a watcher thread
+restarts it on the same endpoint whenever it exits while the session runs; the services are
+Zenoh clients and reconnect on their own (``tests/test_faults.py`` covers a router restart).
+The child gets SIGTERM if the launcher dies (``PR_SET_PDEATHSIG``), like every other process of
+the session.
 """
 
 from __future__ import annotations
@@ -49,7 +50,7 @@ def _accepts(address: tuple[str, int]) -> bool:
 
 
 class SupervisedRouter:
-    """``seasnake router --listen ENDPOINT`` in a child process, restarted when it exits."""
+    """The router on ``listen`` in a child process, restarted when it exits."""
 
     def __init__(
         self,
@@ -60,9 +61,8 @@ class SupervisedRouter:
     ) -> None:
         self.listen = listen
         self.address = _host_port(listen)
-        security = ["--insecure"] if credentials is None else ["--credentials", str(credentials)]
-        self.argv = [sys.executable, "-m", "seasnake.cli.app", "router", "--listen", listen,
-                     "--connect", "", *security]  # fmt: skip
+        self.argv = [sys.executable, "-m", "seasnake.services.launcher.router_child", listen,
+                     *([] if credentials is None else [str(credentials)])]  # fmt: skip
         self.log_path = log_path
         self.echo = echo
         self.restarts = 0

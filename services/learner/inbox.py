@@ -10,10 +10,10 @@ Fairness (issue 25): every sender has its own FIFO, and :meth:`Inbox.take` serve
 round robin, skipping one that is over its bounds:
 
 - **fair share**: a sender whose share of the frames applied from the last ``window_s``
-  exceeds ``fair_share / n`` (``n`` = senders served in that window or waiting now) by more than
-  one frame waits, even when the learner is idle: an actor sending faster than the others gets
-  no more than its share of the updates, whatever it sends (a frame the learner rejects is
-  refunded, :meth:`Inbox.refund`: it cost a decode, not an update);
+  exceeds ``fair_share / n`` (``n`` = senders served in that window or waiting now) by
+  ``slack`` frames waits, even when the learner is idle: an actor sending faster than the
+  others gets no more than its share of the updates, whatever it sends (a frame the learner
+  rejects is refunded, :meth:`Inbox.refund`: it cost a decode, not an update);
 - **rate**: with ``rate`` > 0, a token bucket per sender (``burst`` tokens, ``rate`` per second).
 
 A frame that waits too long goes stale and is rejected by the learner's staleness check, so a
@@ -58,6 +58,7 @@ class Inbox:
         per_sender: int | None = None,
         fair_share: float = 0.0,
         window_s: float = 10.0,
+        slack: int = 1,
         rate: float = 0.0,
         burst: int = 16,
         max_senders: int = 1024,
@@ -68,6 +69,7 @@ class Inbox:
         self.per_sender = per_sender or max_frames
         self.fair_share = fair_share
         self.window_s = window_s
+        self.slack = slack
         self.rate = rate
         self.burst = burst
         self.max_senders = max_senders
@@ -154,7 +156,7 @@ class Inbox:
             if state.tokens < 1.0:
                 return False
         if self.fair_share > 0 and active > 1:
-            return len(state.served) < self.fair_share * total / active + 1
+            return len(state.served) < self.fair_share * total / active + self.slack
         return True
 
     def _pick(self) -> tuple[bytes, str | None] | None:

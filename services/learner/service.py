@@ -86,6 +86,7 @@ class LearnerService(Learner, Saveable):
             per_sender=settings.actor_queue,
             fair_share=settings.fair_share,
             window_s=settings.share_window_s,
+            slack=settings.share_slack,
             rate=settings.actor_rate,
             burst=settings.actor_burst,
         )

@@ -108,8 +108,14 @@ class LearnerSettings(ProcessSettings):
         default=1.0,
         ge=0,
         description="an identity is served only while its share of the gradients applied in "
-        "the last share_window_s is at most fair_share x 1/(identities active) (+1 frame); "
+        "the last share_window_s is at most fair_share x 1/(identities active) (+share_slack); "
         "0 = off (plain round robin). Raise it when honest actors differ much in speed",
+    )
+    share_slack: int = Field(
+        default=2,
+        ge=1,
+        description="frames an identity may be ahead of its fair share in the window (honest "
+        "actors of equal speed jitter; 1 would make them take turns)",
     )
     share_window_s: float = Field(
         default=10.0, gt=0, description="the horizon of the fair-share bound and of status shares"
@@ -135,13 +141,13 @@ class LearnerSettings(ProcessSettings):
     )
     robust: bool = Field(
         default=False,
-        description="screen gradients against a running estimate of the norm (outlier_norm)",
+        description="screen gradient norms against a vote of the identities (outlier_norm)",
     )
     robust_norm_factor: float = Field(
         default=4.0,
         gt=1,
-        description="robust: a gradient whose norm exceeds this x the running median norm of "
-        "the last 256 applied ones is rejected (outlier_norm)",
+        description="robust: a gradient whose norm exceeds this x the median over identities "
+        "of each one's median norm (its last 64) is rejected (outlier_norm)",
     )
 
     connect_timeout_s: float = Field(
