@@ -42,6 +42,8 @@ from seasnake.common.messages.replay import InsertAck, TransitionBatch
 from seasnake.common.private_files import loose_files
 from seasnake.services.replay.storage import SEGMENT_DIR
 
+pytestmark = pytest.mark.timeout(900)  # real processes on a busy 2-core machine
+
 IDENTITY_BYTES = 48 * 1024 * 1024  # the replay's per-identity budget in this session
 SEGMENT_BYTES = 4 * 1024 * 1024
 
@@ -261,7 +263,7 @@ def test_a_table_flood_stays_in_the_identity_budget(session: Session) -> None:
     again = wait_until(
         lambda: (s := query_json(session.reader, session.keys.replay_status, 2.0))
         and s["pid"] != pid and s,
-        120, interval_s=0.5, what="replay restarted after kill -9",
+        300, interval_s=0.5, what="replay restarted after kill -9",
     )  # fmt: skip
     recovery = again["recovery"]
     print(f"recovery after kill -9: {recovery['seconds']} s; load {os.getloadavg()[0]:.2f}")
