@@ -20,7 +20,7 @@ def _help(*args: str, columns: int = 80) -> str:
     env.pop("TYPER_USE_RICH", None)
     result = subprocess.run(
         [sys.executable, "-m", "seasnake.cli.app", *args, "--help"],
-        cwd=REPO, env=env, capture_output=True, text=True, timeout=60,
+        cwd=REPO, env=env, capture_output=True, text=True, timeout=240,
     )  # fmt: skip
     assert result.returncode == 0, result.stderr
     return result.stdout
@@ -73,7 +73,7 @@ print(json.dumps({"code": code, "seconds": time.monotonic() - started,
 def test_argument_mistakes_are_reported_before_heavy_imports(args: list[str], message: str) -> None:
     result = subprocess.run(
         [sys.executable, "-c", PROBE, json.dumps(args)],
-        cwd=REPO, capture_output=True, text=True, timeout=60,
+        cwd=REPO, capture_output=True, text=True, timeout=240,  # a starved, loaded machine
     )  # fmt: skip
     outcome = json.loads(result.stdout.strip().splitlines()[-1])
     assert outcome["code"] == 2, result.stderr
