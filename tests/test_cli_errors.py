@@ -67,6 +67,21 @@ def test_bad_options_are_one_clear_line(
         main()
     captured = capsys.readouterr()
     assert_clear(info.value.code or 0, captured.out + captured.err, *mentions)
+    assert _router_children() == []  # a session that failed to start closed its router child
+
+
+def _router_children() -> list[int]:
+    """Pids of this process's children that run the launcher's router (``router_child``)."""
+    found = []
+    for entry in Path("/proc").iterdir():
+        try:
+            ppid = int((entry / "stat").read_text().rsplit(")", 1)[1].split()[1])
+            command = (entry / "cmdline").read_bytes()
+        except (OSError, ValueError, IndexError):
+            continue
+        if ppid == os.getpid() and b"router_child" in command:
+            found.append(int(entry.name))
+    return found
 
 
 @pytest.fixture(scope="module")

@@ -211,13 +211,19 @@ def run_session(options: SessionOptions, echo: Callable[[str], None] = print) ->
             "Try --listen tcp/127.0.0.1:PORT with a free port."
         ) from None
     previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
-    supervisor = Supervisor(run_dir / "logs", cwd=Path.cwd())
-    endpoint = router_endpoint(options)
-    reader = None if credentials is None else credentials / READER
-    bus = BusSettings(zenoh_connect=[endpoint], namespace=namespace, credentials=reader)
-    session = open_session(bus)
-    keys = Keys(namespace)
-    monitor = SessionMonitor(session, keys)
+    try:  # a failure before the main loop's own cleanup must not leave the router running
+        supervisor = Supervisor(run_dir / "logs", cwd=Path.cwd())
+        endpoint = router_endpoint(options)
+        reader = None if credentials is None else credentials / READER
+        bus = BusSettings(zenoh_connect=[endpoint], namespace=namespace, credentials=reader)
+        session = open_session(bus)
+        keys = Keys(namespace)
+        monitor = SessionMonitor(session, keys)
+    except BaseException:
+        router.close()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+        raise
     record = session_record(options, run_dir, namespace, credentials)
     try:
         latest = write_session_record(record)
