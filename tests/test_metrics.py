@@ -4,10 +4,10 @@ an HTTP GET on 127.0.0.1 gives the numbers their status answers with."""
 from __future__ import annotations
 
 import urllib.request
-from pathlib import Path
 
 import numpy as np
 import zenoh
+from conftest import COMPOSE_SCHEMA
 from processes import REPO, free_port, service, wait_status, wait_until
 from prometheus_client.parser import text_string_to_metric_families
 
@@ -49,7 +49,7 @@ def test_a_learner_process_serves_its_status_counters_as_prometheus_text(
                              lambda s: True, "learner status", deadline_s=120)  # fmt: skip
         for seq in range(3):
             packet = GradientPacket(actor_id="probe", seq=seq, weights_version=0,
-                                    actor_kind="window", episodes=1)  # fmt: skip
+                                    actor_kind="window", env_steps=89, episodes=1)  # fmt: skip
             frame = encode(packet, {"grad": np.full(status["num_params"], 0.01, "f4")})
             bus_session.put(keys.learner_gradients_from("probe"), frame, **BLOCK)
         status = wait_status(
@@ -86,9 +86,7 @@ def test_a_replay_process_serves_its_status_counters_as_prometheus_text(
     assert metrics[("seasnake_replay_uptime_s", ())] > 0
 
 
-def test_the_compose_override_turns_the_endpoints_on_for_the_host_loopback(
-    shared_dir: Path,
-) -> None:
+def test_the_compose_override_turns_the_endpoints_on_for_the_host_loopback() -> None:
     """``deploy/compose.metrics.yaml`` (the opt-in) is valid compose, names real settings and
     publishes the two ports on 127.0.0.1 unless told otherwise."""
     import json
@@ -100,7 +98,7 @@ def test_the_compose_override_turns_the_endpoints_on_for_the_host_loopback(
     from seasnake.services.replay.settings import ReplaySettings
 
     override = yaml.safe_load((REPO / "deploy" / "compose.metrics.yaml").read_text())
-    schema = json.loads((shared_dir / "schemas" / "compose-spec.json").read_text())
+    schema = json.loads(COMPOSE_SCHEMA.read_text())
     jsonschema.Draft7Validator(schema).validate(override)
     base = yaml.safe_load((REPO / "deploy" / "compose.yaml").read_text())["services"]
     for name, settings, port in (

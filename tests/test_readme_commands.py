@@ -207,5 +207,6 @@ def test_every_using_it_command_runs_as_written(tmp_path: Path, default_sim_data
         a.replace("runs/<time>", str(run_dir.relative_to(clone.root))) for a in commands[10]
     ]
     controllers = json.loads(_ok(clone.run(shortened(evaluate))).stdout)["controllers"]
-    assert sorted(controllers) == ["checkpoints", "compliant"], controllers
+    learned, other = sorted(controllers, key=lambda name: name == "compliant")
+    assert other == "compliant" and re.fullmatch(r"learned v\d+", learned), controllers
     assert all(len(c["trials"]) == 1 and math.isfinite(c["mean"]) for c in controllers.values())
