@@ -3,12 +3,20 @@
 from __future__ import annotations
 
 import os
+import signal
 import uuid
 from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
 from processes import free_port, router
+
+# A background job of a non-interactive shell starts with SIGINT ignored, and every process the
+# tests start would inherit that (an ignored signal stays ignored across exec): the Ctrl-C tests
+# would then fail for a reason that is not theirs. A handler (not SIG_IGN) is reset to the
+# default in each child.
+if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 REPO = Path(__file__).resolve().parents[1]
 #: the example raw logs that ship in the repository (3 of the robot's 16: compliant/reverse-50639,
