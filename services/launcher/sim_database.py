@@ -73,6 +73,7 @@ def database_path(spec: SimDatabaseSpec) -> Path:
 
 def ensure_database(spec: SimDatabaseSpec, echo: Callable[[str], None] = print) -> Path:
     """The cached database of ``spec``, generated first when it is not there."""
+    from seasnake.common.progress import Progress
     from seasnake.common.sim_trials import generate_trials
 
     path = database_path(spec)
@@ -86,15 +87,11 @@ def ensure_database(spec: SimDatabaseSpec, echo: Callable[[str], None] = print) 
         f"with {spec.workers} processes (once; cached in {path.parent})"
     )
 
-    def progress(index: int, _trial: object) -> None:
-        done[0] += 1
-        if done[0] % 10 == 0 or done[0] == spec.trials:
-            echo(f"  simulated trials: {done[0]}/{spec.trials}")
-
-    done = [0]
-    written = generate_trials(
-        spec.trials, spec.seconds, spec.workers, spec.seed, partial, on_trial=progress
-    )
+    with Progress("  simulated trials", spec.trials, "trial", echo=echo) as bar:
+        written = generate_trials(
+            spec.trials, spec.seconds, spec.workers, spec.seed, partial,
+            on_trial=lambda _index, _trial: bar.advance(),
+        )  # fmt: skip
     if written != spec.trials:
         raise RuntimeError(f"generated {written} of {spec.trials} simulated trials")
     partial.replace(path)
