@@ -12,9 +12,8 @@ from seasnake.common.codec import Message
 class TransitionBatch(Message):
     """A batch of online transitions from one actor.
 
-    Arrays (first dimension B, the batch size, equal for all): ``obs`` (float32, ``(B, *obs)``),
-    ``action`` (int64 or float32, ``(B, *act)``), ``reward`` (float32, ``(B,)``), ``next_obs``
-    (float32, like obs), ``terminated`` and ``truncated`` (bool, ``(B,)``).
+    Arrays: the fields of :data:`~seasnake.common.messages.transition.TRANSITION` (their
+    dtypes and shape rules are declared there, once), each with B, the batch size, first.
     ``(actor_id, seq)`` makes an insert idempotent: a retry with the same pair is stored once.
     ``error`` is only set in a sample reply that could not be served (then no arrays follow).
     """

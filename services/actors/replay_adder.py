@@ -4,7 +4,9 @@ Acme's adder role: the actor calls :meth:`ReplayAdder.add` once per step and nev
 replay is reached. A full batch goes out through the replay client's
 :class:`~seasnake.services.replay.client.TransitionStream` (fire and forget; while no replay
 server subscribes, whole batches wait in a bounded buffer and the oldest are dropped, and
-counted, first: learning never waits for replay).
+counted, first: learning never waits for replay). A batch holds the fields of the transition
+schema (:data:`~seasnake.common.messages.transition.TRANSITION`), each stored as the schema
+declares it.
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ import numpy as np
 import zenoh
 
 from seasnake.common.keys import Keys
+from seasnake.common.messages.transition import TRANSITION, TransitionSchema
 from seasnake.common.roles import Adder
 from seasnake.services.actors.runtime import sequence_start
 from seasnake.services.actors.settings import BusClientSettings
@@ -34,8 +37,12 @@ class ReplayAdder(Adder):
         actor_kind: str,
         env_id: str = "",
         settings: BusClientSettings | None = None,
+        schema: TransitionSchema = TRANSITION,
     ) -> None:
         settings = settings or BusClientSettings()
+        self.schema = schema
+        # the fields whose shape is an environment's (the others are one number per step)
+        self._of_spaces = [i for i, f in enumerate(schema.fields) if f.space is not None]
         self.actor_id = actor_id
         self.actor_kind = actor_kind
         self.env_id = env_id
@@ -44,7 +51,7 @@ class ReplayAdder(Adder):
             first_seq=sequence_start(), max_pending=settings.max_pending_batches,
         )  # fmt: skip
         self._batch_size = settings.transition_batch
-        self._buffers: dict[str, np.ndarray] = {}  # one batch, preallocated at its first add
+        self._buffers: list[np.ndarray] = []  # one batch, schema order, made at its first add
         self._count = 0
 
     @property
@@ -73,32 +80,22 @@ class ReplayAdder(Adder):
         terminated: bool,
         truncated: bool,
     ) -> None:
-        obs = np.asarray(obs, dtype=np.float32)
-        action = np.asarray(action)
+        self.append(obs, action, reward, next_obs, terminated, truncated)
+
+    def append(self, *values: object) -> None:
+        """Record one transition given as the schema's fields, in the schema's order."""
         buffers = self._buffers
-        if buffers and (
-            buffers["obs"].shape[1:] != obs.shape or buffers["action"].shape[1:] != action.shape
-        ):
+        if buffers and any(np.shape(values[i]) != buffers[i].shape[1:] for i in self._of_spaces):
             self._seal()  # the shapes changed (a new environment): start a new batch
             buffers.clear()
         if not buffers:
             size = self._batch_size
-            kind = np.int64 if action.dtype.kind in "iub" else np.float32
-            buffers.update(
-                obs=np.empty((size, *obs.shape), np.float32),
-                action=np.empty((size, *action.shape), kind),
-                reward=np.empty(size, np.float32),
-                next_obs=np.empty((size, *obs.shape), np.float32),
-                terminated=np.empty(size, bool),
-                truncated=np.empty(size, bool),
-            )
+            for field, value in zip(self.schema.fields, values, strict=True):
+                value = np.asarray(value)
+                buffers.append(np.empty((size, *value.shape), field.pack_dtype(value)))
         i = self._count
-        buffers["obs"][i] = obs
-        buffers["action"][i] = action
-        buffers["reward"][i] = reward
-        buffers["next_obs"][i] = next_obs
-        buffers["terminated"][i] = terminated
-        buffers["truncated"][i] = truncated
+        for buffer, value in zip(buffers, values, strict=True):
+            buffer[i] = value
         self._count += 1
         if self._count >= self._batch_size:
             self.flush()
@@ -109,7 +106,10 @@ class ReplayAdder(Adder):
         if not count:
             self.stream.flush()
             return
-        arrays = {name: buffer[:count] for name, buffer in self._buffers.items()}
+        arrays = {
+            name: buffer[:count]
+            for name, buffer in zip(self.schema.names, self._buffers, strict=True)
+        }
         self._count = 0
         self.stream.send(arrays)  # encoding copies: the buffers are reused
 

@@ -25,7 +25,7 @@ Only ``terminated`` stops bootstrapping: a time-limit truncation is not the end 
 from __future__ import annotations
 
 import copy
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from typing import Any, Literal
 
 import numpy as np
@@ -34,6 +34,7 @@ from torch import nn
 from torch.nn import functional as F
 
 from seasnake.common.deterministic_actor import DeterministicActor
+from seasnake.common.messages.transition import TRANSITION, TransitionSchema
 from seasnake.common.model import ModelSpec, mlp
 from seasnake.services.learner.ddpg_settings import DDPGSettings
 
@@ -85,35 +86,37 @@ def check_batch(
     low: np.ndarray,
     high: np.ndarray,
     slack: float = 1e-3,
+    schema: TransitionSchema = TRANSITION,
 ) -> Batch:
     """Turn sampled arrays into a :class:`Batch`, or raise :class:`BadBatch` (``missing``,
-    ``wrong_shape``, ``not_finite``, ``action_out_of_bounds``)."""
-    needed = ("obs", "action", "reward", "next_obs", "terminated")
-    missing = [k for k in needed if k not in arrays]
+    ``wrong_shape``, ``not_finite``, ``action_out_of_bounds``).
+
+    The batch's fields are the schema's of the same names, of the schema's dtypes and shape
+    rules: a field of the observation space ``(B, obs_dim)``, of the action space
+    ``(B, action_dim)`` (multi-dimensional boxes flatten), any other ``(B,)``."""
+    needed = [field.name for field in fields(Batch)]
+    missing = [name for name in needed if name not in arrays or name not in schema.names]
     if missing:
         raise BadBatch("missing", f"no {', '.join(missing)} in the batch")
-    action_dim = int(np.asarray(low).size)
-    n = int(np.asarray(arrays["reward"]).shape[0]) if np.asarray(arrays["reward"]).ndim else -1
-    want = {
-        "obs": (n, obs_dim),
-        "action": (n, action_dim),
-        "reward": (n,),
-        "next_obs": (n, obs_dim),
-        "terminated": (n,),
-    }
+    first = np.asarray(arrays[needed[0]])
+    n = int(first.shape[0]) if first.ndim else -1
+    per_step = {"observation": (obs_dim,), "action": (int(np.asarray(low).size),), None: ()}
     out: dict[str, np.ndarray] = {}
-    for key, shape in want.items():
-        value = np.asarray(arrays[key])
-        if key in ("obs", "next_obs", "action") and value.ndim > 2 and n >= 0:
+    for name in needed:
+        field = schema.field(name)
+        shape = (n, *per_step[field.space])
+        value = np.asarray(arrays[name])
+        if field.space is not None and value.ndim > 2 and n >= 0:
             value = value.reshape(value.shape[0], -1)  # image-free multi-dim boxes flatten
         if n <= 0 or value.shape != shape:
-            raise BadBatch("wrong_shape", f"{key} has shape {value.shape}, expected {shape}")
-        if value.dtype.kind not in "fiub":
-            raise BadBatch("wrong_shape", f"{key} has dtype {value.dtype}")
+            raise BadBatch("wrong_shape", f"{name} has shape {value.shape}, expected {shape}")
+        if value.dtype.str not in field.dtypes:
+            wanted = " or ".join(field.dtypes)
+            raise BadBatch("wrong_shape", f"{name} has dtype {value.dtype}, expected {wanted}")
         value = value.astype(np.float32)
         if not np.isfinite(value).all():
-            raise BadBatch("not_finite", f"{key} holds NaN or infinite values")
-        out[key] = value
+            raise BadBatch("not_finite", f"{name} holds NaN or infinite values")
+        out[name] = value
     if (out["action"] < low - slack).any() or (out["action"] > high + slack).any():
         raise BadBatch("action_out_of_bounds", "an action lies outside the action space")
     return Batch(**{k: torch.from_numpy(v) for k, v in out.items()})
@@ -291,7 +294,7 @@ class ReplayBuffer:
         self.next_obs = np.zeros((capacity, obs_dim), np.float32)
         self.action = np.zeros((capacity, action_dim), np.float32)
         self.reward = np.zeros(capacity, np.float32)
-        self.terminated = np.zeros(capacity, np.float32)
+        self.terminated = np.zeros(capacity, bool)  # the transition schema's dtypes
         self.size = 0
         self._next = 0
         self.rng = np.random.default_rng(seed)
@@ -301,7 +304,7 @@ class ReplayBuffer:
     ) -> None:
         i = self._next
         self.obs[i], self.action[i], self.reward[i] = np.ravel(obs), np.ravel(action), reward
-        self.next_obs[i], self.terminated[i] = np.ravel(next_obs), float(term)
+        self.next_obs[i], self.terminated[i] = np.ravel(next_obs), bool(term)
         self._next = (i + 1) % self.capacity
         self.size = min(self.size + 1, self.capacity)
 

@@ -59,6 +59,11 @@ def _wait(condition: Any, timeout: float, interval: float = 0.01) -> bool:
     return True
 
 
+def batch_size(arrays: Mapping[str, np.ndarray]) -> int:
+    """The transitions in a batch (every field has them first)."""
+    return int(np.asarray(next(iter(arrays.values()))).shape[0])
+
+
 class ReplayUnavailable(RuntimeError):
     """No replay server answered in time (is one running in this namespace?)."""
 
@@ -94,7 +99,7 @@ class TransitionStream:
             actor_id=self.actor_id, actor_kind=self.actor_kind, env_id=self.env_id, seq=self.seq
         )
         self.seq += 1
-        items = int(np.asarray(arrays["reward"]).shape[0])
+        items = batch_size(arrays)
         return self.publisher.put(encode(header, arrays), items=items)
 
     def flush(self) -> int:
@@ -201,7 +206,7 @@ class ReplayClient:
         reply, buffered (drop oldest, 64 batches) while no server listens, may be lost (see
         docs/protocol.md). An actor uses :meth:`transition_stream`, which numbers its batches."""
         batch = TransitionBatch(**header)
-        items = int(np.asarray(arrays["reward"]).shape[0])
+        items = batch_size(arrays)
         return self._stream_of(batch.actor_id).put(encode(batch, arrays), items=items)
 
     def _stream_of(self, actor_id: str) -> BufferedPublisher:

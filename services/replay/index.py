@@ -45,7 +45,7 @@ class RingColumns:
 
     @property
     def allocated(self) -> int:
-        return len(self._columns["reward"])
+        return len(next(iter(self._columns.values())))
 
     def _grow(self, needed: int) -> None:
         doubled = max(2 * self.allocated, 1024)

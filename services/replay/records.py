@@ -10,7 +10,8 @@ would be ~4x larger and ~20x slower to write)::
      "count": 256,
      "arrays": {"obs": {"dtype": "<f4", "shape": [256, 7], "base64": "..."}, ...}}
 
-The array names are those of :class:`seasnake.common.messages.replay.TransitionBatch`.
+The arrays are the fields of the transition schema
+(:data:`~seasnake.common.messages.transition.TRANSITION`); the JSON Schema is derived from it.
 """
 
 from __future__ import annotations
@@ -23,48 +24,57 @@ from typing import Any
 import numpy as np
 
 from seasnake.common.codec import ALLOWED_DTYPES
+from seasnake.common.messages.transition import TRANSITION, TransitionSchema
 
 TOPIC = "/replay/transitions"
 SCHEMA_NAME = "seasnake.replay.TransitionBatch"
 RECORD_VERSION = 1
-ARRAY_NAMES = ("obs", "action", "reward", "next_obs", "terminated", "truncated")
 
-TRANSITIONS_SCHEMA: dict[str, Any] = {
-    "$schema": "https://json-schema.org/draft/2020-12/schema",
-    "title": SCHEMA_NAME,
-    "description": "A batch of online transitions from one actor (seasnake replay segment).",
-    "type": "object",
-    "required": ["version", "actor_id", "actor_kind", "env_id", "seq", "count", "arrays"],
-    "properties": {
-        "version": {"type": "integer", "const": RECORD_VERSION},
-        "actor_id": {"type": "string", "minLength": 1},
-        "actor_kind": {"type": "string"},
-        "env_id": {"type": "string"},
-        "seq": {"type": "integer", "minimum": 0},
-        "count": {"type": "integer", "minimum": 1},
-        "arrays": {
-            "type": "object",
-            "required": list(ARRAY_NAMES),
-            "additionalProperties": False,
-            "properties": {
-                name: {
-                    "type": "object",
-                    "required": ["dtype", "shape", "base64"],
-                    "properties": {
-                        "dtype": {"enum": sorted(ALLOWED_DTYPES)},
-                        "shape": {"type": "array", "items": {"type": "integer", "minimum": 0}},
-                        "base64": {
-                            "type": "string",
-                            "contentEncoding": "base64",
-                            "description": "raw little-endian array bytes, C order",
+
+def transitions_json_schema(schema: TransitionSchema = TRANSITION) -> dict[str, Any]:
+    """The JSON Schema of a stored record of ``schema``'s transitions."""
+    return {
+        "$schema": "https://json-schema.org/draft/2020-12/schema",
+        "title": SCHEMA_NAME,
+        "description": "A batch of online transitions from one actor (seasnake replay segment).",
+        "type": "object",
+        "required": ["version", "actor_id", "actor_kind", "env_id", "seq", "count", "arrays"],
+        "properties": {
+            "version": {"type": "integer", "const": RECORD_VERSION},
+            "actor_id": {"type": "string", "minLength": 1},
+            "actor_kind": {"type": "string"},
+            "env_id": {"type": "string"},
+            "seq": {"type": "integer", "minimum": 0},
+            "count": {"type": "integer", "minimum": 1},
+            "arrays": {
+                "type": "object",
+                "required": list(schema.names),
+                "additionalProperties": False,
+                "properties": {
+                    name: {
+                        "type": "object",
+                        "required": ["dtype", "shape", "base64"],
+                        "properties": {
+                            "dtype": {"enum": sorted(ALLOWED_DTYPES)},
+                            "shape": {
+                                "type": "array",
+                                "items": {"type": "integer", "minimum": 0},
+                            },
+                            "base64": {
+                                "type": "string",
+                                "contentEncoding": "base64",
+                                "description": "raw little-endian array bytes, C order",
+                            },
                         },
-                    },
-                }
-                for name in ARRAY_NAMES
+                    }
+                    for name in schema.names
+                },
             },
         },
-    },
-}
+    }
+
+
+TRANSITIONS_SCHEMA = transitions_json_schema()
 SCHEMA_BYTES = json.dumps(TRANSITIONS_SCHEMA).encode()
 
 
@@ -84,7 +94,7 @@ class TransitionBlock:
 
     @property
     def count(self) -> int:
-        return int(self.arrays["reward"].shape[0])
+        return int(next(iter(self.arrays.values())).shape[0])
 
     @property
     def key(self) -> tuple[str, int]:
@@ -92,15 +102,15 @@ class TransitionBlock:
         return self.actor_id, self.seq
 
 
-def encode_record(block: TransitionBlock) -> bytes:
-    """The JSON message bytes of ``block`` (schema :data:`TRANSITIONS_SCHEMA`)."""
+def encode_record(block: TransitionBlock, schema: TransitionSchema = TRANSITION) -> bytes:
+    """The JSON message bytes of ``block`` (JSON Schema :func:`transitions_json_schema`)."""
     arrays = {
         name: {
             "dtype": block.arrays[name].dtype.str,
             "shape": list(block.arrays[name].shape),
             "base64": base64.b64encode(np.ascontiguousarray(block.arrays[name])).decode(),
         }
-        for name in ARRAY_NAMES
+        for name in schema.names
     }
     record = {
         "version": RECORD_VERSION,
@@ -114,14 +124,14 @@ def encode_record(block: TransitionBlock) -> bytes:
     return json.dumps(record, separators=(",", ":")).encode()
 
 
-def decode_record(data: bytes) -> TransitionBlock:
+def decode_record(data: bytes, schema: TransitionSchema = TRANSITION) -> TransitionBlock:
     """Parse a stored record; raise :class:`RecordError` with the reason if it is not one."""
     try:
         record = json.loads(data)
         if record["version"] != RECORD_VERSION:
             raise RecordError(f"record version {record['version']!r}")
         arrays: dict[str, np.ndarray] = {}
-        for name in ARRAY_NAMES:
+        for name in schema.names:
             spec = record["arrays"][name]
             if spec["dtype"] not in ALLOWED_DTYPES:
                 raise RecordError(f"{name}: dtype {spec['dtype']!r}")

@@ -5,12 +5,14 @@ Every insert is checked against its table's signature before anything is written
 :class:`~seasnake.common.codec.FrameError` whose reason (``bad_dtype``, ``bad_shape``,
 ``non_finite``, ``out_of_bounds``) the server counts, per table and in total.
 
-A transition table's signature comes from the environment's spaces (:meth:`Signature.from_spaces`,
-any gymnasium ``Box``, ``Discrete`` or ``MultiDiscrete`` space): observations are ``float32`` of
-the observation space's shape within its finite bounds, actions ``int64`` within
-``[start, start + n - 1]`` for discrete spaces or ``float32`` within a ``Box``'s finite bounds.
-A table for an environment the server cannot build takes the dtypes and shapes of its first
-accepted batch (:meth:`Signature.from_arrays`, no bounds).
+A transition table's signature is the transition schema
+(:data:`~seasnake.common.messages.transition.TRANSITION`) applied to the environment's spaces
+(:meth:`Signature.from_spaces`, any gymnasium ``Box``, ``Discrete`` or ``MultiDiscrete`` space):
+a field of a space gets that space's shape and finite bounds (observations travel as ``float32``,
+actions as ``int64`` within ``[start, start + n - 1]`` for discrete spaces or ``float32`` within a
+``Box``'s bounds), any other field is one number of its declared dtype. A table for an
+environment the server cannot build takes the dtypes and shapes of its first accepted batch
+(:meth:`Signature.from_arrays`, no bounds).
 """
 
 from __future__ import annotations
@@ -22,9 +24,7 @@ from typing import Any
 import numpy as np
 
 from seasnake.common.codec import FrameError
-
-#: The fields of one transition, in their order on the wire (``TransitionBatch``).
-TRANSITION_FIELDS = ("obs", "action", "reward", "next_obs", "terminated", "truncated")
+from seasnake.common.messages.transition import TRANSITION, TransitionSchema
 
 
 @dataclass(frozen=True)
@@ -118,16 +118,27 @@ class Signature:
     source: str = "declared"  # "env" (from the spaces), "first_batch", "declared"
 
     @classmethod
-    def from_spaces(cls, observation_space: Any, action_space: Any) -> Signature:
-        """A transition signature for any gymnasium observation and action space."""
-        obs = space_field(observation_space)
-        if obs.dtype != "<f4":  # discrete observations travel as float32 numbers
-            obs = FieldSpec(
-                "<f4",
-                obs.shape,
-                *(None if b is None else b.astype("<f4") for b in (obs.low, obs.high)),
-            )
-        return cls(_transition_fields(obs, space_field(action_space)), source="env")
+    def from_spaces(
+        cls, observation_space: Any, action_space: Any, schema: TransitionSchema = TRANSITION
+    ) -> Signature:
+        """The signature of ``schema``'s transitions for any gymnasium observation and action
+        space."""
+        of_space = {
+            "observation": space_field(observation_space),
+            "action": space_field(action_space),
+        }
+        fields = {}
+        for field in schema.fields:
+            if field.space is None:
+                fields[field.name] = FieldSpec(field.dtypes[0], ())
+                continue
+            spec = of_space[field.space]
+            if spec.dtype not in field.dtypes:  # e.g. discrete observations travel as float32
+                dtype = field.dtypes[0]
+                bounds = (None if b is None else b.astype(dtype) for b in (spec.low, spec.high))
+                spec = FieldSpec(dtype, spec.shape, *bounds)
+            fields[field.name] = spec
+        return cls(fields, source="env")
 
     @classmethod
     def from_env(cls, env_id: str) -> Signature:
@@ -147,11 +158,13 @@ class Signature:
             env.close()
 
     @classmethod
-    def from_arrays(cls, arrays: Mapping[str, np.ndarray]) -> Signature:
-        """The dtypes and shapes of a (validated) batch, without bounds."""
+    def from_arrays(
+        cls, arrays: Mapping[str, np.ndarray], schema: TransitionSchema = TRANSITION
+    ) -> Signature:
+        """The dtypes and shapes of a (validated) batch of ``schema``'s fields, without bounds."""
         fields = {
             name: FieldSpec(arrays[name].dtype.str, tuple(arrays[name].shape[1:]))
-            for name in TRANSITION_FIELDS
+            for name in schema.names
         }
         return cls(fields, source="first_batch")
 
@@ -179,14 +192,3 @@ class Signature:
             "source": self.source,
             "fields": {name: spec.describe() for name, spec in self.fields.items()},
         }
-
-
-def _transition_fields(obs: FieldSpec, action: FieldSpec) -> dict[str, FieldSpec]:
-    return {
-        "obs": obs,
-        "action": action,
-        "reward": FieldSpec("<f4", ()),
-        "next_obs": obs,
-        "terminated": FieldSpec("|b1", ()),
-        "truncated": FieldSpec("|b1", ()),
-    }
