@@ -15,13 +15,15 @@ process reaches replay::
 ``Table(sampler, remover, max_size, rate_limiter, signature)``). The server routes; tables do
 the work. A :class:`~seasnake.services.replay.tables.Table` is composed from
 
+- a store (:mod:`.stores`, one interface: ``TransitionStore`` or ``TrialStore``): the items,
+  a capacity in items and in bytes (``max_size``, ``max_bytes``; FIFO removal, files stay),
+  and a signature (:mod:`.signature`): dtype, shape and finite bounds of every field, from the
+  transition schema (``common/messages/transition.py``) and any gymnasium observation and
+  action space (``Table.from_spaces``) or from a first batch; every insert is checked against
+  it and rejections are counted by reason;
 - a sampler (:mod:`.samplers`): ``UniformTransitionSampler`` or ``UniformEpisodeSampler``;
-- a capacity in items and in bytes (``max_size``, ``max_bytes``; FIFO removal, files stay);
 - a rate limiter (:mod:`.rate_limiter`): ``MinSize`` or ``SampleToInsertRatio``, validated at
-  construction;
-- a signature (:mod:`.signature`): dtype, shape and finite bounds of every field, from any
-  gymnasium observation and action space (``Table.from_spaces``) or from a first batch; every
-  insert is checked against it and rejections are counted by reason.
+  construction.
 
 A server holds the episode table (``episodes``, the trials) and one transition table per env id,
 declared in ``SEASNAKE_REPLAY_TABLES`` or made on the env id's first insert::
@@ -36,9 +38,10 @@ declared in ``SEASNAKE_REPLAY_TABLES`` or made on the env id's first insert::
 **Modules**, one concept each:
 
 - ``client``: the calls other processes make; ``server``: lifecycle and routing;
-- ``tables`` / ``samplers`` / ``rate_limiter`` / ``signature``: what a table is made of;
+- ``tables`` / ``stores`` / ``samplers`` / ``rate_limiter`` / ``signature``: what a table is
+  made of;
 - ``writer``: the insert path (check, deduplicate, group commit, ack);
-- ``trial_store``: trial uploads and ingests into the episode table;
+- ``trial_path``: trial uploads and ingests into the episode table;
 - ``storage``: rotating MCAP segments (group-commit fsync before acks) and trial files;
 - ``records``: the documented JSON schema of one stored transition batch;
 - ``validation``: the frame limits every insert passes before its table's signature;

@@ -1,9 +1,9 @@
 """Samplers: which items a sample request gets (Reverb's sampler, one part of a table).
 
 Both have the interface a :class:`~seasnake.services.replay.tables.Table` composes: ``kind``,
-``request_type``, ``new_store(...)`` (the index the table keeps), ``items(request)`` (what the
-rate limiter counts), ``sample(store, request, rng)`` (reply header and arrays, or
-``SampleError``) and ``error_reply(error)``.
+``request_type``, ``items(request)`` (what the rate limiter counts),
+``sample(index, request, rng)`` (reply header and arrays, or ``SampleError``; ``index``: the
+table's store's, :mod:`~seasnake.services.replay.stores`) and ``error_reply(error)``.
 
 - :class:`UniformEpisodeSampler`: a trial uniformly among those matching the filter (and long
   enough), then a start uniformly among that trial's valid starts (the paper: "a random start in
@@ -71,12 +71,6 @@ class UniformEpisodeSampler:
 
     def __init__(self, max_bytes: int | None = None) -> None:
         self.max_bytes = max_bytes
-
-    @staticmethod
-    def new_store(max_size: int, max_bytes: int, item_bytes: int = 1) -> TrialIndex:
-        """Trials, at most ``max_size`` steps and ``max_bytes`` bytes (``item_bytes`` unused:
-        a trial's bytes are counted as it arrives)."""
-        return TrialIndex(max_steps=max_size, max_bytes=max_bytes)
 
     @staticmethod
     def items(request: EpisodeRequest) -> int:
@@ -180,11 +174,6 @@ class UniformTransitionSampler:
     def __init__(self, max_bytes: int | None = None) -> None:
         self.max_bytes = max_bytes
         self.sampled_batches = 0
-
-    @staticmethod
-    def new_store(max_size: int, max_bytes: int, item_bytes: int = 1) -> TransitionIndex:
-        """A FIFO index of ``min(max_size, max_bytes // item_bytes)`` transitions."""
-        return TransitionIndex(max(1, min(max_size, max_bytes // max(1, item_bytes))))
 
     @staticmethod
     def items(request: TransitionRequest) -> int:

@@ -6,12 +6,14 @@ routing; the work is done elsewhere:
 - inserts (``replay/insert`` acknowledged, ``replay/stream`` fire and forget) go to the writer
   thread (:mod:`~seasnake.services.replay.writer`), which checks each batch against its table's
   signature and group-commits before acking;
-- trials (``replay/trials`` uploads, ``replay/ingest`` paths) go to the ingest thread
-  (:mod:`~seasnake.services.replay.trial_store`) and into the episode table;
+- trials (``replay/trials`` uploads, ``replay/ingest`` paths) go to the trial thread, each
+  with the handler its key names (:mod:`~seasnake.services.replay.trial_path`: one thread, so
+  trial files are written one at a time), and into the episode table;
 - sample requests (``replay/sample/episodes``, ``replay/sample/transitions``) go to the table
-  they name. A small request its rate limiter admits at once is answered in the Zenoh callback
-  (no thread hand-off on the latency path); the rest wait, in order, on the table's own thread
-  for at most ``sample_timeout_s``.
+  their key and request name (the episode table; the transition table of the ``env_id``). A
+  small request its rate limiter admits at once is answered in the Zenoh callback (no thread
+  hand-off on the latency path); the rest wait, in order, on the table's own thread for at
+  most ``sample_timeout_s``.
 
 Zenoh callbacks never block: they only decode, route and enqueue. The status
 (``replay/status``) is answered in the callback from counters.
@@ -25,6 +27,8 @@ import os
 import queue
 import threading
 import time
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -54,7 +58,7 @@ from seasnake.services.replay.seen_keys import SeenKeys
 from seasnake.services.replay.settings import ReplaySettings
 from seasnake.services.replay.storage import SEGMENT_DIR, TRIAL_DIR, SegmentWriter, TrialFiles
 from seasnake.services.replay.tables import NoTableYet, Table, TableConfig, Tables
-from seasnake.services.replay.trial_store import TrialStore
+from seasnake.services.replay.trial_path import TrialPath
 from seasnake.services.replay.writer import InsertWriter, Work
 
 log = logging.getLogger("seasnake.replay")
@@ -104,6 +108,14 @@ def _payload_bytes(work: Work) -> int:
     return len(work.payload)
 
 
+@dataclass(frozen=True)
+class TrialRoute:
+    """What the trial thread does with a request of one key, and its answer when that fails."""
+
+    handle: Callable[[Work], bytes]
+    internal_error: bytes
+
+
 class ReplayServer:
     """Owns the data directory, the tables and the bus declarations of one replay service."""
 
@@ -121,7 +133,7 @@ class ReplayServer:
         self._writes: queue.Queue[Work] = ByteBoundedQueue(
             QUEUE_LIMIT, settings.queue_max_bytes, _payload_bytes
         )
-        self._ingests: queue.Queue[Work] = ByteBoundedQueue(
+        self._trial_work: queue.Queue[Work] = ByteBoundedQueue(
             QUEUE_LIMIT, settings.queue_max_bytes, _payload_bytes
         )
         self._waiting: dict[str, queue.Queue[Work]] = {}  # per table: rate-limited or large
@@ -133,7 +145,7 @@ class ReplayServer:
         self._declarations: list[Any] = []
         self._session: zenoh.Session | None = None
         self.writer: InsertWriter | None = None
-        self.trial_store: TrialStore | None = None
+        self.trial_path: TrialPath | None = None
         self._started = time.monotonic()
 
     # ------------------------------------------------------------------ lifecycle
@@ -153,7 +165,7 @@ class ReplayServer:
             self.settings, self.tables, segments, self._seen, self.rejected, self._reply,
             self.keys.replay_insert,
         )  # fmt: skip
-        self.trial_store = TrialStore(
+        self.trial_path = TrialPath(
             self.tables.episodes,
             TrialFiles(self.data_dir / TRIAL_DIR),
             self.rejected,
@@ -162,13 +174,18 @@ class ReplayServer:
         self._load_recovered(self.recovery)
         log.info("recovered %s", json.dumps(self.recovery.summary()))
         self._spawn("writer", lambda: self.writer.run(self._writes, self._stop))  # type: ignore[union-attr]
-        self._spawn("ingest", self._ingest_loop)
+        uploads = TrialRoute(
+            self._upload,
+            encode(InsertAck(status="rejected", reason="internal_error", detail="see log")),
+        )
+        ingests = TrialRoute(self._ingest, b'{"error": "internal_error: see the server log"}')
+        self._spawn("ingest", self._trial_loop)
         if ingest_paths:  # the same request `seasnake replay ingest` sends, without a reply
             request = {
                 "paths": [str(p) for p in ingest_paths],
                 "allow_unverified": allow_unverified,
             }
-            self._ingests.put(Work(json.dumps(request).encode()))
+            self._trial_work.put(Work(json.dumps(request).encode(), route=ingests))
         self._session = connect_with_backoff(
             self.bus, stop or threading.Event(), "replay", timeout_s=self.settings.connect_timeout_s
         )
@@ -177,11 +194,13 @@ class ReplayServer:
         session, keys = self._session, self.keys
         routes = {
             keys.replay_insert: self._enqueuer(self._writes, acked=True),
-            keys.replay_trials: self._enqueuer(self._ingests),
-            keys.replay_ingest: self._enqueuer(self._ingests),
-            keys.replay_sample_episodes: self._sampler(EpisodeRequest, keys.replay_sample_episodes),
+            keys.replay_trials: self._enqueuer(self._trial_work, route=uploads),
+            keys.replay_ingest: self._enqueuer(self._trial_work, route=ingests),
+            keys.replay_sample_episodes: self._sampler(
+                EpisodeRequest, keys.replay_sample_episodes, lambda _: self.tables.episodes
+            ),
             keys.replay_sample_transitions: self._sampler(
-                TransitionRequest, keys.replay_sample_transitions
+                TransitionRequest, keys.replay_sample_transitions, self.tables.for_sample
             ),
             keys.replay_status: self._answer_status,
         }
@@ -217,7 +236,7 @@ class ReplayServer:
     def _load_recovered(self, report: RecoveryReport) -> None:
         """Index what recovery read back; a batch its table's signature refuses stays on disk
         but is not sampled (counted ``recovered_<reason>``)."""
-        assert self.writer is not None and self.trial_store is not None
+        assert self.writer is not None and self.trial_path is not None
         for block in report.blocks:
             if block.key in self._seen:
                 continue
@@ -232,14 +251,16 @@ class ReplayServer:
             table.insert([block])
             self.writer.quota.add(block)
             self.writer.stored_transitions += block.count
-        self.trial_store.index_recovered(report.trials)
+        self.trial_path.index_recovered(report.trials)
         report.blocks = []
 
     # ------------------------------------------------------------------ bus callbacks
-    def _enqueuer(self, work: queue.Queue[Work], acked: bool = False):
+    def _enqueuer(
+        self, work: queue.Queue[Work], acked: bool = False, route: TrialRoute | None = None
+    ):
         def enqueue(query: zenoh.Query) -> None:
             payload = query.payload.to_bytes() if query.payload is not None else b""
-            item = Work(payload, query, sender=sender_of(query.key_expr))
+            item = Work(payload, query, sender=sender_of(query.key_expr), route=route)
             try:
                 work.put_nowait(item)
             except queue.Full:
@@ -254,8 +275,8 @@ class ReplayServer:
 
         return enqueue
 
-    def _sampler(self, message: type[Message], key: str):
-        """Decode a sample request and route it to its table."""
+    def _sampler(self, message: type[Message], key: str, table_for: Callable[[Any], Table]):
+        """Decode a sample request of ``key`` and route it to its table (``table_for``)."""
         error_reply = ERROR_REPLIES[message]
 
         def on_query(query: zenoh.Query) -> None:
@@ -270,7 +291,7 @@ class ReplayServer:
         def route(item: Work) -> None:
             try:
                 item.request, _ = decode(item.payload, message, max_bytes=REQUEST_MAX_BYTES)
-                table = self.tables.for_request(item.request)
+                table = table_for(item.request)
             except FrameError as exc:
                 self.rejected.add(exc.reason)
                 self._reply(item, key, encode(error_reply(f"{exc.reason}: {exc.detail}")))
@@ -323,33 +344,34 @@ class ReplayServer:
             item.query.drop()
 
     # ------------------------------------------------------------------ trials
-    def _ingest_loop(self) -> None:
-        assert self.trial_store is not None
-        while not (self._stop.is_set() and self._ingests.empty()):
+    def _trial_loop(self) -> None:
+        """Trial requests in order, each to the handler its key chose (:class:`TrialRoute`)."""
+        while not (self._stop.is_set() and self._trial_work.empty()):
             try:
-                item = self._ingests.get(timeout=0.1)
+                item = self._trial_work.get(timeout=0.1)
             except queue.Empty:
                 continue
             key = str(item.query.key_expr) if item.query is not None else self.keys.replay_ingest
+            route: TrialRoute = item.route  # type: ignore[assignment]
             try:
-                if key.startswith(self.keys.replay_trials.removesuffix("*")):  # trials/<actor_id>
-                    self._reply(
-                        item, key, self.trial_store.handle_upload(item.payload, item.sender)
-                    )
-                else:
-                    # a request from the bus stays below the import root; only the operator's
-                    # --ingest paths at start (no query) are read where they are
-                    root = self.import_root if item.query is not None else None
-                    report = self.trial_store.handle_ingest(item.payload, root)
-                    self._reply(item, key, json.dumps(report).encode())
+                self._reply(item, key, route.handle(item))
             except Exception:  # a bug on one request must not end the thread: counted
                 log.exception("internal error on a %s request", key)
                 self.rejected.add("internal_error")
-                if key.startswith(self.keys.replay_trials.removesuffix("*")):
-                    ack = InsertAck(status="rejected", reason="internal_error", detail="see log")
-                    self._reply(item, key, encode(ack))
-                else:
-                    self._reply(item, key, b'{"error": "internal_error: see the server log"}')
+                self._reply(item, key, route.internal_error)
+
+    def _upload(self, item: Work) -> bytes:
+        """The ack of a ``replay/trials/<actor_id>`` upload."""
+        assert self.trial_path is not None
+        return self.trial_path.handle_upload(item.payload, item.sender)
+
+    def _ingest(self, item: Work) -> bytes:
+        """The JSON report of a ``replay/ingest`` request: one from the bus stays below the
+        import root; only the operator's ``--ingest`` paths at start (no query) are read where
+        they are."""
+        assert self.trial_path is not None
+        root = self.import_root if item.query is not None else None
+        return json.dumps(self.trial_path.handle_ingest(item.payload, root)).encode()
 
     # ------------------------------------------------------------------ sampling
     def _serve(self, table: Table, request: Any) -> bytes:
@@ -410,7 +432,6 @@ class ReplayServer:
         episodes = self.tables.episodes
         transition_tables = self.tables.transition_tables()
         writer = self.writer
-        trial_index = self.trial_store.index if self.trial_store is not None else None
         episode_rate = episodes.sample_meter.rate()
         transition_rate = sum(t.sample_meter.rate() for t in transition_tables)
         return {
@@ -420,7 +441,7 @@ class ReplayServer:
             "pid": os.getpid(),
             "uptime_s": round(time.monotonic() - self._started, 3),
             "trials": episodes.size,
-            "steps": trial_index.steps if trial_index is not None else 0,
+            "steps": episodes.store.index.steps,
             "transitions": sum(t.size for t in transition_tables),
             "transitions_stored": writer.stored_transitions if writer else 0,
             "capacity": sum(t.capacity for t in transition_tables),
@@ -438,10 +459,10 @@ class ReplayServer:
             "rejected": self.rejected.snapshot(),
             "rate_limited": sum(t.rate_limiter.limited for t in self.tables.all())
             + self.waited_for_a_table,
-            "ingest_pending": self._ingests.qsize(),
+            "ingest_pending": self._trial_work.qsize(),
             "ingest_by_path": self.import_root.enabled,
             "threads": {t.name: t.status() for t in self._threads},
-            "ingest_errors": list(self.trial_store.ingest_errors) if self.trial_store else [],
+            "ingest_errors": list(self.trial_path.ingest_errors) if self.trial_path else [],
             "recovery": self.recovery.summary(),
             "durability": {
                 "fsyncs": writer.segments.fsyncs if writer else 0,

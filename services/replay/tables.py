@@ -1,16 +1,18 @@
 """Replay tables, in the manner of Reverb's ``Table(sampler, remover, max_size, rate_limiter,
 signature)``: the server routes requests to tables, and tables do the work.
 
-One :class:`Table` type, composed from
+One :class:`Table` type, whatever its items, composed from
 
+- a *store* (:mod:`~seasnake.services.replay.stores`, one interface for transitions and for
+  trials): the items, bounded in items (transitions; for the episode table, trial steps) AND in
+  bytes, beyond either the oldest leaving the sampling index first (Reverb's FIFO remover; files
+  stay), and their *signature* (:mod:`~seasnake.services.replay.signature`): dtype, shape and
+  finite bounds of every field, checked on every insert (rejections counted by reason, per
+  table);
 - a *sampler* (:mod:`~seasnake.services.replay.samplers`): uniform transitions, or uniform
   episodes (a random start in a random trial);
-- a *capacity* in items (transitions; for the episode table, trial steps) AND in bytes: beyond
-  either the oldest items leave the sampling index first (Reverb's FIFO remover; files stay);
 - a *rate limiter* (:mod:`~seasnake.services.replay.rate_limiter`): ``MinSize`` or
-  ``SampleToInsertRatio``, validated at construction;
-- a *signature* (:mod:`~seasnake.services.replay.signature`): dtype, shape and finite bounds of
-  every field, checked on every insert (rejections counted by reason, per table).
+  ``SampleToInsertRatio``, validated at construction.
 
 A replay server holds one episode table (``episodes``: the trials) and one transition table per
 environment id (inserts and sample requests name it by ``env_id``): declared in the settings
@@ -32,73 +34,51 @@ import logging
 import threading
 from collections import Counter
 from collections.abc import Callable
-from typing import TYPE_CHECKING, Any, Literal
+from typing import Any, Generic, Literal, TypeVar
 
 import numpy as np
 from pydantic import BaseModel, Field
 
 from seasnake.common.codec import FrameError, Message
 from seasnake.common.messages.replay import EpisodeRequest, TransitionRequest
-from seasnake.services.replay.index import SampleError, TransitionIndex, TrialIndex
+from seasnake.services.replay.index import SampleError
 from seasnake.services.replay.metrics import RateMeter, Rejections
 from seasnake.services.replay.rate_limiter import RateLimiter, make_rate_limiter
 from seasnake.services.replay.records import TransitionBlock
 from seasnake.services.replay.samplers import UniformEpisodeSampler, UniformTransitionSampler
-from seasnake.services.replay.signature import FieldSpec, Signature
-
-if TYPE_CHECKING:
-    from seasnake.common.trial_db import Trial
+from seasnake.services.replay.signature import Signature
+from seasnake.services.replay.stores import ItemStore, TransitionStore, TrialStore
 
 log = logging.getLogger("seasnake.replay")
 
 EPISODES = "episodes"
 
 Sampler = UniformEpisodeSampler | UniformTransitionSampler
-
-#: What the episode table checks of every inserted trial, per step: the six windows' states.
-EPISODE_SIGNATURE = Signature(
-    {
-        "window_states": FieldSpec("<f8", (6, 7)),
-        "logged_actions": FieldSpec("<i8", (6,), np.zeros(6, "<i8"), np.full(6, 8, "<i8")),
-    },
-    source="declared",
-)
+Store = TypeVar("Store", bound=ItemStore)
 
 
-class Table:
-    """One table: a sampler's index bounded in items and bytes, a rate limiter, a signature."""
+class Table(Generic[Store]):
+    """One table: a store bounded in items and bytes, its sampler, a rate limiter."""
 
     def __init__(
-        self,
-        name: str,
-        sampler: Sampler,
-        *,
-        max_size: int,
-        max_bytes: int,
-        rate_limiter: RateLimiter,
-        signature: Signature,
+        self, name: str, sampler: Sampler, store: Store, *, rate_limiter: RateLimiter
     ) -> None:
-        if max_size < 1:
-            raise ValueError(f"table {name!r}: max_size ({max_size}) must be at least 1")
-        item_bytes = signature.item_bytes if sampler.kind == "transitions" else 1
-        if max_bytes < item_bytes:
+        if store.max_size < 1:
+            raise ValueError(f"table {name!r}: max_size ({store.max_size}) must be at least 1")
+        if store.max_bytes < store.item_bytes:
             raise ValueError(
-                f"table {name!r}: max_bytes ({max_bytes}) is less than one item ({item_bytes} B)"
+                f"table {name!r}: max_bytes ({store.max_bytes}) is less than one item"
+                f" ({store.item_bytes} B)"
+            )
+        if store.max_items is not None and rate_limiter.min_size > store.max_items:
+            raise ValueError(
+                f"table {name!r}: min_size_to_sample ({rate_limiter.min_size}) exceeds the"
+                f" capacity ({store.max_items} items): it could never be sampled"
             )
         self.name = name
         self.sampler = sampler
-        self.max_size = max_size
-        self.max_bytes = max_bytes
+        self.store = store
         self.rate_limiter = rate_limiter
-        self.signature = signature
-        self.store: TransitionIndex | TrialIndex = sampler.new_store(
-            max_size, max_bytes, item_bytes
-        )
-        if sampler.kind == "transitions" and rate_limiter.min_size > self.capacity:
-            raise ValueError(
-                f"table {name!r}: min_size_to_sample ({rate_limiter.min_size}) exceeds the"
-                f" capacity ({self.capacity} items): it could never be sampled"
-            )
         self.rejected = Rejections()
         self.insert_meter = RateMeter()
         self.sample_meter = RateMeter()
@@ -115,21 +95,19 @@ class Table:
         max_bytes: int,
         rate_limiter: RateLimiter,
         max_sample_bytes: int | None = None,
-    ) -> Table:
+    ) -> Table[TransitionStore]:
         """A table of uniformly sampled transitions with ``signature``."""
-        return cls(
+        return Table(
             name,
             UniformTransitionSampler(max_sample_bytes),
-            max_size=max_size,
-            max_bytes=max_bytes,
+            TransitionStore(signature, max_size, max_bytes),
             rate_limiter=rate_limiter,
-            signature=signature,
         )
 
     @classmethod
     def from_spaces(
         cls, name: str, observation_space: Any, action_space: Any, **limits: Any
-    ) -> Table:
+    ) -> Table[TransitionStore]:
         """A transition table for any gymnasium observation and action space (bounds
         included); ``limits``: ``max_size``, ``max_bytes``, ``rate_limiter``,
         ``max_sample_bytes``."""
@@ -146,15 +124,13 @@ class Table:
         rate_limiter: RateLimiter,
         max_sample_bytes: int | None = None,
         name: str = EPISODES,
-    ) -> Table:
+    ) -> Table[TrialStore]:
         """The trial table: ``max_size`` in trial steps; episodes cut uniformly from it."""
-        return cls(
+        return Table(
             name,
             UniformEpisodeSampler(max_sample_bytes),
-            max_size=max_size,
-            max_bytes=max_bytes,
+            TrialStore(max_size, max_bytes),
             rate_limiter=rate_limiter,
-            signature=EPISODE_SIGNATURE,
         )
 
     # ------------------------------------------------------------------ properties
@@ -163,57 +139,37 @@ class Table:
         return self.sampler.kind
 
     @property
-    def request_type(self) -> type[Message]:
-        return self.sampler.request_type
+    def signature(self) -> Signature:
+        return self.store.signature
 
     @property
     def capacity(self) -> int:
-        """Items the index keeps (transitions: ``min(max_size, max_bytes // item bytes)``)."""
-        if isinstance(self.store, TransitionIndex):
-            return self.store.capacity
-        return self.max_size
+        """What the store keeps (transitions: ``min(max_size, max_bytes // item bytes)``)."""
+        return self.store.capacity
 
     @property
     def size(self) -> int:
         """Items held now (transitions, or trials for the episode table)."""
-        return self.store.size if isinstance(self.store, TransitionIndex) else len(self.store)
+        return self.store.size
 
     # ------------------------------------------------------------------ inserts
-    def check(self, item: TransitionBlock | Trial) -> None:
+    def check(self, item: Any) -> None:
         """Raise ``FrameError`` (reason counted in this table) unless ``item`` matches the
         signature."""
         try:
-            if isinstance(item, TransitionBlock):
-                self.signature.check(item.arrays)
-            else:
-                self._check_trial(item)
+            self.store.check(item)
         except FrameError as exc:
             self.rejected.add(exc.reason)
             raise
 
-    def _check_trial(self, trial: Trial) -> None:
-        fields = self.signature.fields
-        fields["window_states"].check("window_states", trial.window_states, trial.steps)
-        if trial.logged_actions is not None:
-            fields["logged_actions"].check("logged_actions", trial.logged_actions, trial.steps)
-
-    def insert(self, items: list[TransitionBlock] | list[tuple[Trial, str]]) -> int:
-        """Index checked items (transition blocks, or ``(trial, digest)`` pairs); return the
+    def insert(self, items: list[Any]) -> int:
+        """Hold checked items (transition blocks, or ``(trial, digest)`` pairs); return the
         items added. The oldest leave beyond the capacity."""
         with self._lock:
             count = 0
             for item in items:
-                if isinstance(self.store, TransitionIndex):
-                    assert isinstance(item, TransitionBlock)
-                    self.store.add(item)
-                    count += item.count
-                else:
-                    trial, digest = item  # type: ignore[misc]
-                    if self.store.has_digest(digest) or self.store.has_name(trial.name):
-                        continue
-                    self.store.add(trial, digest)
-                    count += 1
-            size = self.size
+                count += self.store.add(item)
+            size = self.store.size
         self.insert_meter.add(count)
         self.rate_limiter.inserted_items(count, size)
         return count
@@ -230,13 +186,11 @@ class Table:
         and no arrays (reason ``bad_sample`` counted)."""
         try:
             with self._lock:
-                header, arrays = self.sampler.sample(self.store, request, rng)  # type: ignore[arg-type]
+                header, arrays = self.sampler.sample(self.store.index, request, rng)  # type: ignore[arg-type]
         except SampleError as exc:
             self.rejected.add("bad_sample")
             return self.error_reply(f"bad_sample: {exc}"), {}
-        self.sample_meter.add(
-            self.items(request) if self.kind == "transitions" else len(next(iter(arrays.values())))
-        )
+        self.sample_meter.add(len(next(iter(arrays.values()))))  # transitions, or episodes
         return header, arrays
 
     def error_reply(self, error: str) -> Message:
@@ -244,15 +198,14 @@ class Table:
 
     # ------------------------------------------------------------------ status
     def status(self) -> dict[str, Any]:
-        evicted = self.store.evicted
-        out: dict[str, Any] = {
+        return {
             "kind": self.kind,
             "sampler": type(self.sampler).__name__,
             "size": self.size,
-            "max_size": self.max_size,
-            "max_bytes": self.max_bytes,
+            "max_size": self.store.max_size,
+            "max_bytes": self.store.max_bytes,
             "capacity": self.capacity,
-            "evicted": evicted,
+            "evicted": self.store.evicted,
             "inserted": self.insert_meter.total,
             "sampled": self.sample_meter.total,
             "inserts_per_s": round(self.insert_meter.rate(), 3),
@@ -260,12 +213,8 @@ class Table:
             "rate_limiter": self.rate_limiter.describe(),
             "signature": self.signature.describe(),
             "rejected": self.rejected.snapshot(),
+            **self.store.status(),
         }
-        if isinstance(self.store, TrialIndex):
-            out.update(steps=self.store.steps, bytes=self.store.nbytes)
-        else:
-            out.update(bytes=self.store.size * self.signature.item_bytes)
-        return out
 
 
 class TableConfig(BaseModel):
@@ -297,7 +246,7 @@ class Tables:
 
     def __init__(
         self,
-        episodes: Table,
+        episodes: Table[TrialStore],
         defaults: TableConfig,
         declared: list[TableConfig] | None = None,
         *,
@@ -318,14 +267,14 @@ class Tables:
         self.max_sample_bytes = max_sample_bytes
         self.on_new = on_new
         self._lock = threading.Lock()
-        self._transitions: dict[str, Table] = {}
+        self._transitions: dict[str, Table[TransitionStore]] = {}
         declared = list(declared or [])
         self._declared = {config.name: config for config in declared}
         for config in declared:
             if config.signature == "env":
                 self._add(self._build(config, Signature.from_env(config.name)))
 
-    def _build(self, config: TableConfig, signature: Signature) -> Table:
+    def _build(self, config: TableConfig, signature: Signature) -> Table[TransitionStore]:
         return Table.transitions(
             config.name,
             signature,
@@ -335,7 +284,7 @@ class Tables:
             max_sample_bytes=self.max_sample_bytes,
         )
 
-    def _add(self, table: Table) -> Table:
+    def _add(self, table: Table[TransitionStore]) -> Table[TransitionStore]:
         self._transitions[table.name] = table  # a transition table's name is its env id
         if self.on_new is not None:
             self.on_new(table)
@@ -345,11 +294,13 @@ class Tables:
         with self._lock:
             return [self.episodes, *self._transitions.values()]
 
-    def transition_tables(self) -> list[Table]:
+    def transition_tables(self) -> list[Table[TransitionStore]]:
         with self._lock:
             return list(self._transitions.values())
 
-    def for_insert(self, block: TransitionBlock, creator: str | None = None) -> Table:
+    def for_insert(
+        self, block: TransitionBlock, creator: str | None = None
+    ) -> Table[TransitionStore]:
         """The table of ``block.env_id``, made now if it is new; ``FrameError`` when no more
         tables may be made (in all, by ``creator``, or for this env id)."""
         with self._lock:
@@ -397,12 +348,10 @@ class Tables:
                     log.warning("table %r: %s; its first batch defines it", block.env_id, exc)
         return Signature.from_arrays(block.arrays)
 
-    def for_request(self, request: Message) -> Table:
-        """The table a sample request names: ``NoTableYet`` when it names one no insert has
-        made yet (or none holds data), ``SampleError`` when the choice is ambiguous."""
-        if isinstance(request, EpisodeRequest):
-            return self.episodes
-        assert isinstance(request, TransitionRequest)
+    def for_sample(self, request: TransitionRequest) -> Table[TransitionStore]:
+        """The transition table a sample request names: ``NoTableYet`` when it names one no
+        insert has made yet (or none holds data), ``SampleError`` when the choice is
+        ambiguous."""
         needs = self.defaults.min_size_to_sample
         with self._lock:
             if request.env_id is not None:

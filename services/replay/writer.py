@@ -44,6 +44,8 @@ class Work:
     #: the identity the bus vouches for (the key's last chunk, once keys carry the sender's id);
     #: ``None``: not known, nothing to check. An insert whose ``actor_id`` differs is refused.
     sender: str | None = None
+    #: what the thread that takes it does with it (the trial path's handler of its key)
+    route: object | None = None
 
 
 Reply = Callable[[Work, str, bytes], None]

@@ -16,11 +16,11 @@ from typing import TYPE_CHECKING, Any
 
 from seasnake.common.codec import FrameError, decode, encode, require
 from seasnake.common.messages.replay import InsertAck, TrialUpload
-from seasnake.services.replay.index import TrialIndex
 from seasnake.services.replay.ingest import load_files, load_paths
 from seasnake.services.replay.ingest_request import REFUSED, ImportRoot, parse_ingest_request
 from seasnake.services.replay.metrics import Rejections
 from seasnake.services.replay.storage import TrialFiles
+from seasnake.services.replay.stores import TrialStore
 from seasnake.services.replay.tables import Table
 
 if TYPE_CHECKING:
@@ -36,22 +36,21 @@ class StoreResult:
     errors: list[str]
 
 
-class TrialStore:
+class TrialPath:
     """Stores trials in files and the episode table; answers uploads and ingest requests."""
 
     def __init__(
-        self, table: Table, files: TrialFiles, rejected: Rejections, max_frame_bytes: int
+        self,
+        table: Table[TrialStore],
+        files: TrialFiles,
+        rejected: Rejections,
+        max_frame_bytes: int,
     ) -> None:
         self.table = table
         self.files = files
         self.rejected = rejected
         self.max_frame_bytes = max_frame_bytes
         self.ingest_errors: list[str] = []
-
-    @property
-    def index(self) -> TrialIndex:
-        assert isinstance(self.table.store, TrialIndex)
-        return self.table.store
 
     def handle_upload(self, payload: bytes, sender: str | None = None) -> bytes:
         """An ``InsertAck`` frame for one ``TrialUpload`` frame (``sender``: the identity the bus
@@ -143,7 +142,7 @@ class TrialStore:
         result = StoreResult([], [], [])
         fresh: list[tuple[Trial, str]] = []
         names: set[str] = set()
-        index = self.index
+        index = self.table.store.index
         for trial in trials:
             digest = trial.content_digest()
             if index.has_digest(digest) or any(d == digest for _, d in fresh):
@@ -155,7 +154,7 @@ class TrialStore:
                 )
                 continue
             try:
-                self.table.check(trial)
+                self.table.check((trial, digest))
             except FrameError as exc:
                 result.errors.append(f"trial {trial.name!r}: {exc.reason}: {exc.detail}")
                 continue
