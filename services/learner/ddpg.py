@@ -70,6 +70,10 @@ class Batch:
     def __len__(self) -> int:
         return int(self.reward.shape[0])
 
+    def __getitem__(self, rows: slice) -> Batch:
+        """The transitions ``rows`` of this batch (views, no copy)."""
+        return Batch(**{field.name: getattr(self, field.name)[rows] for field in fields(self)})
+
 
 class BadBatch(ValueError):
     """A batch the update must not see; ``reason`` is the counter it is rejected under."""

@@ -162,19 +162,7 @@ class ReplayDDPGLearner(LearnerKind):
         per_batch = self.settings.ddpg.batch_size
         done = 0
         for start in range(0, total - per_batch + 1, per_batch):
-            part = type(batch)(
-                *(
-                    t[start : start + per_batch]
-                    for t in (
-                        batch.obs,
-                        batch.action,
-                        batch.reward,
-                        batch.next_obs,
-                        batch.terminated,
-                    )
-                )
-            )
-            losses = agent.update(part)
+            losses = agent.update(batch[start : start + per_batch])
             if not np.isfinite(losses["critic"]):  # counted; the check above keeps data finite
                 self.rejected["non_finite_loss"] += 1
             done += 1
