@@ -17,6 +17,7 @@ runs the same code.
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from functools import cached_property
 from typing import Literal
 
 import numpy as np
@@ -51,8 +52,9 @@ class TransitionSchema:
 
     fields: tuple[TransitionField, ...]
 
-    @property
+    @cached_property
     def names(self) -> tuple[str, ...]:
+        """The field names in wire order (computed once: every insert asks)."""
         return tuple(field.name for field in self.fields)
 
     def field(self, name: str) -> TransitionField:
