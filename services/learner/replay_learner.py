@@ -32,6 +32,7 @@ import zenoh
 
 from seasnake.common.codec import FrameError
 from seasnake.common.keys import Keys
+from seasnake.common.rate_meter import RateMeter
 from seasnake.services.learner.ddpg import BadBatch, DDPGAgent, check_batch
 from seasnake.services.learner.kind import LearnerKind, LearnerState, ModelMismatchError
 from seasnake.services.replay.client import RATE_LIMITED, ReplayClient, ReplayUnavailable
@@ -44,28 +45,6 @@ log = logging.getLogger("seasnake.learner.ddpg")
 #: How long one sample request may take before the kind gives the loop back (the replay server
 #: itself holds a rate-limited request for up to its ``sample_timeout_s``).
 SAMPLE_TIMEOUT_S = 2.0
-
-
-class RateMeter:
-    """Events per second over the last few seconds (for status)."""
-
-    def __init__(self, window_s: float = 5.0) -> None:
-        self.window_s = window_s
-        self._marks: list[tuple[float, int]] = []
-        self.total = 0
-
-    def add(self, count: int) -> None:
-        self.total += count
-        now = time.monotonic()
-        self._marks.append((now, self.total))
-        while len(self._marks) > 2 and now - self._marks[0][0] > self.window_s:
-            self._marks.pop(0)
-
-    def rate(self) -> float:
-        if len(self._marks) < 2:
-            return 0.0
-        (t0, n0), (t1, n1) = self._marks[0], self._marks[-1]
-        return (n1 - n0) / (t1 - t0) if t1 > t0 else 0.0
 
 
 class ReplayDDPGLearner(LearnerKind):
