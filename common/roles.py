@@ -1,18 +1,70 @@
 """The roles of a distributed actor/learner system, after DeepMind Acme's ``core.py``.
 
 One short file so a newcomer finds every role at a glance; the wire between them is in
-``docs/protocol.md``. In seasnake the variable source is the learner's client
-(``services/learner/client.py``: weights in, gradients out) and the adder is replay's
-(``services/actors/replay_adder.py``), so an actor talks to the learner and to replay only
-through them.
+``docs/protocol.md``. In seasnake the variable source is the learner's weights subscription
+(``services/learner/client.py``, held by the actor's ``LearnerClient``: weights in, gradients
+out), the adder is replay's (``services/actors/replay_adder.py``), so an actor talks to the
+learner and to replay only through them; the loop an :class:`Actor` lives in is
+``services/actors/loop.py``.
 """
 
 from __future__ import annotations
 
 import abc
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+
+
+@dataclass(frozen=True)
+class Step:
+    """One environment step as the loop hands it to :meth:`Actor.observe`.
+
+    ``episode_return`` is the finished episode's return on the step that ended it, else ``None``.
+    """
+
+    obs: Any
+    action: Any
+    reward: float
+    next_obs: Any
+    terminated: bool
+    truncated: bool
+    info: dict[str, Any] = field(default_factory=dict)
+    episode_return: float | None = None
+
+    @property
+    def ended(self) -> bool:
+        return self.terminated or self.truncated
+
+
+class Actor(abc.ABC):
+    """Acts in an environment and learns (or lets a learner learn) from what it saw.
+
+    Usage (what ``services/actors/loop.py`` does)::
+
+        actor.observe_first(obs)
+        while running:
+            action = actor.select_action(obs)
+            ... step the environment ...
+            actor.observe(Step(obs, action, reward, next_obs, terminated, truncated))
+            actor.update()
+    """
+
+    @abc.abstractmethod
+    def select_action(self, observation: Any) -> Any:
+        """The action to take in ``observation``."""
+
+    def observe_first(self, observation: Any) -> None:  # noqa: B027 - optional hook
+        """An episode starts at ``observation`` (default: nothing to remember)."""
+
+    @abc.abstractmethod
+    def observe(self, step: Step) -> None:
+        """Record one step (to an adder, a rollout, ...)."""
+
+    def update(self) -> None:  # noqa: B027 - optional hook
+        """Take newer weights if it is time (default: the actor has none)."""
 
 
 class VariableSource(abc.ABC):

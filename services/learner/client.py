@@ -56,6 +56,7 @@ from seasnake.common.keys import Keys
 from seasnake.common.messages import sequence_start
 from seasnake.common.messages.learner import GradientPacket, WeightsMessage
 from seasnake.common.model import ActorCritic, ModelSpec
+from seasnake.common.roles import VariableSource
 from seasnake.services.learner.client_settings import LearnerClientSettings
 
 __all__ = [
@@ -107,8 +108,9 @@ def model_size(spec: ModelSpec) -> int:
         raise FrameError("bad_model", str(exc).splitlines()[0]) from None
 
 
-class _Weights:
-    """Newest valid ``(version, params, spec)`` seen on ``learner/weights`` (put or get)."""
+class _Weights(VariableSource):
+    """Newest valid ``(version, params, spec)`` seen on ``learner/weights`` (put or get): the
+    actors' variable source (``common/roles.py``); :class:`LearnerClient` decides when to ask."""
 
     def __init__(self, session: zenoh.Session, key: str, timeout_s: float) -> None:
         self._session = session
@@ -140,6 +142,11 @@ class _Weights:
             frame, self._latest_frame = self._latest_frame, None
         if frame is not None:
             self.offer(frame)
+
+    def get_variables(self) -> tuple[int, np.ndarray] | None:
+        self.take_latest()
+        with self._lock:
+            return None if self.params is None else (self.version, self.params)
 
     def offer(self, frame: bytes) -> bool:
         """Take a weights frame if it is valid and newer than what is held (or from a new
