@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import logging
 import threading
-import time
 from collections import Counter
 from typing import Any
 
@@ -21,7 +20,9 @@ import zenoh
 
 from seasnake.common.codec import FrameError, decode, encode
 from seasnake.common.messages.body import BodyStep, WindowAction
+from seasnake.common.roles import Actor, Step
 from seasnake.services.actors.env_actor import make_env
+from seasnake.services.actors.loop import ActorLoop
 from seasnake.services.actors.replay_adder import ReplayAdder
 from seasnake.services.actors.runtime import ActorContext
 from seasnake.services.actors.settings import BusClientSettings
@@ -79,6 +80,46 @@ class ActionCollector:
         return actions, missing
 
 
+class BodyActor(Actor):
+    """The snake's policy is its windows: each step is published, their answers collected
+    until the deadline; every transition goes to replay."""
+
+    def __init__(self, ctx: ActorContext, body_id: str, n_windows: int, deadline_s: float,
+                 adder: ReplayAdder) -> None:  # fmt: skip
+        self.body_id, self.deadline_s, self.adder = body_id, deadline_s, adder
+        self.collector = ActionCollector(body_id, n_windows)
+        self.publisher = ctx.session.declare_publisher(
+            ctx.keys.body_step(body_id), congestion_control=zenoh.CongestionControl.BLOCK
+        )
+        self.subscriber = ctx.session.declare_subscriber(
+            ctx.keys.body_action(body_id, "*"), lambda s: self.collector.offer(s.payload.to_bytes())
+        )
+        self.alive = ctx.session.liveliness().declare_token(ctx.keys.body_alive(body_id))
+        self.missed: Counter[int] = Counter()
+        self.episode, self.step, self.reward = 0, 0, 0.0
+
+    def publish(self, states: np.ndarray, **fields: Any) -> None:
+        header = BodyStep(body_id=self.body_id, episode=self.episode, step=self.step,
+                          deadline_s=self.deadline_s, **fields)  # fmt: skip
+        self.publisher.put(encode(header, {"states": np.asarray(states, dtype=np.float32)}))
+
+    def select_action(self, observation: np.ndarray) -> np.ndarray:
+        self.collector.open(self.step)
+        self.publish(observation, reward=self.reward)
+        actions, missing = self.collector.collect(self.deadline_s)
+        self.missed.update(missing)
+        return actions
+
+    def observe(self, step: Step) -> None:
+        self.adder.add(step.obs, step.action, step.reward, step.next_obs, step.terminated,
+                       step.truncated)  # fmt: skip
+        self.step, self.reward = self.step + 1, step.reward
+        if step.episode_return is not None:
+            self.publish(step.next_obs, reward=step.reward, done=True, truncated=step.truncated)
+            log.info("%s: episode %d return %.3f", self.body_id, self.episode, step.episode_return)
+            self.episode, self.step, self.reward = self.episode + 1, 0, 0.0
+
+
 def run_body(
     ctx: ActorContext,
     body_id: str,
@@ -92,61 +133,17 @@ def run_body(
 ) -> dict[str, Any]:
     """Run the snake until stopped (or ``max_steps`` control steps); return its counters."""
     env = make_env(ENV_ID, {"seed": seed, **(env_kwargs or {})})
-    n_windows = int(env.observation_space.shape[0])
-    collector = ActionCollector(body_id, n_windows)
-    step_pub = ctx.session.declare_publisher(
-        ctx.keys.body_step(body_id), congestion_control=zenoh.CongestionControl.BLOCK
-    )
-    action_sub = ctx.session.declare_subscriber(
-        ctx.keys.body_action(body_id, "*"), lambda s: collector.offer(s.payload.to_bytes())
-    )
-    alive = ctx.session.liveliness().declare_token(ctx.keys.body_alive(body_id))
     adder = ReplayAdder(ctx.session, ctx.keys, ctx.actor_id, "body", ENV_ID, clients)
-    missed: Counter[int] = Counter()
-    counters: dict[str, Any] = {"steps": 0, "episodes": 0}
-    episode, step, reward = 0, 0, 0.0
-    episode_return = 0.0
-    last_log = time.monotonic()
-
-    def publish(states: np.ndarray, **fields: Any) -> None:
-        header = BodyStep(
-            body_id=body_id, episode=episode, step=step, deadline_s=deadline_s, **fields
-        )
-        step_pub.put(encode(header, {"states": np.asarray(states, dtype=np.float32)}))
-
-    try:
-        obs, _ = env.reset(seed=seed)
-        while not ctx.stop.is_set() and (max_steps is None or counters["steps"] < max_steps):
-            collector.open(step)
-            publish(obs, reward=reward)
-            actions, missing = collector.collect(deadline_s)
-            for window in missing:
-                missed[window] += 1
-            next_obs, reward, terminated, truncated, _ = env.step(actions)
-            reward = float(reward)
-            episode_return += reward
-            adder.add(obs, actions, reward, next_obs, terminated, truncated)
-            counters["steps"] += 1
-            step += 1
-            obs = next_obs
-            if terminated or truncated:
-                publish(obs, reward=reward, done=True, truncated=bool(truncated))
-                log.info("%s: episode %d return %.3f", body_id, episode, episode_return)
-                counters["episodes"] += 1
-                episode, step, reward, episode_return = episode + 1, 0, 0.0, 0.0
-                obs, _ = env.reset()
-            if time.monotonic() - last_log > log_every_s:
-                last_log = time.monotonic()
-                log.info(
-                    "%s: steps %d episodes %d missed %s rejected %s transitions sent %d",
-                    body_id, counters["steps"], counters["episodes"], dict(missed),
-                    dict(collector.rejected), adder.sent_transitions,
-                )  # fmt: skip
-    finally:
-        adder.close()
-        alive.undeclare()
-        action_sub.undeclare()
-        step_pub.undeclare()
-        env.close()
-    counters.update(missed=dict(missed), rejected=dict(collector.rejected))
-    return counters
+    actor = BodyActor(ctx, body_id, int(env.observation_space.shape[0]), deadline_s, adder)
+    loop = ActorLoop(ctx, log, counters=("steps", "episodes"), log_every_s=log_every_s,
+                     name=body_id)  # fmt: skip
+    loop.status = lambda: (
+        f"steps {loop.counters['steps']} episodes {loop.counters['episodes']} missed "
+        f"{dict(actor.missed)} rejected {dict(actor.collector.rejected)} transitions sent "
+        f"{adder.sent_transitions}"
+    )
+    loop.on_exit(env.close, actor.publisher.undeclare, actor.subscriber.undeclare,
+                 actor.alive.undeclare, adder.close)  # fmt: skip
+    with loop:
+        loop.run_episodes(env, actor, seed=seed, max_steps=max_steps, count="steps")
+    return loop.result(missed=dict(actor.missed), rejected=dict(actor.collector.rejected))

@@ -1,11 +1,11 @@
 """``env`` actor: one gymnasium environment copy (any registered id) as an A3C worker.
 
-The loop: act with the learner client's copy for up to ``n_steps`` steps or until the episode
-ends, stream each transition to replay, then ``learner.before_gradient()`` (after a slow rollout
-it takes the newest weights: ``services/learner/client.py``), compute the rollout's gradient on
-them and push it. Row environments (``seasnake/SnakeWindows-v0``: obs ``(6, 7)``,
-``MultiDiscrete([9] * 6)``) apply the one policy to every row, as the paper's windows share one
-network.
+In the one actor loop (``loop.py``), :class:`A3CActor` acts with the learner client's copy for
+up to ``n_steps`` steps or until the episode ends, streams each transition to replay, then calls
+``learner.before_gradient()`` (after a slow rollout it takes the newest weights:
+``services/learner/client.py``), computes the rollout's gradient on them and pushes it. Row
+environments (``seasnake/SnakeWindows-v0``: obs ``(6, 7)``, ``MultiDiscrete([9] * 6)``) apply
+the one policy to every row, as the paper's windows share one network.
 
 With ``exploration`` set (``seasnake actor env --explore``), the actor only acts and streams,
 for the replay learner (``seasnake learner --kind ddpg``): it runs the learner's deterministic
@@ -18,9 +18,7 @@ each episode's end, and never sends a gradient. Any number of them can join.
 from __future__ import annotations
 
 import logging
-import time
-from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, MutableMapping
 from pathlib import Path
 from typing import Any
 
@@ -30,8 +28,10 @@ import numpy as np
 from seasnake.common.exploration import ExplorationSettings, exploring_action
 from seasnake.common.flat_observation import flat_observation_dim
 from seasnake.common.model import ModelSpec
+from seasnake.common.roles import Actor, Step
 from seasnake.services.actors.a3c import RolloutBuilder, compute_gradient
 from seasnake.services.actors.episode_log import EpisodeLog
+from seasnake.services.actors.loop import ActorLoop
 from seasnake.services.actors.replay_adder import ReplayAdder
 from seasnake.services.actors.runtime import ActorContext
 from seasnake.services.actors.settings import A3CSettings, BusClientSettings
@@ -52,6 +52,54 @@ def make_env(env_id: str, env_kwargs: dict[str, Any] | None = None) -> gym.Env:
     return gym.make(env_id, **(env_kwargs or {}))
 
 
+class A3CActor(Actor):
+    """Acts with the learner client's copy and pushes the gradient of each rollout of up to
+    ``n_steps`` steps (or to an episode's end); the window worker learns the same way."""
+
+    def __init__(
+        self,
+        learner: LearnerClient,
+        settings: A3CSettings,
+        counters: MutableMapping[str, Any],
+        adder: ReplayAdder | None = None,
+    ) -> None:
+        self.learner, self.settings, self.counters, self.adder = learner, settings, counters, adder
+        self.rollout = RolloutBuilder()
+        self.finished: list[float] = []  # returns of the episodes ended since the last push
+        self._pushed = False
+
+    def select_action(self, observation: np.ndarray) -> np.ndarray:
+        assert self.learner.model is not None
+        return self.learner.model.act(observation)
+
+    def observe(self, step: Step) -> None:
+        if self.adder is not None:
+            self.adder.add(step.obs, step.action, step.reward, step.next_obs, step.terminated,
+                           step.truncated)  # fmt: skip
+        self.rollout.append(step.obs, step.action, step.reward, step.terminated)
+        if step.episode_return is not None:
+            self.finished.append(step.episode_return)
+        if step.ended or len(self.rollout) >= self.settings.n_steps:
+            self.push(step.next_obs, step.terminated)
+
+    def push(self, last_obs: np.ndarray, terminated: bool) -> None:
+        """The rollout's gradient, on weights as fresh as the learner client's policy asks."""
+        steps, learner = len(self.rollout), self.learner
+        model = learner.before_gradient()
+        batch = self.rollout.drain(last_obs, terminated)
+        returns = batch.returns(model, self.settings.gamma)
+        grad, stats = compute_gradient(model, batch.obs, batch.actions, returns, self.settings)
+        learner.push(grad, env_steps=steps, episode_returns=self.finished, stats=stats)
+        self.counters["gradients"] += 1
+        self.finished = []
+        self._pushed = True
+
+    def update(self) -> None:
+        if self._pushed:  # after a push, pause while no learner listens
+            self._pushed = False
+            self.learner.wait_for_learner()
+
+
 def run_env_actor(
     ctx: ActorContext,
     env_id: str,
@@ -69,94 +117,35 @@ def run_env_actor(
     """Run until stopped (or ``max_steps`` env steps); return the actor's counters."""
     if exploration is not None:
         return run_exploring_actor(
-            ctx,
-            env_id,
-            exploration,
-            env_kwargs=env_kwargs,
-            seed=seed,
-            learner_settings=learner_settings,
-            clients=clients,
-            max_steps=max_steps,
-            log_every_s=log_every_s,
-            episode_dir=episode_dir,
-        )
-    settings = settings or A3CSettings()
+            ctx, env_id, exploration, env_kwargs=env_kwargs, seed=seed,
+            learner_settings=learner_settings, clients=clients, max_steps=max_steps,
+            log_every_s=log_every_s, episode_dir=episode_dir,
+        )  # fmt: skip
     env = make_env(env_id, env_kwargs)
     expected = ModelSpec.from_spaces(env.observation_space, env.action_space)
     learner = LearnerClient(
-        ctx.session,
-        ctx.keys,
-        ctx.actor_id,
-        ctx.kind,
-        same_shape_check(expected),
-        learner_settings,
-        stop=ctx.stop,
-    )
+        ctx.session, ctx.keys, ctx.actor_id, ctx.kind, same_shape_check(expected),
+        learner_settings, stop=ctx.stop,
+    )  # fmt: skip
     adder = ReplayAdder(ctx.session, ctx.keys, ctx.actor_id, ctx.kind, env_id, clients)
-    counters: dict[str, Any] = {"env_steps": 0, "episodes": 0, "gradients": 0}
-    recent: deque[float] = deque(maxlen=20)
-    try:
-        if not learner.wait_ready():
-            return counters
-        log.info("%s: %s with weights v%d", ctx.actor_id, env_id, learner.version)
-        obs, _ = env.reset(seed=seed)
-        rollout = RolloutBuilder()
-        episode_return, finished = 0.0, []
-        last_log = time.monotonic()
-        while not ctx.stop.is_set() and (max_steps is None or counters["env_steps"] < max_steps):
-            assert learner.model is not None
-            action = learner.model.act(obs)
-            next_obs, reward, terminated, truncated, _ = env.step(action)
-            counters["env_steps"] += 1
-            episode_return += float(reward)
-            adder.add(obs, action, float(reward), next_obs, terminated, truncated)
-            rollout.append(obs, action, float(reward), terminated)
-            obs = next_obs
-            ended = terminated or truncated
-            if ended:
-                finished.append(episode_return)
-                recent.append(episode_return)
-                counters["episodes"] += 1
-                episode_return = 0.0
-            if ended or len(rollout) >= settings.n_steps:
-                steps = len(rollout)
-                model = learner.before_gradient()
-                batch = rollout.drain(obs, terminated)
-                returns = batch.returns(model, settings.gamma)
-                grad, stats = compute_gradient(model, batch.obs, batch.actions, returns, settings)
-                learner.push(grad, env_steps=steps, episode_returns=finished, stats=stats)
-                counters["gradients"] += 1
-                finished = []
-                if ended:
-                    obs, _ = env.reset()
-                if not learner.wait_for_learner():
-                    break
-            if time.monotonic() - last_log > log_every_s:
-                last_log = time.monotonic()
-                mean = float(np.mean(recent)) if recent else float("nan")
-                log.info(
-                    "%s: steps %d episodes %d mean return %.1f weights v%d pushed %d "
-                    "dropped %d transitions sent %d",
-                    ctx.actor_id,
-                    counters["env_steps"],
-                    counters["episodes"],
-                    mean,
-                    learner.version,
-                    learner.sent,
-                    learner.dropped,
-                    adder.sent_transitions,
-                )
-    finally:
-        adder.close()
-        learner.close()
-        env.close()
-    counters.update(
-        pushed=learner.sent,
-        dropped=learner.dropped,
-        transitions=adder.sent_transitions,
-        mean_return=float(np.mean(recent)) if recent else None,
+    loop = ActorLoop(ctx, log, counters=("env_steps", "episodes", "gradients"),
+                     log_every_s=log_every_s)  # fmt: skip
+    loop.status = lambda: (
+        f"steps {loop.counters['env_steps']} episodes {loop.counters['episodes']} mean return "
+        f"{loop.mean_text()} weights v{learner.version} pushed {learner.sent} dropped "
+        f"{learner.dropped} transitions sent {adder.sent_transitions}"
     )
-    return counters
+    loop.on_exit(env.close, learner.close, adder.close)
+    with loop:
+        if not learner.wait_ready():
+            return dict(loop.counters)
+        log.info("%s: %s with weights v%d", ctx.actor_id, env_id, learner.version)
+        actor = A3CActor(learner, settings or A3CSettings(), loop.counters, adder)
+        loop.run_episodes(env, actor, seed=seed, max_steps=max_steps)
+    return loop.result(
+        pushed=learner.sent, dropped=learner.dropped, transitions=adder.sent_transitions,
+        mean_return=loop.mean_return(),
+    )  # fmt: skip
 
 
 def deterministic_check(expected: ModelSpec) -> Callable[[ModelSpec], str | None]:
@@ -169,6 +158,72 @@ def deterministic_check(expected: ModelSpec) -> Callable[[ModelSpec], str | None
         return same(spec)
 
     return check
+
+
+class ExploringActor(Actor):
+    """``mu(s) + noise`` (uniformly random for the first ``random_steps``), paced to the
+    learner's updates; streams every transition and takes newer weights every ``weights_every``
+    steps and at each episode's end."""
+
+    def __init__(
+        self,
+        env: gym.Env,
+        learner: LearnerClient,
+        adder: ReplayAdder,
+        exploration: ExplorationSettings,
+        loop: ActorLoop,
+        seed: int | None,
+        episodes: EpisodeLog | None,
+        weights_every: int,
+    ) -> None:
+        self.space = env.action_space
+        self.low = np.asarray(self.space.low, np.float32)
+        self.high = np.asarray(self.space.high, np.float32)
+        self.learner, self.adder, self.exploration = learner, adder, exploration
+        self.loop, self.counters = loop, loop.counters
+        self.noise = exploration.make_noise(self.low.size, np.random.default_rng(seed))
+        self.space.seed(None if seed is None else seed + 1)
+        self.episodes, self.weights_every = episodes, weights_every
+        self.episode_start, self.ended = 0, False
+
+    def _ahead(self) -> bool:
+        pace = self.exploration.max_steps_per_update
+        limit = self.exploration.random_steps + (pace or 0) * self.learner.version
+        return pace is not None and self.counters["env_steps"] > limit
+
+    def select_action(self, observation: np.ndarray) -> np.ndarray:
+        if self._ahead():  # stay within pace x the learner's updates (see settings)
+            self.adder.flush()  # the learner may be waiting for exactly these transitions
+            while self._ahead() and not self.loop.stopped():
+                self.counters["paced_waits"] += 1
+                self.loop.ctx.stop.wait(0.02)
+                self.learner.update()
+        if self.counters["env_steps"] < self.exploration.random_steps:
+            return self.space.sample()
+        assert self.learner.model is not None
+        return exploring_action(self.learner.model, observation, self.noise, self.low, self.high)
+
+    def observe_first(self, observation: np.ndarray) -> None:
+        self.noise.reset()
+        self.episode_start = self.counters["env_steps"]
+
+    def observe(self, step: Step) -> None:
+        self.adder.add(step.obs, step.action, step.reward, step.next_obs, step.terminated,
+                       step.truncated)  # fmt: skip
+        self.ended = step.ended
+        if step.episode_return is None:
+            return
+        self.counters["successes"] += int(bool(step.info.get("is_success", False)))
+        if self.episodes is not None:  # success: the episode ended by arriving
+            self.episodes.record(
+                env_steps=self.counters["env_steps"], episode_return=step.episode_return,
+                length=self.counters["env_steps"] - self.episode_start,
+                success=step.terminated, version=self.learner.version,
+            )  # fmt: skip
+
+    def update(self) -> None:
+        if self.ended or self.counters["env_steps"] % self.weights_every == 0:
+            self.learner.update()
 
 
 def run_exploring_actor(
@@ -194,99 +249,29 @@ def run_exploring_actor(
     except ValueError:
         env.close()
         raise
-    space = env.action_space
-    low = np.asarray(space.low, np.float32)
-    high = np.asarray(space.high, np.float32)
-    expected = ModelSpec.from_spaces(env.observation_space, space)
+    expected = ModelSpec.from_spaces(env.observation_space, env.action_space)
     learner = LearnerClient(
-        ctx.session,
-        ctx.keys,
-        ctx.actor_id,
-        ctx.kind,
-        deterministic_check(expected),
-        learner_settings,
-        stop=ctx.stop,
-    )
+        ctx.session, ctx.keys, ctx.actor_id, ctx.kind, deterministic_check(expected),
+        learner_settings, stop=ctx.stop,
+    )  # fmt: skip
     adder = ReplayAdder(ctx.session, ctx.keys, ctx.actor_id, ctx.kind, env_id, clients)
-    rng = np.random.default_rng(seed)
-    space.seed(None if seed is None else seed + 1)
-    noise = exploration.make_noise(low.size, rng)
-    counters: dict[str, Any] = {
-        "env_steps": 0,
-        "episodes": 0,
-        "gradients": 0,
-        "successes": 0,
-        "paced_waits": 0,
-    }
-    recent: deque[float] = deque(maxlen=20)
-    episodes = EpisodeLog(episode_dir, ctx.actor_id) if episode_dir is not None else None
-    try:
-        if not learner.wait_ready():
-            return counters
-        log.info("%s: exploring %s with weights v%d", ctx.actor_id, env_id, learner.version)
-        obs, _ = env.reset(seed=seed)
-        episode_return, episode_start, last_log = 0.0, 0, time.monotonic()
-        while not ctx.stop.is_set() and (max_steps is None or counters["env_steps"] < max_steps):
-            pace = exploration.max_steps_per_update
-            if pace is not None:  # stay within pace x the learner's updates (see settings)
-                if counters["env_steps"] > exploration.random_steps + pace * learner.version:
-                    adder.flush()  # the learner may be waiting for exactly these transitions
-                while (
-                    counters["env_steps"] > exploration.random_steps + pace * learner.version
-                    and not ctx.stop.is_set()
-                ):
-                    counters["paced_waits"] += 1
-                    ctx.stop.wait(0.02)
-                    learner.update()
-            if counters["env_steps"] < exploration.random_steps:
-                action = space.sample()
-            else:
-                assert learner.model is not None
-                action = exploring_action(learner.model, obs, noise, low, high)
-            next_obs, reward, terminated, truncated, info = env.step(action)
-            counters["env_steps"] += 1
-            episode_return += float(reward)
-            adder.add(obs, action, float(reward), next_obs, terminated, truncated)
-            obs = next_obs
-            if terminated or truncated:
-                recent.append(episode_return)
-                counters["episodes"] += 1
-                counters["successes"] += int(bool(info.get("is_success", False)))
-                if episodes is not None:  # success: the episode ended by arriving
-                    episodes.record(
-                        env_steps=counters["env_steps"],
-                        episode_return=episode_return,
-                        length=counters["env_steps"] - episode_start,
-                        success=bool(terminated),
-                        version=learner.version,
-                    )
-                episode_return, episode_start = 0.0, counters["env_steps"]
-                obs, _ = env.reset()
-                noise.reset()
-                learner.update()
-            elif counters["env_steps"] % weights_every == 0:
-                learner.update()
-            if time.monotonic() - last_log > log_every_s:
-                last_log = time.monotonic()
-                mean = float(np.mean(recent)) if recent else float("nan")
-                log.info(
-                    "%s: steps %d episodes %d mean return %.2f weights v%d transitions sent %d",
-                    ctx.actor_id,
-                    counters["env_steps"],
-                    counters["episodes"],
-                    mean,
-                    learner.version,
-                    adder.sent_transitions,
-                )
-    finally:
-        if episodes is not None:
-            episodes.close()
-        adder.close()
-        learner.close()
-        env.close()
-    counters.update(
-        transitions=adder.sent_transitions,
-        weights_version=learner.version,
-        mean_return=float(np.mean(recent)) if recent else None,
+    counters = ("env_steps", "episodes", "gradients", "successes", "paced_waits")
+    loop = ActorLoop(ctx, log, counters=counters, log_every_s=log_every_s)
+    loop.status = lambda: (
+        f"steps {loop.counters['env_steps']} episodes {loop.counters['episodes']} mean return "
+        f"{loop.mean_text(2)} weights v{learner.version} transitions sent {adder.sent_transitions}"
     )
-    return counters
+    episodes = EpisodeLog(episode_dir, ctx.actor_id) if episode_dir is not None else None
+    loop.on_exit(env.close, learner.close, adder.close, *([episodes.close] if episodes else []))
+    with loop:
+        if not learner.wait_ready():
+            return dict(loop.counters)
+        log.info("%s: exploring %s with weights v%d", ctx.actor_id, env_id, learner.version)
+        actor = ExploringActor(
+            env, learner, adder, exploration, loop, seed, episodes, weights_every
+        )
+        loop.run_episodes(env, actor, seed=seed, max_steps=max_steps)
+    return loop.result(
+        transitions=adder.sent_transitions, weights_version=learner.version,
+        mean_return=loop.mean_return(),
+    )  # fmt: skip

@@ -11,7 +11,6 @@ episode's last state (``offline_lambda``; ``None`` is the paper's return to the 
 from __future__ import annotations
 
 import logging
-import time
 from collections import Counter
 from typing import Any, Literal
 
@@ -36,6 +35,7 @@ from seasnake.services.actors.a3c import (
     lambda_returns,
     state_values,
 )
+from seasnake.services.actors.loop import ActorLoop
 from seasnake.services.actors.runtime import ActorContext
 from seasnake.services.actors.settings import A3CSettings, BusClientSettings
 from seasnake.services.learner.client import (
@@ -101,76 +101,58 @@ def run_offline(
     replay = ReplayClient(ctx.session, ctx.keys, timeout=clients.weights_timeout_s)
     rng = np.random.default_rng(seed)
     errors: Counter[str] = Counter()
-    counters: dict[str, Any] = {"gradients": 0, "episodes": 0}
-    delay = clients.backoff_initial_s
-    last_log = time.monotonic()
-    try:
-        if not learner.wait_ready():
-            return counters
-        while not ctx.stop.is_set():
-            if max_gradients is not None and counters["gradients"] >= max_gradients:
-                break
-            request = EpisodeRequest(
-                count=episodes_per_gradient,
-                length=length,
-                window=window,
-                source=source,
-                seed=int(rng.integers(2**31)),
-                reward=reward,
-                labels=labels,
-            )
-            problem = ""
-            try:
-                batch, arrays = replay.sample_episodes(request)
-                if batch.error:
-                    problem = "replay_error"
-                    log.warning("%s: replay: %s", ctx.actor_id, batch.error)
-                else:
-                    states = require(
-                        arrays, "states", shape=(None, length, STATE_SIZE), finite=True
+    loop = ActorLoop(ctx, log, counters=("gradients", "episodes"), log_every_s=log_every_s)
+    loop.status = lambda: (
+        f"gradients {loop.counters['gradients']} episodes {loop.counters['episodes']} weights "
+        f"v{learner.version} errors {dict(errors)}"
+    )
+    loop.on_exit(learner.close)
+    backoff = loop.backoff(clients.backoff_initial_s, clients.backoff_max_s)
+
+    def learn() -> bool:
+        """One batch of episodes from replay, one gradient pushed; ``False``: stopped."""
+        request = EpisodeRequest(
+            count=episodes_per_gradient, length=length, window=window, source=source,
+            seed=int(rng.integers(2**31)), reward=reward, labels=labels,
+        )  # fmt: skip
+        problem = ""
+        try:
+            batch, arrays = replay.sample_episodes(request)
+            if batch.error:
+                problem = "replay_error"
+                log.warning("%s: replay: %s", ctx.actor_id, batch.error)
+            else:
+                states = require(arrays, "states", shape=(None, length, STATE_SIZE), finite=True)
+                actions = require(arrays, "actions", dtype="<i8", shape=(len(states), length))
+                rewards = require(arrays, "rewards", shape=(len(states), length), finite=True)
+                if len(states) == 0 or actions.min() < 0 or actions.max() >= N_ACTIONS:
+                    raise FrameError(
+                        "bad_array", f"empty batch or action outside 0..{N_ACTIONS - 1}"
                     )
-                    actions = require(arrays, "actions", dtype="<i8", shape=(len(states), length))
-                    rewards = require(arrays, "rewards", shape=(len(states), length), finite=True)
-                    if len(states) == 0 or actions.min() < 0 or actions.max() >= N_ACTIONS:
-                        raise FrameError(
-                            "bad_array", f"empty batch or action outside 0..{N_ACTIONS - 1}"
-                        )
-            except ReplayUnavailable:
-                problem = "replay_away"
-            except FrameError as exc:
-                problem = f"bad_reply_{exc.reason}"
-                log.warning("%s: bad episode reply: %s", ctx.actor_id, exc)
-            except zenoh.ZError as exc:
-                problem = "get_failed"
-                log.warning("%s: episode get failed: %s", ctx.actor_id, exc)
-            if problem:
-                errors[problem] += 1
-                if ctx.stop.wait(delay):
-                    break
-                delay = min(delay * 2, clients.backoff_max_s)
-                continue
-            delay = clients.backoff_initial_s
-            model = learner.before_gradient()
-            obs, logged, returns = logged_batch(model, states, actions, rewards, settings)
-            grad, stats = compute_gradient(model, obs, logged, returns, settings)
-            learner.push(
-                grad,
-                env_steps=int(states.shape[0] * length),
-                episode_returns=np.asarray(rewards).sum(axis=1).tolist(),
-                stats=stats,
-            )
-            counters["gradients"] += 1
-            counters["episodes"] += len(states)
-            if not learner.wait_for_learner():
-                break
-            if time.monotonic() - last_log > log_every_s:
-                last_log = time.monotonic()
-                log.info(
-                    "%s: gradients %d episodes %d weights v%d errors %s",
-                    ctx.actor_id, counters["gradients"], counters["episodes"], learner.version,
-                    dict(errors),
-                )  # fmt: skip
-    finally:
-        learner.close()
-    counters.update(errors=dict(errors), pushed=learner.sent)
-    return counters
+        except ReplayUnavailable:
+            problem = "replay_away"
+        except FrameError as exc:
+            problem = f"bad_reply_{exc.reason}"
+            log.warning("%s: bad episode reply: %s", ctx.actor_id, exc)
+        except zenoh.ZError as exc:
+            problem = "get_failed"
+            log.warning("%s: episode get failed: %s", ctx.actor_id, exc)
+        if problem:
+            errors[problem] += 1
+            return not backoff.wait()
+        backoff.reset()
+        model = learner.before_gradient()
+        obs, logged, returns = logged_batch(model, states, actions, rewards, settings)
+        grad, stats = compute_gradient(model, obs, logged, returns, settings)
+        learner.push(
+            grad, env_steps=int(states.shape[0] * length),
+            episode_returns=np.asarray(rewards).sum(axis=1).tolist(), stats=stats,
+        )  # fmt: skip
+        loop.counters["gradients"] += 1
+        loop.counters["episodes"] += len(states)
+        return learner.wait_for_learner()
+
+    with loop:
+        if learner.wait_ready():
+            loop.run(learn, loop.at_most(max_gradients, "gradients"))
+    return loop.result(errors=dict(errors), pushed=learner.sent)

@@ -20,6 +20,7 @@ import logging
 from dataclasses import dataclass
 from pathlib import Path
 
+from seasnake.services.actors.loop import ActorLoop
 from seasnake.services.actors.qlearning.settings import POLICIES, Policy, QLearningSettings
 from seasnake.services.actors.qlearning.trial import (
     OnlineTrial,
@@ -114,19 +115,15 @@ def run_qlearning_actor(
             "%s: %s", ctx.actor_id, ", ".join(f"{t.name} {t.record.completed}" for t in current)
         )
 
-    try:
-        run_in_lockstep(online, ctx.stop.is_set, checkpoint_every, checkpoint)
-    finally:
-        for trial in online:
-            trial.close()
-        for adder in adders:
-            adder.close()
-        if adders:
-            _drain(ctx)
+    loop = ActorLoop(ctx, log)  # the trials step in lockstep (trial.run_in_lockstep)
+    loop.on_exit(*([lambda: _drain(ctx)] if adders else []), *(a.close for a in adders))
+    loop.on_exit(*(trial.close for trial in online))
+    with loop:
+        run_in_lockstep(online, loop.stopped, checkpoint_every, checkpoint)
     return {
         "actor_id": ctx.actor_id,
         "trials": {t.name: t.record.completed for t in online},
         "sent_transitions": sum(a.sent_transitions for a in adders),
         "dropped_batches": sum(a.dropped_batches for a in adders),
-        "stopped": ctx.stop.is_set(),
+        "stopped": loop.stopped(),
     }

@@ -9,12 +9,12 @@ same ``(actor_id, seq)``, so a retry is stored once.
 from __future__ import annotations
 
 import logging
-from collections import Counter
 from typing import Any
 
 import zenoh
 
 from seasnake.common.codec import FrameError
+from seasnake.services.actors.loop import ActorLoop
 from seasnake.services.actors.runtime import ActorContext, sequence_start
 from seasnake.services.actors.settings import BusClientSettings
 from seasnake.services.replay.client import ReplayClient, ReplayUnavailable
@@ -38,24 +38,21 @@ def run_recorder(
 
     replay = ReplayClient(ctx.session, ctx.keys)
     clients = clients or BusClientSettings()
-    counters: Counter[str] = Counter()
+    loop = ActorLoop(ctx, log)
+    counters = loop.counters
     first = seq = sequence_start()
-    while not ctx.stop.is_set() and (
-        max_trials is None or counters["stored"] + counters["duplicate"] < max_trials
-    ):
+
+    def record() -> bool:  # one trial simulated and uploaded; False: stopping
+        nonlocal seq
         try:
-            trial = run_compliant_trial(
-                seed=seed + seq - first,
-                seconds=seconds,
-                randomize_gains=randomize_gains,
-                cancelled=ctx.stop.is_set,
-            )
+            trial = run_compliant_trial(seed=seed + seq - first, seconds=seconds,
+                randomize_gains=randomize_gains, cancelled=loop.stopped)  # fmt: skip
         except TrialCancelled:  # stopping: a trial not yet sent is nobody's loss
             counters["cancelled"] += 1
-            break
+            return False
         database = trials_to_bytes([trial])  # the same bytes for every retry
-        delay = clients.backoff_initial_s
-        while not ctx.stop.is_set():
+        backoff = loop.backoff(clients.backoff_initial_s, clients.backoff_max_s)
+        while not loop.stopped():
             try:
                 ack = replay.upload_trials(database, ctx.actor_id, seq, timeout=upload_timeout_s)
             except ReplayUnavailable:
@@ -73,7 +70,9 @@ def run_recorder(
                 log.error("%s: trial %d rejected: %s", ctx.actor_id, seq, ack.reason)
                 break
             counters["retries"] += 1
-            ctx.stop.wait(delay)
-            delay = min(delay * 2, clients.backoff_max_s)
+            backoff.wait()
         seq += 1
+        return True
+
+    loop.run(record, loop.at_most(max_trials, "stored", "duplicate"))
     return dict(counters)

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import logging
 import queue
-import time
 from collections import Counter
 from typing import Any
 
@@ -23,8 +22,11 @@ from seasnake.common.codec import FrameError, decode, encode, require
 from seasnake.common.messages.body import BodyStep, WindowAction
 from seasnake.common.model import window_policy_spec
 from seasnake.common.numpy_policy import NumpyActor
+from seasnake.common.roles import Step
 from seasnake.common.window_mdp import STATE_SIZE
-from seasnake.services.actors.a3c import RolloutBuilder, compute_gradient
+from seasnake.services.actors.a3c import RolloutBuilder
+from seasnake.services.actors.env_actor import A3CActor
+from seasnake.services.actors.loop import ActorLoop
 from seasnake.services.actors.runtime import ActorContext
 from seasnake.services.actors.settings import A3CSettings
 from seasnake.services.learner.client import (
@@ -34,6 +36,21 @@ from seasnake.services.learner.client import (
 )
 
 log = logging.getLogger("seasnake.actors.window")
+
+
+class WindowActor(A3CActor):
+    """The A3C actor, acting with a numpy copy of the policy (rebuilt when the weights change)."""
+
+    policy: NumpyActor | None = None
+    policy_generation = -1
+
+    def select_action(self, observation: np.ndarray) -> int:
+        learner = self.learner
+        assert learner.model is not None
+        if self.policy is None or self.policy_generation != learner.weights_generation:
+            self.policy = NumpyActor(learner.model, np.random.default_rng())  # no torch per call
+            self.policy_generation = learner.weights_generation
+        return int(self.policy.act(observation)[0])
 
 
 def run_window(
@@ -47,7 +64,6 @@ def run_window(
     log_every_s: float = 10.0,
 ) -> dict[str, Any]:
     """Serve window ``window`` of body ``body_id`` until stopped; return its counters."""
-    settings = settings or A3CSettings()
     learner = LearnerClient(
         ctx.session, ctx.keys, ctx.actor_id, ctx.kind, same_shape_check(window_policy_spec()),
         learner_settings, stop=ctx.stop,
@@ -63,89 +79,66 @@ def run_window(
 
     step_sub = ctx.session.declare_subscriber(ctx.keys.body_step(body_id), on_step)
     action_pub = ctx.session.declare_publisher(ctx.keys.body_action(body_id, window))
-    counters: dict[str, Any] = {"steps": 0, "gradients": 0, "episodes": 0}
-    rollout = RolloutBuilder()
+    loop = ActorLoop(ctx, log, counters=("steps", "gradients", "episodes"),
+                     log_every_s=log_every_s)  # fmt: skip
+    loop.status = lambda: (
+        f"steps {loop.counters['steps']} gradients {loop.counters['gradients']} weights "
+        f"v{learner.version} pushed {learner.sent} rejected {dict(rejected)}"
+    )
+    loop.on_exit(learner.close, step_sub.undeclare, action_pub.undeclare)
+    actor = WindowActor(learner, settings or A3CSettings(), loop.counters)
     previous: tuple[int, int, np.ndarray, int] | None = None  # episode, step, state, action
-    episode_return, finished = 0.0, []
-    policy: NumpyActor | None = None
-    policy_generation = -1
-    rng = np.random.default_rng()
-    last_log = time.monotonic()
-    try:
+    episode_return = 0.0
+
+    def answer() -> None:
+        """Take the next step frame: learn from the transition it ends, answer its action."""
+        nonlocal previous, episode_return
+        try:
+            message, arrays = decode(inbox.get(timeout=0.2), BodyStep)
+            states = require(arrays, "states", shape=(None, STATE_SIZE), finite=True)
+            if window >= len(states):
+                raise FrameError("bad_shape", f"no row {window} in states {states.shape}")
+        except queue.Empty:
+            return
+        except FrameError as exc:
+            rejected[exc.reason] += 1
+            return
+        if inbox.qsize() > 0 and not message.done:
+            rejected["skipped_late"] += 1  # a newer step is waiting: answer that one
+            return
+        state = np.array(states[window], dtype=np.float32)
+        follows = previous is not None and previous[:2] == (message.episode, message.step - 1)
+        if previous is not None and not follows:
+            actor.rollout = RolloutBuilder()  # a gap (late join, restart): start a fresh rollout
+        if follows:
+            episode_return += message.reward
+        if message.done:
+            loop.episode(episode_return)
+        terminated = message.done and not message.truncated
+        if follows:
+            assert previous is not None
+            actor.observe(
+                Step(previous[2], np.int64(previous[3]), message.reward, state, terminated,
+                     message.done and message.truncated, {},
+                     episode_return if message.done else None)
+            )  # fmt: skip
+        elif message.done:
+            actor.finished.append(episode_return)
+        if message.done:
+            previous, episode_return = None, 0.0
+            return
+        action = actor.select_action(state)
+        reply = WindowAction(
+            body_id=body_id, window=window, step=message.step, action=action,
+            actor_id=ctx.actor_id,
+        )  # fmt: skip
+        action_pub.put(encode(reply))
+        previous = (message.episode, message.step, state, action)
+        loop.counters["steps"] += 1
+
+    with loop:
         if not learner.wait_ready():
-            return counters
+            return dict(loop.counters)
         log.info("%s: window %d of %s, weights v%d", ctx.actor_id, window, body_id, learner.version)
-        while not ctx.stop.is_set() and (max_steps is None or counters["steps"] < max_steps):
-            try:
-                frame = inbox.get(timeout=0.2)
-            except queue.Empty:
-                continue
-            try:
-                message, arrays = decode(frame, BodyStep)
-                states = require(arrays, "states", shape=(None, STATE_SIZE), finite=True)
-                if window >= len(states):
-                    raise FrameError("bad_shape", f"no row {window} in states {states.shape}")
-            except FrameError as exc:
-                rejected[exc.reason] += 1
-                continue
-            if inbox.qsize() > 0 and not message.done:
-                rejected["skipped_late"] += 1  # a newer step is waiting: answer that one
-                continue
-            state = np.array(states[window], dtype=np.float32)
-            follows = (
-                previous is not None
-                and previous[0] == message.episode
-                and previous[1] + 1 == message.step
-            )
-            if previous is not None and not follows:
-                rollout = RolloutBuilder()  # a gap (late join, restart): start a fresh rollout
-            if follows:
-                assert previous is not None
-                rollout.append(previous[2], np.int64(previous[3]), message.reward, False)
-                episode_return += message.reward
-            if message.done:
-                if len(rollout):
-                    rollout.dones[-1] = not message.truncated
-                finished.append(episode_return)
-                counters["episodes"] += 1
-                episode_return = 0.0
-            if len(rollout) and (message.done or len(rollout) >= settings.n_steps):
-                steps = len(rollout)
-                model = learner.before_gradient()
-                batch = rollout.drain(state, message.done and not message.truncated)
-                returns = batch.returns(model, settings.gamma)
-                grad, stats = compute_gradient(model, batch.obs, batch.actions, returns, settings)
-                learner.push(grad, env_steps=steps, episode_returns=finished, stats=stats)
-                finished = []
-                counters["gradients"] += 1
-            if message.done:
-                previous = None
-                continue
-            assert learner.model is not None
-            if policy is None or policy_generation != learner.weights_generation:
-                policy = NumpyActor(learner.model, rng)  # the forward pass without torch's cost
-                policy_generation = learner.weights_generation
-            action = int(policy.act(state)[0])
-            reply = WindowAction(
-                body_id=body_id,
-                window=window,
-                step=message.step,
-                action=action,
-                actor_id=ctx.actor_id,
-            )
-            action_pub.put(encode(reply))
-            previous = (message.episode, message.step, state, action)
-            counters["steps"] += 1
-            if time.monotonic() - last_log > log_every_s:
-                last_log = time.monotonic()
-                log.info(
-                    "%s: steps %d gradients %d weights v%d pushed %d rejected %s",
-                    ctx.actor_id, counters["steps"], counters["gradients"], learner.version,
-                    learner.sent, dict(rejected),
-                )  # fmt: skip
-    finally:
-        action_pub.undeclare()
-        step_sub.undeclare()
-        learner.close()
-    counters.update(rejected=dict(rejected), pushed=learner.sent)
-    return counters
+        loop.run(answer, loop.at_most(max_steps, "steps"))
+    return loop.result(rejected=dict(rejected), pushed=learner.sent)
