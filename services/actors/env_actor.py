@@ -18,7 +18,7 @@ each episode's end, and never sends a gradient. Any number of them can join.
 from __future__ import annotations
 
 import logging
-from collections.abc import Callable, MutableMapping
+from collections.abc import MutableMapping
 from pathlib import Path
 from typing import Any
 
@@ -38,6 +38,7 @@ from seasnake.services.actors.settings import A3CSettings, BusClientSettings
 from seasnake.services.learner.client import (
     LearnerClient,
     LearnerClientSettings,
+    SpecCheck,
     same_shape_check,
 )
 
@@ -50,6 +51,15 @@ def make_env(env_id: str, env_kwargs: dict[str, Any] | None = None) -> gym.Env:
         import seasnake.common.envs  # noqa: F401 - registers seasnake/* ids
 
     return gym.make(env_id, **(env_kwargs or {}))
+
+
+def _clients(
+    ctx: ActorContext, env_id: str, check: SpecCheck, learner: LearnerClientSettings | None,
+    replay: BusClientSettings | None,
+) -> tuple[LearnerClient, ReplayAdder]:  # fmt: skip
+    """An env actor's two bus clients: weights from the learner, transitions to replay."""
+    bus = ctx.session, ctx.keys, ctx.actor_id, ctx.kind
+    return LearnerClient(*bus, check, learner, stop=ctx.stop), ReplayAdder(*bus, env_id, replay)
 
 
 class A3CActor(Actor):
@@ -123,11 +133,7 @@ def run_env_actor(
         )  # fmt: skip
     env = make_env(env_id, env_kwargs)
     expected = ModelSpec.from_spaces(env.observation_space, env.action_space)
-    learner = LearnerClient(
-        ctx.session, ctx.keys, ctx.actor_id, ctx.kind, same_shape_check(expected),
-        learner_settings, stop=ctx.stop,
-    )  # fmt: skip
-    adder = ReplayAdder(ctx.session, ctx.keys, ctx.actor_id, ctx.kind, env_id, clients)
+    learner, adder = _clients(ctx, env_id, same_shape_check(expected), learner_settings, clients)
     loop = ActorLoop(ctx, log, counters=("env_steps", "episodes", "gradients"),
                      log_every_s=log_every_s)  # fmt: skip
     loop.status = lambda: (
@@ -148,7 +154,7 @@ def run_env_actor(
     )  # fmt: skip
 
 
-def deterministic_check(expected: ModelSpec) -> Callable[[ModelSpec], str | None]:
+def deterministic_check(expected: ModelSpec) -> SpecCheck:
     """The learner must publish a deterministic policy with this env's inputs and outputs."""
     same = same_shape_check(expected)
 
@@ -250,11 +256,7 @@ def run_exploring_actor(
         env.close()
         raise
     expected = ModelSpec.from_spaces(env.observation_space, env.action_space)
-    learner = LearnerClient(
-        ctx.session, ctx.keys, ctx.actor_id, ctx.kind, deterministic_check(expected),
-        learner_settings, stop=ctx.stop,
-    )  # fmt: skip
-    adder = ReplayAdder(ctx.session, ctx.keys, ctx.actor_id, ctx.kind, env_id, clients)
+    learner, adder = _clients(ctx, env_id, deterministic_check(expected), learner_settings, clients)
     counters = ("env_steps", "episodes", "gradients", "successes", "paced_waits")
     loop = ActorLoop(ctx, log, counters=counters, log_every_s=log_every_s)
     loop.status = lambda: (
