@@ -41,8 +41,9 @@ from pydantic import BaseModel, Field
 
 from seasnake.common.codec import FrameError, Message
 from seasnake.common.messages.replay import EpisodeRequest, TransitionRequest
+from seasnake.common.rate_meter import RateMeter
 from seasnake.services.replay.index import SampleError
-from seasnake.services.replay.metrics import RateMeter, Rejections
+from seasnake.services.replay.metrics import Rejections
 from seasnake.services.replay.rate_limiter import RateLimiter, make_rate_limiter
 from seasnake.services.replay.records import TransitionBlock
 from seasnake.services.replay.samplers import UniformEpisodeSampler, UniformTransitionSampler
