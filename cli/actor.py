@@ -12,13 +12,12 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Annotated, Any, TypeVar
+from typing import Annotated, Any
 
 import typer
-from pydantic import ValidationError
 
 from seasnake.cli import actor_qlearning
-from seasnake.common.settings import ProcessSettings, option
+from seasnake.common.settings import Flag, ProcessSettings, settings_command
 from seasnake.services.actors.settings import (
     BodySettings,
     EnvActorSettings,
@@ -26,8 +25,6 @@ from seasnake.services.actors.settings import (
     RecorderSettings,
     WindowActorSettings,
 )
-
-S = TypeVar("S", bound=ProcessSettings)
 
 actor_app = typer.Typer(
     help="Start an actor: env copy, body + window workers, offline worker, recorder.",
@@ -55,7 +52,7 @@ Credentials = Annotated[
 ]
 
 
-def _bus(connect: str | None, namespace: str | None, credentials: str | None = None) -> Any:
+def actor_bus(connect: str | None, namespace: str | None, credentials: str | None = None) -> Any:
     """Flags, then ``SEASNAKE_*``, then the latest ``seasnake up`` session
     (``common/session_file.py``): with no flags an actor joins that session with one of its
     spare identities (``RUN_DIR/guests``)."""
@@ -75,23 +72,6 @@ def _bus(connect: str | None, namespace: str | None, credentials: str | None = N
     if record is not None and record.actors is not None and bus.credentials == record.actors:
         os.environ.setdefault(CLAIMS_ENV, str(record.actor_claims))  # this session's claims
     return bus
-
-
-def _settings(cls: type[S], **flags: Any) -> S:
-    """``cls`` from the environment with the given flags (by field name) on top; a bad value is
-    a usage error naming its flag."""
-    if isinstance(flags.get("env_kwargs"), str):
-        flags["env_kwargs"] = _json_kwargs(flags["env_kwargs"])
-    try:
-        return cls.from_flags(**flags)
-    except ValidationError as exc:
-        flag_of = {field: param for param, field in FLAG_RENAMES.items()}
-        problems = []
-        for error in exc.errors():
-            field = str(error["loc"][0]) if error["loc"] else "?"
-            flag = "--" + flag_of.get(field, field).replace("_", "-")
-            problems.append(f"{flag} (env {cls.env_var(field)}): {error['msg']}")
-        raise typer.BadParameter("; ".join(problems)) from None
 
 
 def _refuse_dict_observation(env_id: str, env_kwargs: dict[str, Any]) -> None:
@@ -135,32 +115,25 @@ def _report(counters: dict[str, Any]) -> None:
     typer.echo(json.dumps(counters, default=str))
 
 
-#: parameters named differently from their fields (``--deadline`` sets ``deadline_s``)
-FLAG_RENAMES = {"deadline": "deadline_s", "source": "trial_source", "env": "env_id"}
+def _json_flag(flag: str) -> Any:
+    """A parser of a JSON-object flag's text (``--env-kwargs '{"render_mode": null}'``)."""
+    return lambda text: text if isinstance(text, dict) else _json_kwargs(text, flag)
 
-Env, Win, Off, Body, Rec = (
-    EnvActorSettings,
-    WindowActorSettings,
-    OfflineActorSettings,
-    BodySettings,
-    RecorderSettings,
-)
+
+ENV_KWARGS = Flag("env_kwargs", "--env-kwargs", parse=_json_flag("--env-kwargs"))
 
 
 @actor_app.command("env")
+@settings_command(
+    EnvActorSettings,
+    Flag("env_id", "--env"), ENV_KWARGS, "seed", "n_steps", "gamma", "entropy_coef", "max_steps",
+    Flag("explore", "--explore/--no-explore"),
+    Flag("exploration", parse=_json_flag("--exploration")), "actor_id",
+)  # fmt: skip
 def env_command(
-    env_id: Annotated[str | None, option(Env, "env_id", "--env")] = None,
-    env_kwargs: Annotated[str | None, option(Env, "env_kwargs", "--env-kwargs")] = None,
-    seed: Annotated[int | None, option(Env, "seed")] = None,
-    n_steps: Annotated[int | None, option(Env, "n_steps")] = None,
-    gamma: Annotated[float | None, option(Env, "gamma")] = None,
-    entropy_coef: Annotated[float | None, option(Env, "entropy_coef")] = None,
-    max_steps: Annotated[int | None, option(Env, "max_steps")] = None,
-    explore: Annotated[bool | None, option(Env, "explore", "--explore/--no-explore")] = None,
-    exploration: Annotated[str | None, option(Env, "exploration")] = None,
+    settings: EnvActorSettings,
     connect: Connect = None,
     namespace: Namespace = None,
-    actor_id: Annotated[str | None, option(Env, "actor_id")] = None,
     credentials: Credentials = None,
 ) -> None:
     """One environment copy (any registered gymnasium id) as an A3C worker."""
@@ -169,15 +142,11 @@ def env_command(
     from seasnake.services.actors.runtime import actor_runtime, setup_logging
 
     setup_logging()
-    s = _settings(
-        Env, env_id=env_id, env_kwargs=env_kwargs, seed=seed, n_steps=n_steps, gamma=gamma,
-        entropy_coef=entropy_coef, max_steps=max_steps, actor_id=actor_id, explore=explore,
-        exploration=None if exploration is None else _json_kwargs(exploration, "--exploration"),
-    )  # fmt: skip
+    s = settings
     noise = _exploration(s.exploration) if s.explore else None
     if s.explore:
         _refuse_dict_observation(s.env_id, s.env_kwargs)
-    bus = _bus(connect, namespace, credentials)
+    bus = actor_bus(connect, namespace, credentials)
     with actor_runtime("env", bus, s.actor_id) as ctx:
         _record(ctx, s, bus)
         _report(
@@ -191,15 +160,14 @@ def env_command(
 
 
 @actor_app.command("body")
+@settings_command(
+    BodySettings,
+    "body_id", ENV_KWARGS, "seed", Flag("deadline_s", "--deadline"), "max_steps", "actor_id",
+)  # fmt: skip
 def body_command(
-    body_id: Annotated[str | None, option(Body, "body_id")] = None,
-    env_kwargs: Annotated[str | None, option(Body, "env_kwargs", "--env-kwargs")] = None,
-    seed: Annotated[int | None, option(Body, "seed")] = None,
-    deadline: Annotated[float | None, option(Body, "deadline_s", "--deadline")] = None,
-    max_steps: Annotated[int | None, option(Body, "max_steps")] = None,
+    settings: BodySettings,
     connect: Connect = None,
     namespace: Namespace = None,
-    actor_id: Annotated[str | None, option(Body, "actor_id")] = None,
     credentials: Credentials = None,
 ) -> None:
     """One simulated snake whose 6 windows are `window` actors."""
@@ -207,11 +175,8 @@ def body_command(
     from seasnake.services.actors.runtime import actor_runtime, setup_logging
 
     setup_logging()
-    s = _settings(
-        Body, body_id=body_id, env_kwargs=env_kwargs, seed=seed, deadline_s=deadline,
-        max_steps=max_steps, actor_id=actor_id,
-    )  # fmt: skip
-    bus = _bus(connect, namespace, credentials)
+    s = settings
+    bus = actor_bus(connect, namespace, credentials)
     with actor_runtime("body", bus, s.actor_id) as ctx:
         _record(ctx, s, bus)
         _report(
@@ -223,16 +188,15 @@ def body_command(
 
 
 @actor_app.command("window")
+@settings_command(
+    WindowActorSettings,
+    "window", Flag("replica", hidden=True), "body_id", "n_steps", "gamma", "entropy_coef",
+    "actor_id",
+)  # fmt: skip
 def window_command(
-    window: Annotated[int | None, option(Win, "window")] = None,
-    replica: Annotated[int | None, option(Win, "replica", hidden=True)] = None,
-    body_id: Annotated[str | None, option(Win, "body_id")] = None,
-    n_steps: Annotated[int | None, option(Win, "n_steps")] = None,
-    gamma: Annotated[float | None, option(Win, "gamma")] = None,
-    entropy_coef: Annotated[float | None, option(Win, "entropy_coef")] = None,
+    settings: WindowActorSettings,
     connect: Connect = None,
     namespace: Namespace = None,
-    actor_id: Annotated[str | None, option(Win, "actor_id")] = None,
     credentials: Credentials = None,
 ) -> None:
     """The A3C worker of one window of a `body`."""
@@ -240,11 +204,8 @@ def window_command(
     from seasnake.services.actors.window_worker import run_window
 
     setup_logging()
-    s = _settings(
-        Win, window=window, replica=replica, body_id=body_id, n_steps=n_steps, gamma=gamma,
-        entropy_coef=entropy_coef, actor_id=actor_id,
-    )  # fmt: skip
-    bus = _bus(connect, namespace, credentials)
+    s = settings
+    bus = actor_bus(connect, namespace, credentials)
     with actor_runtime("window", bus, s.actor_id) as ctx:
         _record(ctx, s, bus)
         _report(
@@ -256,17 +217,15 @@ def window_command(
 
 
 @actor_app.command("offline")
+@settings_command(
+    OfflineActorSettings,
+    "window", "episodes", "length", Flag("trial_source", "--source"), "seed", "gamma",
+    "entropy_coef", "actor_id",
+)  # fmt: skip
 def offline_command(
-    window: Annotated[int | None, option(Off, "window")] = None,
-    episodes: Annotated[int | None, option(Off, "episodes")] = None,
-    length: Annotated[int | None, option(Off, "length")] = None,
-    source: Annotated[str | None, option(Off, "trial_source", "--source")] = None,
-    seed: Annotated[int | None, option(Off, "seed")] = None,
-    gamma: Annotated[float | None, option(Off, "gamma")] = None,
-    entropy_coef: Annotated[float | None, option(Off, "entropy_coef")] = None,
+    settings: OfflineActorSettings,
     connect: Connect = None,
     namespace: Namespace = None,
-    actor_id: Annotated[str | None, option(Off, "actor_id")] = None,
     credentials: Credentials = None,
 ) -> None:
     """The paper's training: A3C gradients on trial episodes sampled from replay."""
@@ -274,11 +233,8 @@ def offline_command(
     from seasnake.services.actors.runtime import actor_runtime, setup_logging
 
     setup_logging()
-    s = _settings(
-        Off, window=window, episodes=episodes, length=length, trial_source=source, seed=seed,
-        gamma=gamma, entropy_coef=entropy_coef, actor_id=actor_id,
-    )  # fmt: skip
-    bus = _bus(connect, namespace, credentials)
+    s = settings
+    bus = actor_bus(connect, namespace, credentials)
     with actor_runtime("offline", bus, s.actor_id) as ctx:
         _record(ctx, s, bus)
         _report(
@@ -291,13 +247,11 @@ def offline_command(
 
 
 @actor_app.command("recorder")
+@settings_command(RecorderSettings, "seconds", "seed", "max_trials", "actor_id")
 def recorder_command(
-    seconds: Annotated[float | None, option(Rec, "seconds")] = None,
-    seed: Annotated[int | None, option(Rec, "seed")] = None,
-    max_trials: Annotated[int | None, option(Rec, "max_trials")] = None,
+    settings: RecorderSettings,
     connect: Connect = None,
     namespace: Namespace = None,
-    actor_id: Annotated[str | None, option(Rec, "actor_id")] = None,
     credentials: Credentials = None,
 ) -> None:
     """Compliant-controller trials in the simulator, uploaded to replay as they finish."""
@@ -305,8 +259,8 @@ def recorder_command(
     from seasnake.services.actors.runtime import actor_runtime, setup_logging
 
     setup_logging()
-    s = _settings(Rec, seconds=seconds, seed=seed, max_trials=max_trials, actor_id=actor_id)
-    bus = _bus(connect, namespace, credentials)
+    s = settings
+    bus = actor_bus(connect, namespace, credentials)
     with actor_runtime("recorder", bus, s.actor_id) as ctx:
         _record(ctx, s, bus)
         _report(run_recorder(ctx, seconds=s.seconds, seed=s.seed, max_trials=s.max_trials))
@@ -314,11 +268,18 @@ def recorder_command(
 
 #: command -> (its function, its settings class, {parameter: field} where the names differ)
 COMMANDS: dict[str, tuple[Any, type[ProcessSettings], dict[str, str]]] = {
-    "env": (env_command, Env, {}),
-    "body": (body_command, Body, {"deadline": "deadline_s"}),
-    "window": (window_command, Win, {}),
-    "offline": (offline_command, Off, {"source": "trial_source"}),
-    "recorder": (recorder_command, Rec, {}),
+    name: (
+        command,
+        command.settings_options.settings,
+        {f.parameter: f.field for f in command.settings_options.flags.values()},
+    )
+    for name, command in {
+        "env": env_command,
+        "body": body_command,
+        "window": window_command,
+        "offline": offline_command,
+        "recorder": recorder_command,
+    }.items()
 }
 
 

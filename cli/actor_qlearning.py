@@ -1,7 +1,9 @@
 """``seasnake actor qlearning``: online Q-learning trials on the cube snake, on board.
 
 Registered into ``seasnake actor`` by :func:`register`; the experiment
-(``seasnake experiment qlearning``) starts two of these, each hosting half the trials.
+(``seasnake experiment qlearning``) starts two of these, each hosting half the trials. Its
+options are the fields of :class:`QLearningActorSettings` (``common/settings.py``'s
+:func:`~seasnake.common.settings.settings_command`), as every actor's are.
 """
 
 from __future__ import annotations
@@ -11,6 +13,41 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
+from pydantic import Field
+
+from seasnake.common.settings import Flag, field_default, settings_command
+from seasnake.services.actors.qlearning.settings import QLearningSettings
+from seasnake.services.actors.settings import ActorSettings
+
+Q = QLearningSettings
+
+
+class QLearningActorSettings(ActorSettings):
+    """``seasnake actor qlearning``: which trials this process hosts and how it records them
+    (the learners' own knobs, with their defaults, are :class:`QLearningSettings`')."""
+
+    trial: list[str] = Field(
+        description="POLICY:SEED[:ITERATIONS[:JOINTS]], POLICY = random | tabular | ifdd; "
+        "repeatable"
+    )
+    out: Path = Field(description="folder for the trials' records")
+    iterations: int = Field(default=25_000, ge=1, description="default iterations per trial")
+    joints: int = Field(default=3, ge=2, le=3, description="default joints (2 or 3)")
+    learning_rate: float = Field(
+        default=field_default(Q, "learning_rate"), gt=0, le=1, description="step size"
+    )
+    threshold: float = Field(
+        default=field_default(Q, "discovery_threshold"),
+        gt=0,
+        description="iFDD relevance threshold, m",
+    )
+    stream: bool = Field(default=True, description="stream transitions to replay")
+    checkpoint_every: int = Field(default=25_000, ge=1, description="rounds between record writes")
+
+    def qlearning(self) -> QLearningSettings:
+        return QLearningSettings(
+            learning_rate=self.learning_rate, discovery_threshold=self.threshold
+        )
 
 
 def register(actor_app: typer.Typer) -> None:
@@ -18,23 +55,13 @@ def register(actor_app: typer.Typer) -> None:
     actor_app.command("qlearning")(qlearning_command)
 
 
+@settings_command(
+    QLearningActorSettings,
+    "trial", "out", "iterations", "joints", "learning_rate", "threshold",
+    Flag("stream", "--stream/--no-stream"), "checkpoint_every", "actor_id",
+)  # fmt: skip
 def qlearning_command(
-    trial: Annotated[
-        list[str],
-        typer.Option(
-            "--trial",
-            help="POLICY:SEED[:ITERATIONS[:JOINTS]], POLICY = random | tabular | ifdd; repeatable",
-        ),
-    ],
-    out: Annotated[Path, typer.Option("--out", help="folder for the trials' records")],
-    iterations: Annotated[int, typer.Option(help="default iterations per trial", min=1)] = 25_000,
-    joints: Annotated[int, typer.Option(help="default joints (2 or 3)", min=2, max=3)] = 3,
-    learning_rate: Annotated[float, typer.Option(help="step size", min=1e-6, max=1.0)] = 0.5,
-    threshold: Annotated[float, typer.Option(help="iFDD relevance threshold, m", min=1e-9)] = 1.0,
-    stream: Annotated[bool, typer.Option(help="stream transitions to replay")] = True,
-    checkpoint_every: Annotated[int, typer.Option(help="rounds between record writes", min=1)] = (
-        25_000
-    ),
+    settings: QLearningActorSettings,
     connect: Annotated[
         str | None,
         typer.Option("--connect", help="router endpoint(s) (env SEASNAKE_ZENOH_CONNECT)"),
@@ -42,20 +69,20 @@ def qlearning_command(
     namespace: Annotated[
         str | None, typer.Option("--namespace", help="namespace (env SEASNAKE_NAMESPACE)")
     ] = None,
-    actor_id: Annotated[str | None, typer.Option("--actor-id", envvar="SEASNAKE_ACTOR_ID")] = None,
 ) -> None:
     """Online Q-learning (tabular / iFDD) or random trials, transitions streamed to replay."""
-    from seasnake.cli.actor import _bus
-    from seasnake.services.actors.qlearning.settings import QLearningSettings
+    from seasnake.cli.actor import actor_bus
     from seasnake.services.actors.qlearning_actor import TrialSpec, run_qlearning_actor
     from seasnake.services.actors.runtime import actor_runtime, setup_logging
 
     setup_logging()
+    s = settings
     try:
-        specs = [TrialSpec.parse(t, iterations, joints) for t in trial]
+        specs = [TrialSpec.parse(t, s.iterations, s.joints) for t in s.trial]
     except ValueError as exc:
         raise typer.BadParameter(str(exc)) from None
-    settings = QLearningSettings(learning_rate=learning_rate, discovery_threshold=threshold)
-    with actor_runtime("qlearning", _bus(connect, namespace), actor_id) as ctx:
-        counters = run_qlearning_actor(ctx, specs, out, settings, stream, checkpoint_every)
+    with actor_runtime("qlearning", actor_bus(connect, namespace), s.actor_id) as ctx:
+        counters = run_qlearning_actor(
+            ctx, specs, s.out, s.qlearning(), s.stream, s.checkpoint_every
+        )
     typer.echo(json.dumps(counters))

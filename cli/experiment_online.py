@@ -3,44 +3,28 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-from typing import Annotated
-
 import typer
 
+from seasnake.common.settings import Flag, settings_command
+from seasnake.services.experiments.settings import OnlineSettings
 
-def online(
-    run: Annotated[
-        Path, typer.Option("--run", help="a finished `seasnake experiment paper` output folder")
-    ],
-    out: Annotated[Path, typer.Option("--out", "-o", help="output folder (resumable)")],
-    budget: Annotated[
-        float, typer.Option("--budget", min=1.0, help="online training wall-clock (s)")
-    ] = 1800.0,
-    workers: Annotated[
-        int | None,
-        typer.Option("--workers", min=1, help="evaluation processes (default: the run's)"),
-    ] = None,
-    checkpoint_every: Annotated[
-        int, typer.Option("--checkpoint-every", min=1, help="learner updates between checkpoints")
-    ] = 500,
-    recorder_seconds: Annotated[
-        float | None,
-        typer.Option(
-            "--recorder-seconds", min=0.1, help="length of each recorded trial (default: the run's)"
-        ),
-    ] = None,
-) -> None:
+
+@settings_command(
+    OnlineSettings,
+    "run", Flag("out", "--out", "-o"), Flag("budget_s", "--budget"), "workers",
+    "checkpoint_every", "recorder_seconds",
+)  # fmt: skip
+def online(settings: OnlineSettings) -> None:
     """Start the learner from the run's offline policy and train online in simulation (body +
     6 window workers, the recorder growing the trial database) for BUDGET seconds; score the
     online policy on the run's evaluation set A against the offline policy and the compliant
     controller. Numbers in OUT/online.json, the figure in OUT/online.png."""
     from seasnake.services.experiments.online import run_online
 
+    out = settings.out
     document = run_online(
-        run, out, budget_s=budget, workers=workers, checkpoint_every=checkpoint_every,
-        recorder_seconds=recorder_seconds, echo=typer.echo,
-    )  # fmt: skip
+        settings.run, out, echo=typer.echo, **settings.model_dump(exclude={"run", "out"})
+    )
     from seasnake.common.comparison import describe, fewer_or_more
 
     v = document["verdict"]

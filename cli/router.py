@@ -22,10 +22,11 @@ from typing import TYPE_CHECKING, Annotated
 
 import typer
 
+from seasnake.common.bus_settings import BusSettings, RouterSettings
+from seasnake.common.settings import Flag, env_var, settings_command
+
 if TYPE_CHECKING:
     import zenoh
-
-DEFAULT_LISTEN = "tcp/0.0.0.0:7447"
 
 
 def _endpoints(text: str | None) -> list[str]:
@@ -63,36 +64,17 @@ def router_config(
     return config
 
 
+@settings_command(RouterSettings, "listen", "connect", Flag("insecure", "--insecure"))
 def router(
-    listen: Annotated[
-        str,
-        typer.Option(
-            envvar="SEASNAKE_ROUTER_LISTEN", help="Endpoints to listen on (comma-separated)."
-        ),
-    ] = DEFAULT_LISTEN,
-    connect: Annotated[
-        str,
-        typer.Option(
-            envvar="SEASNAKE_ROUTER_CONNECT",
-            help="Other hosts' routers to join (comma-separated; empty: none).",
-        ),
-    ] = "",
+    settings: RouterSettings,
     credentials: Annotated[
         Path | None,
         typer.Option(
-            envvar="SEASNAKE_CREDENTIALS",
+            envvar=env_var(BusSettings, "credentials"),
             help="The router's credentials folder (`seasnake certs DIR` makes DIR/router): TLS "
             "with client certificates and access control.",
         ),
     ] = None,
-    insecure: Annotated[
-        bool,
-        typer.Option(
-            "--insecure",
-            envvar="SEASNAKE_ROUTER_INSECURE",
-            help="Run an open tcp router without credentials (trusted networks only).",
-        ),
-    ] = False,
 ) -> None:
     """Run a Zenoh router with the project's configuration until SIGTERM / Ctrl-C."""
     import zenoh
@@ -101,10 +83,10 @@ def router(
 
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(message)s")
     log = logging.getLogger("seasnake.router")
-    listen_on, peers = _endpoints(listen), _endpoints(connect)
+    listen_on, peers = _endpoints(settings.listen), _endpoints(settings.connect)
     if not listen_on:
         raise typer.BadParameter("--listen needs at least one endpoint")
-    if insecure:
+    if settings.insecure:
         credentials = None
     elif credentials is None or str(credentials) == "":
         typer.echo(

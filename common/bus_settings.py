@@ -15,6 +15,8 @@ from pydantic import Field, field_validator
 from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
 
 DEFAULT_ROUTER = "tcp/127.0.0.1:7447"
+#: where ``seasnake router`` listens by default: every interface, the Zenoh port
+DEFAULT_ROUTER_LISTEN = "tcp/0.0.0.0:7447"
 
 
 def _split_endpoints(value: object) -> object:
@@ -50,3 +52,24 @@ class BusSettings(BaseSettings):
     @classmethod
     def _empty_is_none(cls, value: object) -> object:
         return None if value == "" else value
+
+
+class RouterSettings(BaseSettings):
+    """``seasnake router`` (``deploy/compose.yaml``'s ``router`` service): where it listens and
+    which other hosts' routers it joins (``SEASNAKE_ROUTER_*``). Its credentials folder is the
+    bus's ``SEASNAKE_CREDENTIALS`` (:class:`BusSettings`)."""
+
+    model_config = SettingsConfigDict(
+        env_prefix="SEASNAKE_ROUTER_", extra="ignore", env_ignore_empty=True
+    )
+
+    listen: str = Field(
+        default=DEFAULT_ROUTER_LISTEN, description="Endpoints to listen on (comma-separated)."
+    )
+    connect: str = Field(
+        default="", description="Other hosts' routers to join (comma-separated; empty: none)."
+    )
+    insecure: bool = Field(
+        default=False,
+        description="Run an open tcp router without credentials (trusted networks only).",
+    )

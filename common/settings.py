@@ -5,11 +5,13 @@ Every process (learner, replay, actors) has ONE pydantic-settings class, subclas
 
 - the environment: ``SEASNAKE_<SECTION>_<FIELD>`` (the subclass sets ``env_prefix``), as in
   ``deploy/compose.yaml``;
-- the command line: :func:`option` makes a typer option for a field whose default is ``None``
-  ("not given") and whose help text shows the field's description, default and variable, so
-  the default is written once, in the settings class. :meth:`ProcessSettings.from_flags`
-  puts the given flags on top of the environment. A CLI that must keep its own literal
-  defaults can be checked against the class with :func:`option_default_conflicts` (a test);
+- the command line: :func:`settings_command` gives a command one option per named field
+  (:func:`option`: default ``None``, "not given"; help from the field's description, default
+  and environment variable) and calls it with the settings built from them, so each setting is
+  named once per command and its default is written once, in the settings class.
+  :meth:`ProcessSettings.from_flags` puts the given flags on top of the environment. A CLI
+  that must keep its own literal defaults can be checked against the class with
+  :func:`option_default_conflicts` (a test);
 - the record: :func:`write_effective_settings` writes what a process actually runs with
   (defaults, environment and flags resolved) as JSON into its run directory at start, so a
   run can be read, compared and repeated later.
@@ -20,21 +22,26 @@ Usage::
         model_config = SettingsConfigDict(env_prefix="SEASNAKE_REPLAY_")
         capacity: int = Field(default=1_000_000, ge=1, description="transitions kept")
 
-    def main(capacity: Annotated[int | None, option(ReplaySettings, "capacity")] = None):
-        settings = ReplaySettings.from_flags(capacity=capacity)
+    @app.command("replay")
+    @settings_command(ReplaySettings, "capacity", Flag("data_dir", "--data"))
+    def main(settings: ReplaySettings, verbose: bool = False):
         write_effective_settings(run_directory(fallback=settings.data_dir), "replay", settings)
 """
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 import inspect
 import json
 import os
 import re
 import time
+import types
+import typing
 from collections.abc import Callable, Mapping
 from pathlib import Path
-from typing import Any, Self
+from typing import Annotated, Any, Self, TypeVar
 
 from pydantic import BaseModel
 from pydantic_settings import BaseSettings, SettingsConfigDict
@@ -61,10 +68,16 @@ class ProcessSettings(BaseSettings):
     @classmethod
     def env_var(cls, field: str) -> str:
         """The environment variable of ``field`` (``SEASNAKE_REPLAY_CAPACITY``)."""
-        if field not in cls.model_fields:
-            raise KeyError(f"{cls.__name__} has no field {field!r}")
-        prefix = cls.model_config.get("env_prefix", ENV_PREFIX) or ""
-        return f"{prefix}{field}".upper()
+        return env_var(cls, field)
+
+
+def env_var(settings: type[BaseSettings], field: str) -> str:
+    """The environment variable a pydantic-settings class reads ``field`` from: its
+    ``env_prefix`` and the field's name, upper-cased (``SEASNAKE_REPLAY_CAPACITY``)."""
+    if field not in settings.model_fields:
+        raise KeyError(f"{settings.__name__} has no field {field!r}")
+    prefix = settings.model_config.get("env_prefix", ENV_PREFIX) or ""
+    return f"{prefix}{field}".upper()
 
 
 def field_default(settings: type[BaseModel], field: str) -> Any:
@@ -85,9 +98,14 @@ def option(
     if field not in settings.model_fields:
         raise KeyError(f"{settings.__name__} has no field {field!r}")
     text = help or settings.model_fields[field].description or field.replace("_", " ")
-    default = field_default(settings, field)
-    env = settings.env_var(field) if issubclass(settings, ProcessSettings) else None
-    details = [f"default: {_shown(default)}"] + ([f"env {env}"] if env else [])
+    required = settings.model_fields[field].is_required()
+    default = None if required else field_default(settings, field)
+    said = required or (default is None and "default" in text)  # "(default: the run's)"
+    details = [] if said else [f"default: {_shown(default)}"]
+    env = env_var(settings, field) if issubclass(settings, BaseSettings) else None
+    details += [f"env {env}"] if env else []
+    if not details:
+        return typer.Option(*param_decls, help=text, show_default=False, **kwargs)
     return typer.Option(
         *param_decls, help=f"{text} ({'; '.join(details)})", show_default=False, **kwargs
     )
@@ -98,7 +116,151 @@ def _shown(value: Any) -> str:
         return str(value)
     if isinstance(value, tuple | list):
         return ",".join(str(v) for v in value) if value else "none"
+    if value == "":
+        return '""'
     return "none" if value is None else str(value)
+
+
+M = TypeVar("M", bound=BaseModel)
+
+
+@dataclasses.dataclass(frozen=True, init=False)
+class Flag:
+    """How a settings field shows on a command line when not as ``--field-name``: its flag
+    declarations (``"--env"``, ``"--explore/--no-explore"``, ``"--out", "-o"``), whether it is
+    hidden, and how its text becomes the field's value (``parse``, e.g. JSON)."""
+
+    field: str
+    decls: tuple[str, ...] = ()
+    hidden: bool = False
+    parse: Callable[[Any], Any] | None = None
+    option_type: Any = None  # the CLI type when it is not the field's (e.g. str for a dict)
+
+    def __init__(
+        self,
+        field: str,
+        *decls: str,
+        hidden: bool = False,
+        parse: Callable[[Any], Any] | None = None,
+        option_type: Any = None,
+    ) -> None:
+        for name, value in (("field", field), ("decls", decls), ("hidden", hidden),
+                            ("parse", parse), ("option_type", option_type)):  # fmt: skip
+            object.__setattr__(self, name, value)
+
+    @property
+    def parameter(self) -> str:
+        """The command's parameter name: the first long flag's (``--env`` -> ``env``)."""
+        for decl in self.decls:
+            if decl.startswith("--"):
+                return decl[2:].split("/")[0].replace("-", "_")
+        return self.field
+
+    @property
+    def flag(self) -> str:
+        """The flag a user types (for messages)."""
+        return f"--{self.parameter.replace('_', '-')}"
+
+
+@dataclasses.dataclass
+class SettingsOptions:
+    """The options :func:`settings_command` gave a command: field -> :class:`Flag`."""
+
+    settings: type[BaseModel]
+    flags: dict[str, Flag] = dataclasses.field(default_factory=dict)
+
+    def flag_of(self, field_name: str) -> str:
+        flag = self.flags.get(field_name)
+        return flag.flag if flag else f"--{field_name.replace('_', '-')}"
+
+    def build(self, given: Mapping[str, Any]) -> Any:
+        """The settings from the environment with the given flags (by field) on top; a bad value
+        is a usage error naming its flag and environment variable."""
+        import typer
+        from pydantic import ValidationError
+
+        values = {}
+        for name, value in given.items():
+            parse = self.flags[name].parse if name in self.flags else None
+            values[name] = parse(value) if parse is not None and value is not None else value
+        try:
+            if issubclass(self.settings, ProcessSettings):
+                return self.settings.from_flags(**values)
+            return self.settings(**{k: v for k, v in values.items() if v is not None})
+        except ValidationError as exc:
+            problems = []
+            for error in exc.errors():
+                name = str(error["loc"][0]) if error["loc"] else "?"
+                where = self.flag_of(name)
+                if issubclass(self.settings, BaseSettings) and name in self.settings.model_fields:
+                    where += f" (env {env_var(self.settings, name)})"
+                problems.append(f"{where}: {error['msg']}")
+            raise typer.BadParameter("; ".join(problems)) from None
+
+
+def settings_command(
+    settings: type[M], *fields: str | Flag, into: str = "settings"
+) -> Callable[[Callable[..., Any]], Callable[..., Any]]:
+    """Decorate a typer command so that it takes one option per named field of ``settings``
+    (:func:`option`: its help from the field, default "not given") and is called with
+    ``into=<the settings built from them>`` (flags on top of the environment, on top of the
+    defaults) instead; the command's other parameters stay as written. The options given are
+    kept on the wrapper as ``settings_options`` (:class:`SettingsOptions`, for tests and for
+    messages that name a flag)."""
+    flags = [f if isinstance(f, Flag) else Flag(f) for f in fields]
+    options = SettingsOptions(settings, {f.field: f for f in flags})
+
+    def decorate(command: Callable[..., Any]) -> Callable[..., Any]:
+        own = inspect.signature(command, eval_str=True)
+        parameters = [
+            inspect.Parameter(
+                f.parameter,
+                inspect.Parameter.KEYWORD_ONLY,
+                annotation=Annotated[
+                    _option_type(settings, f),
+                    option(settings, f.field, *f.decls, hidden=f.hidden),
+                ],
+                default=... if settings.model_fields[f.field].is_required() else None,
+            )
+            for f in flags
+        ]
+        rest = [
+            p.replace(kind=inspect.Parameter.KEYWORD_ONLY)
+            for name, p in own.parameters.items()
+            if name != into
+        ]
+
+        @functools.wraps(command)
+        def wrapper(**kwargs: Any) -> Any:
+            given = {f.field: kwargs.pop(f.parameter, None) for f in flags}
+            return command(**{into: options.build(given)}, **kwargs)
+
+        wrapper.__signature__ = own.replace(parameters=parameters + rest)  # type: ignore[attr-defined]
+        wrapper.__annotations__ = {p.name: p.annotation for p in parameters + rest}
+        del wrapper.__wrapped__  # typer reads the signature above, not the command's
+        wrapper.settings_options = options  # type: ignore[attr-defined]
+        return wrapper
+
+    return decorate
+
+
+def _option_type(settings: type[BaseModel], flag: Flag) -> Any:
+    """The CLI type of a field: its own when click has one (int, float, str, bool, Path, a
+    list of those), else ``str`` (a JSON object, a literal), always optional (``None``: not
+    given) unless the field is required."""
+    if flag.option_type is not None:
+        return flag.option_type
+    info = settings.model_fields[flag.field]
+    annotation = info.annotation
+    if typing.get_origin(annotation) in (typing.Union, types.UnionType):
+        members = [a for a in typing.get_args(annotation) if a is not type(None)]
+        annotation = members[0] if len(members) == 1 else str
+    simple = (int, float, str, bool, Path)
+    if typing.get_origin(annotation) is list and typing.get_args(annotation)[0] in simple:
+        chosen: Any = annotation
+    else:
+        chosen = annotation if annotation in simple else str
+    return chosen if info.is_required() else chosen | None
 
 
 def option_default_conflicts(

@@ -50,7 +50,7 @@ from typing import Any
 import numpy as np
 
 from seasnake.common.interrupts import sigterm_as_interrupt
-from seasnake.services.experiments.settings import PaperSettings
+from seasnake.services.experiments.settings import OnlineSettings, PaperSettings
 from seasnake.services.experiments.stages import (
     StageRunner,
     bind_source,
@@ -117,30 +117,25 @@ def online_plan(
 
 
 def run_online(
-    run: Path,
-    out: Path,
-    *,
-    budget_s: float = 1800.0,
-    checkpoint_every: int = 500,
-    recorder_seconds: float | None = None,
-    status_every_s: float = 10.0,
-    workers: int | None = None,
-    echo: Callable[[str], None] = print,
+    run: Path, out: Path, *, echo: Callable[[str], None] = print, **options: Any
 ) -> dict[str, Any]:
     """Start from the run's offline policy, train online for ``budget_s``, score on set A;
-    returns (and writes) ``<out>/online.json`` and ``<out>/online.png``."""
-    run, out = run.resolve(), out.resolve()
+    returns (and writes) ``<out>/online.json`` and ``<out>/online.png``. ``options``: the
+    other fields of :class:`OnlineSettings` (``budget_s``, ``checkpoint_every``, ...)."""
+    online = OnlineSettings(run=run, out=out, **options)
+    run, out = online.run.resolve(), online.out.resolve()
     for needed in (
         "settings.json", "calibration.json", "evaluation.json", "db/hardware.mcap", "db/sim.mcap",
     ):  # fmt: skip
         if not (run / needed).is_file():
             raise FileNotFoundError(f"{run / needed}: run `seasnake experiment paper` first")
     settings = PaperSettings.model_validate(read_json(run / "settings.json"))
-    if workers is not None:
-        settings = settings.model_copy(update={"workers": workers})
+    if online.workers is not None:
+        settings = settings.model_copy(update={"workers": online.workers})
     plan = online_plan(
-        run, settings, budget_s=budget_s, checkpoint_every=checkpoint_every,
-        recorder_seconds=recorder_seconds or settings.sim_seconds, status_every_s=status_every_s,
+        run, settings, budget_s=online.budget_s, checkpoint_every=online.checkpoint_every,
+        recorder_seconds=online.recorder_seconds or settings.sim_seconds,
+        status_every_s=online.status_every_s,
     )  # fmt: skip
     out.mkdir(parents=True, exist_ok=True)
     bind_source(

@@ -12,7 +12,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Literal
 
-from pydantic import BaseModel, Field
+from pydantic import BaseModel, ConfigDict, Field
 
 
 class PaperSettings(BaseModel):
@@ -71,3 +71,24 @@ class PaperSettings(BaseModel):
         }
         values.update(overrides)
         return cls.model_validate(values)
+
+
+class OnlineSettings(BaseModel):
+    """``seasnake experiment online`` (``online.run_online``): which finished paper run to
+    start from, and the online session's budget."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    run: Path = Field(description="a finished `seasnake experiment paper` output folder")
+    out: Path = Field(description="output folder (resumable)")
+    budget_s: float = Field(default=1800.0, ge=1.0, description="online training wall-clock (s)")
+    workers: int | None = Field(
+        default=None, ge=1, description="evaluation processes (default: the run's)"
+    )
+    checkpoint_every: int = Field(
+        default=500, ge=1, description="learner updates between checkpoints"
+    )
+    recorder_seconds: float | None = Field(
+        default=None, ge=0.1, description="length of each recorded trial (default: the run's)"
+    )
+    status_every_s: float = Field(default=10.0, gt=0, description="seconds between status rows")
