@@ -684,6 +684,37 @@ def trial_infos(source: Path | str | bytes | BinaryIO) -> list[dict[str, Any]]:
     return infos
 
 
+def merge_trials(into: Path, sources: Iterable[Path], *, skip_torn: bool = False) -> int:
+    """``into`` := its own trials, then each source's trials whose name it does not hold yet
+    (written to ``<into>.merge`` and renamed over ``into``, so a crash leaves ``into`` as it
+    was); returns how many trials were added. With ``skip_torn`` a source that does not read
+    (a part a killed writer left half-written) is passed over instead of raising
+    :class:`TrialDBError`. The sources are left for the caller to remove."""
+    into = Path(into)
+    sources = [Path(source) for source in sources if Path(source).is_file()]
+    if not sources:
+        return 0
+    have = {info["name"] for info in trial_infos(into)} if into.is_file() else set()
+    added = 0
+    merged = into.with_name(into.name + ".merge")
+    with TrialWriter(merged) as writer:
+        if into.is_file():
+            for trial in read_trials(into):
+                writer.add(trial)
+        for source in sources:
+            try:
+                for trial in read_trials(source):
+                    if trial.name not in have:
+                        have.add(trial.name)
+                        writer.add(trial)
+                        added += 1
+            except TrialDBError:
+                if not skip_torn:
+                    raise
+    merged.replace(into)
+    return added
+
+
 def _umask() -> int:
     """This process's umask (from /proc: setting it to read it would race other threads)."""
     try:

@@ -21,6 +21,7 @@ from seasnake.common.trial_db import (
     Trial,
     TrialDBError,
     TrialWriter,
+    merge_trials,
     read_trials,
     trial_infos,
     trials_to_bytes,
@@ -281,3 +282,21 @@ def test_the_standard_mcap_reader_sees_the_summary_clock_and_one_metadata_record
     assert records[3][1]["trials"] == "3" and records[3][1]["trials_at_recorded_time"] == "1"
     assert [t.name for t in read_trials(path)] == ["a", "b", "live"]  # still reads back
     assert trials_to_bytes(trials) == path.read_bytes()  # same trials, same bytes
+
+
+def test_merge_keeps_the_first_of_each_name_and_passes_over_a_torn_part_only_when_told(
+    tmp_path: Path,
+) -> None:
+    into, more, torn = tmp_path / "db.mcap", tmp_path / "more.mcap", tmp_path / "torn.mcap"
+    write_trials(into, [make_trial("a", seed=1), make_trial("b", seed=2)])
+    write_trials(more, [make_trial("b", seed=9), make_trial("c", seed=3)])
+    torn.write_bytes(trials_to_bytes([make_trial("d", seed=4)])[:200])
+    with pytest.raises(TrialDBError):
+        merge_trials(into, [more, torn])
+    assert [t.name for t in read_trials(into)] == ["a", "b"]  # a failed merge changes nothing
+    assert merge_trials(into, [more, torn], skip_torn=True) == 1
+    merged = list(read_trials(into))
+    assert [t.name for t in merged] == ["a", "b", "c"]
+    assert_same(merged[1], make_trial("b", seed=2))  # the database's own "b", not the source's
+    assert merge_trials(into, [tmp_path / "missing.mcap"]) == 0
+    assert not into.with_name("db.mcap.merge").exists()

@@ -175,44 +175,22 @@ def sim_db_stage(settings: PaperSettings, out: Path, echo: Callable[[str], None]
 
 def _append_trials(into: Path, source: Path) -> None:
     """``into`` := its trials + ``source``'s (``source`` removed)."""
-    from seasnake.common.trial_db import TrialWriter, read_trials
+    from seasnake.common.trial_db import merge_trials
 
-    if not source.is_file():
-        return
-    merged = into.with_name(into.name + ".merge")
-    with TrialWriter(merged) as writer:
-        if into.is_file():
-            for trial in read_trials(into):
-                writer.add(trial)
-        for trial in read_trials(source):
-            writer.add(trial)
-    merged.replace(into)
-    source.unlink()
+    merge_trials(into, [source])
+    source.unlink(missing_ok=True)
 
 
 def _recover_parts(into: Path, folders: list[Path]) -> None:
     """Trials a killed generator left as one-trial databases (its parts folders) go into
-    ``into`` unless it has them already."""
-    from seasnake.common.trial_db import TrialDBError, TrialWriter, read_trials, trial_infos
+    ``into`` unless it has them already (a torn part is passed over: that trial is made
+    again)."""
+    from seasnake.common.trial_db import merge_trials
 
     parts = [p for folder in folders if folder.is_dir() for p in sorted(folder.glob("*.mcap"))]
     if not parts:
         return
-    have = {i["name"] for i in trial_infos(into)} if into.is_file() else set()
-    merged = into.with_name(into.name + ".merge")
-    with TrialWriter(merged) as writer:
-        if into.is_file():
-            for trial in read_trials(into):
-                writer.add(trial)
-        for part in parts:
-            try:
-                for trial in read_trials(part):
-                    if trial.name not in have:
-                        have.add(trial.name)
-                        writer.add(trial)
-            except TrialDBError:
-                continue  # a torn part: that trial is made again
-    merged.replace(into)
+    merge_trials(into, parts, skip_torn=True)
     for folder in folders:
         shutil.rmtree(folder, ignore_errors=True)
 
