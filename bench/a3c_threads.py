@@ -28,7 +28,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import sys
 import tempfile
 import threading
 import time
@@ -38,7 +37,6 @@ import numpy as np
 import torch
 
 REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO))
 
 from seasnake.common.checkpoints import save_checkpoint  # noqa: E402
 from seasnake.common.evaluation import OPEN_LOOP, evaluate_many  # noqa: E402

@@ -33,7 +33,6 @@ import gymnasium as gym
 import torch
 
 REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO))
 
 from seasnake.common.bus import open_session, start_router, wait_for_json  # noqa: E402
 from seasnake.common.bus_settings import BusSettings  # noqa: E402

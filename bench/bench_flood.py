@@ -32,7 +32,6 @@ from pathlib import Path
 import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO))
 
 from seasnake.common.bus import open_session, query_json, start_router  # noqa: E402
 from seasnake.common.bus_settings import BusSettings  # noqa: E402

@@ -37,7 +37,6 @@ import torch
 import zenoh
 
 REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO))
 
 from seasnake.common.bus import open_session, query_json, start_router  # noqa: E402
 from seasnake.common.bus_settings import BusSettings  # noqa: E402

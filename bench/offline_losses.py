@@ -17,7 +17,6 @@ from __future__ import annotations
 import argparse
 import json
 import statistics
-import sys
 import time
 from pathlib import Path
 
@@ -25,7 +24,6 @@ import numpy as np
 import torch
 
 REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO))
 
 from seasnake.common.model import ActorCritic, window_policy_spec  # noqa: E402
 from seasnake.common.window_mdp import cut_episode, valid_starts  # noqa: E402

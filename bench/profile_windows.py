@@ -28,7 +28,6 @@ import gymnasium as gym
 import torch
 
 REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO))
 sys.path.insert(0, str(REPO / "bench"))
 
 from bench_actors import FROZEN_LR, free_port, halt, spawn, spawn_router  # noqa: E402
