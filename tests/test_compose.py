@@ -322,3 +322,22 @@ def test_the_closing_learner_line_survives_an_odd_status_reply() -> None:
     assert line.startswith("learner: version 7, 7 updates") and "rejected gradients: none" in line
     ok = _learner_summary({"version": 3, "gradients": {"rejected": {"stale": 2}}})
     assert ok.endswith("rejected gradients: stale 2")
+
+
+def test_the_summary_finds_the_checkpoints_where_the_learner_says_it_wrote_them(
+    tmp_path: Path, monkeypatch
+) -> None:
+    """Not from the plan's command line: from the settings the learner recorded at start (a
+    preset's flag, a variable or the default, resolved by the learner itself)."""
+    from seasnake.common.settings import write_effective_settings
+    from seasnake.services.launcher.summary import learner_checkpoint_dir
+    from seasnake.services.learner.settings import LearnerSettings
+
+    assert learner_checkpoint_dir(tmp_path) is None  # no learner started
+    monkeypatch.setenv("SEASNAKE_LEARNER_CHECKPOINT_DIR", str(tmp_path / "from-env"))
+    write_effective_settings(tmp_path, "learner", LearnerSettings())
+    assert learner_checkpoint_dir(tmp_path) == tmp_path / "from-env"
+    write_effective_settings(
+        tmp_path, "learner", LearnerSettings.from_flags(checkpoint_dir=tmp_path / "flag")
+    )
+    assert learner_checkpoint_dir(tmp_path) == tmp_path / "flag"

@@ -2,7 +2,8 @@
 
 Stages:
 
-1. an embedded Zenoh router (and, with ``replay``, a replay server receiving every transition);
+1. the session's Zenoh router (and, with ``replay``, a replay server receiving every
+   transition), run and supervised by the launcher's code, as ``seasnake up`` runs them;
 2. ``processes`` ``seasnake actor qlearning`` processes, each hosting an equal share of the trials
    (6 per policy, each from no knowledge, seeds ``first_seed ...``), stepped in lockstep; one
    uninterrupted run per trial serves every budget, since the trial of N iterations is the first
@@ -21,13 +22,11 @@ from __future__ import annotations
 
 import json
 import logging
-import os
-import signal
 import socket
-import subprocess
 import sys
 import time
 import uuid
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -98,11 +97,10 @@ def run_experiment(config: QLearningExperiment, out_dir: Path) -> dict[str, Any]
         old.unlink()  # records of a previous run must not mix into this one
     endpoint = f"tcp/127.0.0.1:{_free_port()}"
     namespace = f"qlearning-{uuid.uuid4().hex[:8]}"
-    env = dict(os.environ, SEASNAKE_ZENOH_CONNECT=endpoint, SEASNAKE_NAMESPACE=namespace)
     started = time.monotonic()
 
     with sigterm_as_interrupt():  # so the children are stopped on SIGTERM too
-        stopped_early = _run_actors(config, out_dir, endpoint, namespace, env, started)
+        stopped_early = _run_actors(config, out_dir, endpoint, namespace, started)
     wall_s = time.monotonic() - started
     records = [load_record(p) for p in sorted(trials_dir.glob("*.npz"))]
     results = analyse(records, config)
@@ -121,80 +119,67 @@ def _run_actors(
     out_dir: Path,
     endpoint: str,
     namespace: str,
-    env: dict[str, str],
     started: float,
 ) -> bool:
     """The router, replay and the actor processes, until the trials end or the time limit;
-    returns whether the time limit stopped them. Every child is stopped on the way out."""
-    from seasnake.common.bus import start_router
+    returns whether the time limit stopped them. They run as ``seasnake up`` runs its session:
+    the router a supervised child (``launcher/router_process.py``), every process in its own
+    group under the launcher's :class:`Supervisor` (a log each in ``out_dir``, stopped in stop
+    order: the actors first, with SIGTERM, so they write their records), and every child is
+    stopped on the way out."""
+    from seasnake.services.launcher.plan import CONNECT_ENV, NAMESPACE_ENV, ProcessSpec
+    from seasnake.services.launcher.router_process import SupervisedRouter
+    from seasnake.services.launcher.supervisor import Supervisor
 
     trials_dir = out_dir / "trials"
-    router = start_router([endpoint])
-    replay = None
-    procs: list[subprocess.Popen] = []
+    env = {CONNECT_ENV: endpoint, NAMESPACE_ENV: namespace, "PYTHONUNBUFFERED": "1"}
+    router = SupervisedRouter(endpoint, None, out_dir / "router.log", echo=log.info)
+    supervisor = Supervisor(out_dir)
     stopped_early = False
+    router.start()
     try:
         if config.replay:
-            replay = subprocess.Popen(
-                [sys.executable, "-m", "seasnake.services.replay", "--data-dir",
-                 str(out_dir / "replay")],
-                env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                start_new_session=True,
+            replay = supervisor.start(
+                ProcessSpec(
+                    name="replay", service="replay", stop_order=2, env=env,
+                    argv=[sys.executable, "-m", "seasnake.services.replay", "--data-dir",
+                          str(out_dir / "replay")],
+                )
             )  # fmt: skip
-            _wait_for_replay(endpoint, namespace, replay)
+            _wait_for_replay(endpoint, namespace, lambda: replay.running)
         trials = config.trial_args()
+        actors = []
         for i in range(config.processes):
             mine = trials[i :: config.processes]
             if not mine:
                 continue
-            args = [sys.executable, "-m", "seasnake.services.actors", "qlearning",
+            argv = [sys.executable, "-m", "seasnake.services.actors", "qlearning",
                     "--out", str(trials_dir), "--actor-id", f"qlearning-{i}",
                     "--learning-rate", str(config.learner.learning_rate),
                     "--threshold", str(config.learner.discovery_threshold),
                     "--checkpoint-every", str(config.checkpoint_every),
                     "--stream" if config.replay else "--no-stream"]  # fmt: skip
             for t in mine:
-                args += ["--trial", t]
-            log_file = open(out_dir / f"actor-{i}.log", "w")  # noqa: SIM115 - closed with proc
-            procs.append(
-                subprocess.Popen(
-                    args,
-                    env=env,
-                    stdout=log_file,
-                    stderr=subprocess.STDOUT,
-                    start_new_session=True,
-                )
-            )
-        while any(p.poll() is None for p in procs):
+                argv += ["--trial", t]
+            spec = ProcessSpec(name=f"actor-{i}", service="qlearning", argv=argv, env=env)
+            actors.append(supervisor.start(spec))
+        while any(actor.running for actor in actors):
+            supervisor.poll()
             if config.time_limit_s and time.monotonic() - started > config.time_limit_s:
                 stopped_early = True
-                for p in procs:
-                    if p.poll() is None:
-                        os.killpg(p.pid, signal.SIGTERM)
-                for p in procs:
-                    p.wait(timeout=120)
                 break
             time.sleep(1.0)
-        failed = [i for i, p in enumerate(procs) if p.returncode not in (0, None)]
+        supervisor.poll()
+        failed = [a.spec.name for a in actors if a.exit_codes and a.exit_codes[-1] != 0]
         if failed and not stopped_early:
-            raise RuntimeError(f"actor(s) {failed} failed; see {out_dir}/actor-<i>.log")
+            raise RuntimeError(f"{failed} failed; see {out_dir}/actor-<i>.log")
     finally:
-        for p in procs:
-            if p.poll() is None:
-                os.killpg(p.pid, signal.SIGKILL)
-                p.wait()
-        if replay is not None:
-            os.killpg(replay.pid, signal.SIGTERM)
-            try:
-                replay.wait(timeout=30)
-            except subprocess.TimeoutExpired:
-                os.killpg(replay.pid, signal.SIGKILL)
-                replay.wait()
+        supervisor.stop_all(timeout=120.0)
         router.close()
     return stopped_early
 
 
-def _wait_for_replay(endpoint: str, namespace: str, proc: subprocess.Popen) -> None:
+def _wait_for_replay(endpoint: str, namespace: str, running: Callable[[], bool]) -> None:
     """Block until the replay server answers its status (so no transition is streamed to
     nobody), or fail if it exits or stays silent for 60 s."""
     from seasnake.common.bus import session_scope
@@ -206,7 +191,7 @@ def _wait_for_replay(endpoint: str, namespace: str, proc: subprocess.Popen) -> N
         client = ReplayClient(session, Keys(namespace), timeout=2.0)
         end = time.monotonic() + 60.0
         while client.status() is None:
-            if proc.poll() is not None or time.monotonic() > end:
+            if not running() or time.monotonic() > end:
                 raise RuntimeError("the replay server did not come up (exit or 60 s silence)")
             time.sleep(0.5)
 

@@ -15,7 +15,7 @@ from pathlib import Path
 
 from seasnake.common.credentials import Manifest, make_credentials
 from seasnake.services.launcher.compose import ComposeError, ServiceDef
-from seasnake.services.launcher.plan import ProcessSpec
+from seasnake.services.launcher.plan import CONNECT_ENV, CREDENTIALS_ENV, ProcessSpec
 
 ROLE_LABEL = "org.seasnake.role"
 CREDENTIALS_DIR = "credentials"
@@ -56,8 +56,8 @@ def with_credentials(plan: list[ProcessSpec], root: Path, endpoint: str) -> list
     for spec in plan:
         env = {
             **spec.env,
-            "SEASNAKE_CREDENTIALS": str(root / identity_of(spec)),
-            "SEASNAKE_ZENOH_CONNECT": endpoint,
+            CREDENTIALS_ENV: str(root / identity_of(spec)),
+            CONNECT_ENV: endpoint,
         }
         out.append(spec.model_copy(update={"env": env}))
     return out
@@ -65,9 +65,7 @@ def with_credentials(plan: list[ProcessSpec], root: Path, endpoint: str) -> list
 
 def without_credentials(plan: list[ProcessSpec]) -> list[ProcessSpec]:
     """``--insecure``: processes must not pick up credentials from the launcher's environment."""
-    return [
-        spec.model_copy(update={"env": {**spec.env, "SEASNAKE_CREDENTIALS": ""}}) for spec in plan
-    ]
+    return [spec.model_copy(update={"env": {**spec.env, CREDENTIALS_ENV: ""}}) for spec in plan]
 
 
 def session_credentials(

@@ -16,8 +16,17 @@ from pathlib import Path
 
 from pydantic import BaseModel, Field
 
+from seasnake.common.bus_settings import BusSettings
+from seasnake.common.settings import RUN_DIR_ENV, env_var
+from seasnake.services.actors.settings import WindowActorSettings
 from seasnake.services.launcher.compose import ComposeError, ServiceDef
 from seasnake.services.launcher.presets import Preset
+
+#: the variables the launcher sets on its processes, named by the settings classes that read them
+CONNECT_ENV = env_var(BusSettings, "zenoh_connect")  # SEASNAKE_ZENOH_CONNECT
+NAMESPACE_ENV = env_var(BusSettings, "namespace")  # SEASNAKE_NAMESPACE
+CREDENTIALS_ENV = env_var(BusSettings, "credentials")  # SEASNAKE_CREDENTIALS
+REPLICA_ENV = env_var(WindowActorSettings, "replica")  # SEASNAKE_REPLICA
 
 
 class ProcessSpec(BaseModel):
@@ -155,11 +164,11 @@ def build_plan(
         mounts.update({target: Path(host) for target, host in service.binds.items()})
         argv = [_map_mounts(arg, mounts) for arg in resolve_executable(command)]
         env = {key: _map_mounts(value, mounts) for key, value in env.items()}
-        env["SEASNAKE_ZENOH_CONNECT"] = router_endpoint
+        env[CONNECT_ENV] = router_endpoint
         env["PYTHONUNBUFFERED"] = "1"
-        env["SEASNAKE_RUN_DIR"] = str(run_dir)  # where each process records its settings
+        env[RUN_DIR_ENV] = str(run_dir)  # where each process records its settings
         if namespace:
-            env["SEASNAKE_NAMESPACE"] = namespace
+            env[NAMESPACE_ENV] = namespace
         for replica in range(replicas):
             plan.append(
                 ProcessSpec(
@@ -167,7 +176,7 @@ def build_plan(
                     service=service.name,
                     replica=replica,
                     argv=argv,
-                    env={**env, "SEASNAKE_REPLICA": str(replica)},
+                    env={**env, REPLICA_ENV: str(replica)},
                     restart=service.restart,
                     status_key=service.status_key,
                     stop_order=service.stop_order,

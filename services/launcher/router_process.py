@@ -23,7 +23,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import IO
 
-from seasnake.services.launcher.supervisor import _die_with_parent
+from seasnake.services.launcher.supervisor import die_with_parent
 
 log = logging.getLogger("seasnake.launcher")
 
@@ -104,7 +104,7 @@ class SupervisedRouter:
             stdout=self._log,
             stderr=subprocess.STDOUT,
             start_new_session=True,
-            preexec_fn=_die_with_parent,
+            preexec_fn=die_with_parent,
         )
         log.info("started router (pid %d)", self.process.pid)
 

@@ -44,6 +44,7 @@ from seasnake.common.session_file import (
     remove_session_record,
     write_session_record,
 )
+from seasnake.common.settings import env_var
 from seasnake.deploy import COMPOSE_FILE
 from seasnake.services.launcher.compose import ComposeError, load_services
 from seasnake.services.launcher.credentials import (
@@ -57,18 +58,19 @@ from seasnake.services.launcher.credentials import (
     without_credentials,
 )
 from seasnake.services.launcher.monitor import SessionMonitor, status_line
-from seasnake.services.launcher.plan import ProcessSpec, build_plan
+from seasnake.services.launcher.plan import NAMESPACE_ENV, ProcessSpec, build_plan
 from seasnake.services.launcher.presets import Preset, PresetError, load_preset
 from seasnake.services.launcher.router_process import RouterStartError, SupervisedRouter
 from seasnake.services.launcher.sim_database import database_path, ensure_database
-from seasnake.services.launcher.summary import checkpoint_dir_of, summarize
+from seasnake.services.launcher.summary import learner_checkpoint_dir, summarize
 from seasnake.services.launcher.supervisor import Supervisor
+from seasnake.services.learner.settings import LearnerSettings
 
 log = logging.getLogger("seasnake.launcher")
 DEFAULT_LISTEN = "tcp/127.0.0.1:7447"  # spoken as tls/127.0.0.1:7447 unless --insecure
 GUESTS_DIR = "guests"  # the pool of spare actor identities a joining actor claims one of
 TENSORBOARD_DIR = "tensorboard"
-LEARNER_TENSORBOARD_ENV = "SEASNAKE_LEARNER_TENSORBOARD_DIR"
+LEARNER_TENSORBOARD_ENV = env_var(LearnerSettings, "tensorboard_dir")
 INTERRUPTED_EXIT = 130  # 128 + SIGINT, what a shell reports for a Ctrl-C
 
 
@@ -98,7 +100,7 @@ def prepare(options: SessionOptions) -> tuple[list[ProcessSpec], Preset, Path, s
     try:
         services = load_services(options.compose_file)
         preset = load_preset(options.preset, options.compose_file)
-        namespace = options.namespace or os.environ.get("SEASNAKE_NAMESPACE") or "default"
+        namespace = options.namespace or os.environ.get(NAMESPACE_ENV) or "default"
         run_dir = options.run_dir or Path("runs") / time.strftime("%Y%m%d-%H%M%S")
         plan = build_plan(
             services, preset, router_endpoint=options.listen, run_dir=run_dir.resolve(),
@@ -295,8 +297,7 @@ def run_session(options: SessionOptions, echo: Callable[[str], None] = print) ->
         echo("stopped: " + ", ".join(f"{name}={code}" for name, code in codes.items()))
         if bad:
             echo(f"processes that failed: {bad} (see {run_dir / 'logs'})")
-        learner = next((spec for spec in plan if spec.service == "learner"), None)
-        checkpoint_dir = checkpoint_dir_of(learner.argv, learner.env) if learner else None
+        checkpoint_dir = learner_checkpoint_dir(run_dir)
         for line in summarize(checkpoint_dir, preset.evaluation, monitor.mean_return):
             echo(line)
     except KeyboardInterrupt:  # every process is already stopped: only the summary is cut short

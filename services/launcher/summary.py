@@ -21,14 +21,17 @@ from seasnake.services.launcher.presets import EvaluationSpec
 log = logging.getLogger("seasnake.launcher")
 
 
-def checkpoint_dir_of(argv: list[str], env: dict[str, str]) -> Path | None:
-    """Where a learner process writes checkpoints (its ``--checkpoint-dir`` or env var)."""
-    for i, arg in enumerate(argv):
-        if arg == "--checkpoint-dir" and i + 1 < len(argv):
-            return Path(argv[i + 1])
-        if arg.startswith("--checkpoint-dir="):
-            return Path(arg.split("=", 1)[1])
-    value = env.get("SEASNAKE_LEARNER_CHECKPOINT_DIR")
+def learner_checkpoint_dir(run_dir: Path) -> Path | None:
+    """Where the session's learner wrote its checkpoints: the ``checkpoint_dir`` of the
+    settings it recorded at start (``<run-dir>/settings/learner.json``, flags, environment and
+    defaults resolved); ``None`` when it recorded none (it never started)."""
+    from seasnake.common.settings import read_effective_settings
+
+    try:
+        record = read_effective_settings(run_dir, "learner")
+        value = record["settings"]["LearnerSettings"]["checkpoint_dir"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
     return Path(value) if value else None
 
 

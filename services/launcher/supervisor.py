@@ -31,7 +31,7 @@ MAX_RESTARTS = 5
 _prctl = ctypes.CDLL(None, use_errno=True).prctl  # resolved here, not in the forked child
 
 
-def _die_with_parent() -> None:
+def die_with_parent() -> None:
     """Runs in the child between fork and exec (so it only calls the pre-resolved function):
     SIGTERM when the launcher goes away. The setting survives the exec."""
     _prctl(PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
@@ -79,7 +79,7 @@ class Supervisor:
             stdout=managed._log,
             stderr=subprocess.STDOUT,
             start_new_session=True,
-            preexec_fn=_die_with_parent,
+            preexec_fn=die_with_parent,
         )
         managed.restart_at = None
         log.info("started %s (pid %d)", managed.spec.name, managed.process.pid)
