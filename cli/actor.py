@@ -11,8 +11,9 @@ each actor writes its effective settings into the run directory (``SEASNAKE_RUN_
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated, Any, TypeVar
 
 import typer
 
@@ -25,6 +26,8 @@ from seasnake.services.actors.settings import (
     RecorderSettings,
     WindowActorSettings,
 )
+
+S = TypeVar("S", bound=ProcessSettings)
 
 actor_app = typer.Typer(
     help="Start an actor: env copy, body + window workers, offline worker, recorder.",
@@ -123,147 +126,117 @@ def _json_flag(flag: str) -> Any:
 ENV_KWARGS = Flag("env_kwargs", "--env-kwargs", parse=_json_flag("--env-kwargs"))
 
 
-@actor_app.command("env")
-@settings_command(
-    EnvActorSettings,
+def actor_command(
+    kind: str,
+    settings: type[S],
+    *fields: str | Flag,
+    check: Callable[[S], None] | None = None,
+) -> Callable[[Callable[[Any, S], dict[str, Any]]], Callable[..., None]]:
+    """``seasnake actor KIND``: options from ``settings``' ``fields`` and the bus's; ``check``
+    (a usage error, before joining the bus), then ``run(ctx, settings)`` inside the actor's
+    runtime, its settings recorded and its counters printed. ``run`` only calls the actor."""
+
+    def decorate(run: Callable[[Any, S], dict[str, Any]]) -> Callable[..., None]:
+        def command(
+            settings: Any,
+            connect: Connect = None,
+            namespace: Namespace = None,
+            credentials: Credentials = None,
+        ) -> None:
+            from seasnake.services.actors.runtime import actor_runtime, setup_logging
+
+            setup_logging()
+            if check is not None:
+                check(settings)
+            bus = actor_bus(connect, namespace, credentials)
+            with actor_runtime(kind, bus, settings.actor_id) as ctx:
+                _record(ctx, settings, bus)
+                _report(run(ctx, settings))
+
+        command.__name__, command.__doc__ = f"{kind}_command", run.__doc__
+        wrapped = settings_command(settings, *fields)(command)
+        actor_app.command(kind)(wrapped)
+        return wrapped
+
+    return decorate
+
+
+def _check_env(s: EnvActorSettings) -> None:
+    if s.explore:
+        _exploration(s.exploration)
+        _refuse_dict_observation(s.env_id, s.env_kwargs)
+
+
+@actor_command(
+    "env", EnvActorSettings,
     Flag("env_id", "--env"), ENV_KWARGS, "seed", "n_steps", "gamma", "entropy_coef", "max_steps",
     Flag("explore", "--explore/--no-explore"),
     Flag("exploration", parse=_json_flag("--exploration")), "actor_id",
+    check=_check_env,
 )  # fmt: skip
-def env_command(
-    settings: EnvActorSettings,
-    connect: Connect = None,
-    namespace: Namespace = None,
-    credentials: Credentials = None,
-) -> None:
+def env_command(ctx: Any, s: EnvActorSettings) -> dict[str, Any]:
     """One environment copy (any registered gymnasium id) as an A3C worker."""
     from seasnake.common.settings import run_directory
     from seasnake.services.actors.env_actor import run_env_actor
-    from seasnake.services.actors.runtime import actor_runtime, setup_logging
 
-    setup_logging()
-    s = settings
-    noise = _exploration(s.exploration) if s.explore else None
-    if s.explore:
-        _refuse_dict_observation(s.env_id, s.env_kwargs)
-    bus = actor_bus(connect, namespace, credentials)
-    with actor_runtime("env", bus, s.actor_id) as ctx:
-        _record(ctx, s, bus)
-        _report(
-            run_env_actor(
-                ctx, s.env_id, env_kwargs=s.env_kwargs, seed=s.seed, settings=s.a3c(),
-                learner_settings=s.learner_client, clients=s.replay_client,
-                max_steps=s.max_steps, exploration=noise,
-                episode_dir=run_directory() if s.explore else None,
-            )
-        )  # fmt: skip
+    return run_env_actor(
+        ctx, s.env_id, env_kwargs=s.env_kwargs, seed=s.seed, settings=s.a3c(),
+        learner_settings=s.learner_client, clients=s.replay_client, max_steps=s.max_steps,
+        exploration=_exploration(s.exploration) if s.explore else None,
+        episode_dir=run_directory() if s.explore else None,
+    )  # fmt: skip
 
 
-@actor_app.command("body")
-@settings_command(
-    BodySettings,
+@actor_command(
+    "body", BodySettings,
     "body_id", ENV_KWARGS, "seed", Flag("deadline_s", "--deadline"), "max_steps", "actor_id",
 )  # fmt: skip
-def body_command(
-    settings: BodySettings,
-    connect: Connect = None,
-    namespace: Namespace = None,
-    credentials: Credentials = None,
-) -> None:
+def body_command(ctx: Any, s: BodySettings) -> dict[str, Any]:
     """One simulated snake whose 6 windows are `window` actors."""
     from seasnake.services.actors.body import run_body
-    from seasnake.services.actors.runtime import actor_runtime, setup_logging
 
-    setup_logging()
-    s = settings
-    bus = actor_bus(connect, namespace, credentials)
-    with actor_runtime("body", bus, s.actor_id) as ctx:
-        _record(ctx, s, bus)
-        _report(
-            run_body(
-                ctx, s.body_id, env_kwargs=s.env_kwargs, seed=s.seed, deadline_s=s.deadline_s,
-                clients=s.replay_client, max_steps=s.max_steps,
-            )
-        )  # fmt: skip
+    return run_body(
+        ctx, s.body_id, env_kwargs=s.env_kwargs, seed=s.seed, deadline_s=s.deadline_s,
+        clients=s.replay_client, max_steps=s.max_steps,
+    )  # fmt: skip
 
 
-@actor_app.command("window")
-@settings_command(
-    WindowActorSettings,
+@actor_command(
+    "window", WindowActorSettings,
     "window", Flag("replica", hidden=True), "body_id", "n_steps", "gamma", "entropy_coef",
     "actor_id",
 )  # fmt: skip
-def window_command(
-    settings: WindowActorSettings,
-    connect: Connect = None,
-    namespace: Namespace = None,
-    credentials: Credentials = None,
-) -> None:
+def window_command(ctx: Any, s: WindowActorSettings) -> dict[str, Any]:
     """The A3C worker of one window of a `body`."""
-    from seasnake.services.actors.runtime import actor_runtime, setup_logging
     from seasnake.services.actors.window_worker import run_window
 
-    setup_logging()
-    s = settings
-    bus = actor_bus(connect, namespace, credentials)
-    with actor_runtime("window", bus, s.actor_id) as ctx:
-        _record(ctx, s, bus)
-        _report(
-            run_window(
-                ctx, s.body_id, s.window_index(), settings=s.a3c(),
-                learner_settings=s.learner_client,
-            )
-        )  # fmt: skip
+    return run_window(
+        ctx, s.body_id, s.window_index(), settings=s.a3c(), learner_settings=s.learner_client
+    )
 
 
-@actor_app.command("offline")
-@settings_command(
-    OfflineActorSettings,
+@actor_command(
+    "offline", OfflineActorSettings,
     "window", "episodes", "length", Flag("trial_source", "--source"), "seed", "gamma",
     "entropy_coef", "actor_id",
 )  # fmt: skip
-def offline_command(
-    settings: OfflineActorSettings,
-    connect: Connect = None,
-    namespace: Namespace = None,
-    credentials: Credentials = None,
-) -> None:
+def offline_command(ctx: Any, s: OfflineActorSettings) -> dict[str, Any]:
     """The paper's training: A3C gradients on trial episodes sampled from replay."""
     from seasnake.services.actors.offline import run_offline
-    from seasnake.services.actors.runtime import actor_runtime, setup_logging
 
-    setup_logging()
-    s = settings
-    bus = actor_bus(connect, namespace, credentials)
-    with actor_runtime("offline", bus, s.actor_id) as ctx:
-        _record(ctx, s, bus)
-        _report(
-            run_offline(
-                ctx, s.window, episodes_per_gradient=s.episodes, length=s.length,
-                source=s.trial_source, seed=s.seed, settings=s.a3c(), clients=s.replay_client,
-                learner_settings=s.learner_client, reward=s.reward, labels=s.labels,
-            )
-        )  # fmt: skip
+    return run_offline(
+        ctx, s.window, episodes_per_gradient=s.episodes, length=s.length,
+        source=s.trial_source, seed=s.seed, settings=s.a3c(), clients=s.replay_client,
+        learner_settings=s.learner_client, reward=s.reward, labels=s.labels,
+    )  # fmt: skip
 
 
-@actor_app.command("recorder")
-@settings_command(RecorderSettings, "seconds", "seed", "max_trials", "actor_id")
-def recorder_command(
-    settings: RecorderSettings,
-    connect: Connect = None,
-    namespace: Namespace = None,
-    credentials: Credentials = None,
-) -> None:
+@actor_command("recorder", RecorderSettings, "seconds", "seed", "max_trials", "actor_id")
+def recorder_command(ctx: Any, s: RecorderSettings) -> dict[str, Any]:
     """Compliant-controller trials in the simulator, uploaded to replay as they finish."""
     from seasnake.services.actors.recorder import run_recorder
-    from seasnake.services.actors.runtime import actor_runtime, setup_logging
 
-    setup_logging()
-    s = settings
-    bus = actor_bus(connect, namespace, credentials)
-    with actor_runtime("recorder", bus, s.actor_id) as ctx:
-        _record(ctx, s, bus)
-        _report(run_recorder(ctx, seconds=s.seconds, seed=s.seed, max_trials=s.max_trials))
+    return run_recorder(ctx, seconds=s.seconds, seed=s.seed, max_trials=s.max_trials)
 
 
 #: command -> (its function, its settings class, {parameter: field} where the names differ)
