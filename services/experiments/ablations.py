@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import Any
 
 from seasnake.common.interrupts import sigterm_as_interrupt
+from seasnake.services.experiments import plots
 from seasnake.services.experiments.settings import PaperSettings
 from seasnake.services.experiments.stages import (
     StageRunner,
@@ -97,7 +98,7 @@ def run_ablations(
         "stages": read_json(out / "stages.json"),
     }
     write_json(out / "ablations.json", document)
-    _plot(document, out / "ablations.png")
+    plots.ablations_figure(document, out / "ablations.png")
     return document
 
 
@@ -155,27 +156,3 @@ def _variant(
         f"({gain} cycles/m), {summary['updates']} updates"
     )
     write_json(out / "ablation.json", result)
-
-
-def _plot(document: dict[str, Any], path: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    import numpy as np
-
-    names = ["compliant", *document["variants"]]
-    entries = [document["compliant"], *(v["learned"] for v in document["variants"].values())]
-    means = [e["mean"] for e in entries]
-    stds = [float(np.sqrt(e["variance"])) for e in entries]
-    fig, ax = plt.subplots(figsize=(7, 3.4))
-    ax.bar(range(len(names)), means, yerr=stds, capsize=4,
-           color=["tab:gray"] + ["tab:blue"] * (len(names) - 1))  # fmt: skip
-    ax.set_xticks(range(len(names)), names, rotation=15)
-    ax.set_ylabel("cycles per metre (lower is better)")
-    ax.set_title(
-        f"ablations on evaluation set A, {document['episodes_per_worker']} episodes per worker"
-    )
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)

@@ -40,7 +40,6 @@ per episode).
 from __future__ import annotations
 
 import json
-import math
 import shutil
 import time
 from collections.abc import Callable
@@ -50,6 +49,7 @@ from typing import Any
 import numpy as np
 
 from seasnake.common.interrupts import sigterm_as_interrupt
+from seasnake.services.experiments import plots
 from seasnake.services.experiments.settings import OnlineSettings, PaperSettings
 from seasnake.services.experiments.stages import (
     StageRunner,
@@ -155,7 +155,7 @@ def run_online(
         )
     document = _document(run, out, settings)
     write_json(out / "online.json", document)
-    _plot(document, read_json(out / "training.json")["rows"], out / "online.png")
+    plots.online_figure(document, read_json(out / "training.json")["rows"], out / "online.png")
     return document
 
 
@@ -495,55 +495,3 @@ def _option(plan: TrainingPlan, name: str, option: str) -> float | None:
         if worker.name == name and option in worker.options:
             return float(worker.options[option][0])
     return None
-
-
-def _plot(document: dict[str, Any], rows: list[dict[str, Any]], path: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    entries = [("compliant", document["compliant"], "tab:gray"),
-               ("offline", document["offline"], "tab:blue"),
-               ("online", document["online"], "tab:green")]  # fmt: skip
-    if document["midway"] is not None:
-        entries.insert(2, ("online, mid-way", document["midway"], "tab:olive"))
-    fig, (ax_bars, ax_updates, ax_db) = plt.subplots(
-        1, 3, figsize=(15, 3.8), gridspec_kw={"width_ratios": [3, 1.6, 1.6]}
-    )
-    n = len(document["compliant"]["trials"])
-    width = 0.8 / len(entries)
-    x = np.arange(n)
-    for k, (label, stats, color) in enumerate(entries):
-        values = [math.nan if v is None else float(v) for v in stats["trials"]]
-        mean = stats["mean"]
-        ax_bars.bar(x + k * width, np.nan_to_num(values), width=width, color=color,
-                    label=f"{label} (mean {mean:.2f})" if mean is not None else label)  # fmt: skip
-    ax_bars.set_xticks(x + 0.4 - width / 2, [str(i + 1) for i in range(n)])
-    ax_bars.set_xlabel("array (evaluation set A, simulation)")
-    ax_bars.set_ylabel("cycles per metre (lower is better)")
-    ax_bars.legend(fontsize=8)
-    t = [r["elapsed_s"] for r in rows]
-    ax_updates.plot(t, [r.get("updates") or 0 for r in rows], color="tab:green", label="updates")
-    ax_updates.set_xlabel("online training time (s)")
-    ax_updates.set_ylabel("learner updates")
-    returns = [(r["elapsed_s"], r["mean_episode_return"]) for r in rows
-               if r.get("mean_episode_return") is not None]  # fmt: skip
-    if returns:
-        twin = ax_updates.twinx()
-        twin.plot([a for a, _ in returns], [b for _, b in returns], color="tab:red", marker=".")
-        twin.set_ylabel("mean episode return", color="tab:red")
-    ax_updates.set_title("learner")
-    trials = [(r["elapsed_s"], r["replay_trials"]) for r in rows
-              if r.get("replay_trials") is not None]  # fmt: skip
-    ax_db.step([a for a, _ in trials], [b for _, b in trials], where="post")
-    ax_db.axhline(document["database"]["ingested_trials"], color="grey", linestyle=":",
-                  label="ingested (hardware + sim)")  # fmt: skip
-    ax_db.set_xlabel("online training time (s)")
-    ax_db.set_ylabel("trials in replay")
-    ax_db.set_title("the recorder grows the database")
-    ax_db.legend(fontsize=8)
-    fig.suptitle("online learning from the offline policy (body + 6 window workers)")
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)

@@ -35,15 +35,63 @@ from seasnake.common.comparison import describe, paired, summary, verdict
 from seasnake.common.interrupts import sigterm_as_interrupt
 from seasnake.common.process_pool import pool_imap
 from seasnake.common.progress import Progress, format_number
+from seasnake.services.experiments import plots
+from seasnake.services.experiments.plots import LATERAL
 from seasnake.services.experiments.settings import PaperSettings
 from seasnake.services.experiments.stages import StageRunner, read_json, write_json
-
-LATERAL = slice(0, 16, 2)  # joints 1, 3, ..., 15 (0-based columns 0, 2, ...)
 
 
 def _percentiles(values: np.ndarray) -> dict[str, float]:
     p50, p90, p99 = np.percentile(np.abs(values), [50, 90, 99])
     return {"p50": float(p50), "p90": float(p90), "p99": float(p99)}
+
+
+# ---------------------------------------------------------------------------------------------
+# the pipeline: every stage in order, then the results document
+
+
+def run_paper(settings: PaperSettings, echo: Callable[[str], None] = print) -> dict[str, Any]:
+    """Every stage in order; returns (and writes) ``results.json``. SIGTERM stops it as Ctrl-C
+    does: the running stage's pools and services are stopped, finished stages are kept."""
+    with sigterm_as_interrupt():
+        return _run_stages(settings, echo)
+
+
+def _run_stages(settings: PaperSettings, echo: Callable[[str], None]) -> dict[str, Any]:
+    out = settings.out.resolve()
+    out.mkdir(parents=True, exist_ok=True)
+    write_json(out / "settings.json", json.loads(settings.model_dump_json()))
+    runner = StageRunner(out, echo)
+    runner.run("hardware", out / "hardware.json", lambda: hardware_stage(settings, out))
+    runner.run("sim-db", out / "db" / "sim.json", lambda: sim_db_stage(settings, out, echo))
+    runner.run(
+        "calibration", out / "calibration.json", lambda: calibration_stage(settings, out, echo)
+    )
+    runner.run("training", out / "training.json", lambda: training_stage(settings, out, echo))
+    runner.run("curves", out / "curves.json", lambda: curves_stage(settings, out, echo))
+    runner.run("evaluation", out / "evaluation.json", lambda: evaluation_stage(settings, out, echo))
+    results = {
+        "settings": read_json(out / "settings.json"),
+        "stages": read_json(out / "stages.json"),
+        "hardware": read_json(out / "hardware.json"),
+        "sim_db": read_json(out / "db" / "sim.json"),
+        "calibration": read_json(out / "calibration.json"),
+        "training": _training_brief(read_json(out / "training.json")),
+        "validation": read_json(out / "curves.json")["validation"],
+        "evaluation": read_json(out / "evaluation.json"),
+        "figures": sorted(p.name for p in out.glob("*.png")),
+    }
+    write_json(out / "results.json", results)
+    from seasnake.services.experiments.report import markdown
+
+    (out / "report.md").write_text(markdown(read_json(out / "results.json")))
+    return results
+
+
+def _training_brief(training: dict[str, Any]) -> dict[str, Any]:
+    return {k: v for k, v in training.items() if k != "checkpoints"} | {
+        "checkpoints": len(training.get("checkpoints", []))
+    }
 
 
 # ---------------------------------------------------------------------------------------------
@@ -277,58 +325,10 @@ def calibration_stage(settings: PaperSettings, out: Path, echo: Callable[[str], 
         k: hardware["compliant"][k] for k in ("trials", "mean", "variance")
     } | {"lateral_torque": hardware.get("compliant_lateral_torque")}
     document["sim_compliant_lateral_torque"] = _percentiles(np.concatenate(lateral_sim))
-    _plot_calibration(document, out / "calibration.png", out / "db" / "hardware.mcap", lateral_sim)
-    write_json(out / "calibration.json", document)
-
-
-def _plot_calibration(
-    document: dict[str, Any], path: Path, hardware_db: Path, lateral_sim: list[np.ndarray]
-) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from seasnake.common.trial_db import read_trials
-
-    set_a = document["sets"]["set_a"]
-    fig, (ax_trials, ax_means, ax_tau) = plt.subplots(
-        1, 3, figsize=(14, 3.8), gridspec_kw={"width_ratios": [3, 1.4, 1.6]}
+    plots.calibration_figure(
+        document, out / "calibration.png", out / "db" / "hardware.mcap", lateral_sim
     )
-    n = len(set_a["compliant"]["trials"])
-    x = np.arange(n)
-    for k, (label, key) in enumerate((("compliant", "compliant"), ("open loop", "open_loop"))):
-        values = np.nan_to_num(np.array(set_a[key]["trials"], dtype=float), nan=0.0)
-        ax_trials.bar(x + 0.4 * k, values, width=0.4, label=label)
-    ax_trials.set_xticks(x + 0.2, [str(i + 1) for i in range(n)])
-    ax_trials.set_xlabel("trial (evaluation set A, simulation)")
-    ax_trials.set_ylabel("cycles per metre (lower is better)")
-    ax_trials.legend()
-    groups = [
-        ("robot\ncompliant", document["hardware_compliant"]),
-        ("sim\ncompliant", set_a["compliant"]),
-        ("sim\nopen loop", set_a["open_loop"]),
-    ]
-    for k, (_label, stats) in enumerate(groups):
-        ax_means.bar([k], [stats["mean"]], yerr=[math.sqrt(stats["variance"])], capsize=4)
-    ax_means.set_xticks(range(len(groups)), [g[0] for g in groups])
-    ax_means.set_title("mean ± std")
-    robot = [
-        np.asarray(t.tau_ext)[:, LATERAL].ravel()
-        for t in read_trials(hardware_db)
-        if t.controller == "compliant"
-    ]
-    bins = np.linspace(0, 6, 61)
-    ax_tau.hist(np.abs(np.concatenate(robot)), bins=bins, density=True, alpha=0.6, label="robot")
-    ax_tau.hist(np.abs(np.concatenate(lateral_sim)), bins=bins, density=True, alpha=0.6,
-                label="sim")  # fmt: skip
-    ax_tau.set_xlabel("lateral |tau_ext| (N m), compliant")
-    ax_tau.set_yscale("log")
-    ax_tau.legend()
-    fig.suptitle("calibration before training: compliant vs open-loop gait, robot vs simulation")
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+    write_json(out / "calibration.json", document)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -428,47 +428,8 @@ def curves_stage(settings: PaperSettings, out: Path, echo: Callable[[str], None]
             if tag in scalars
         },
     }
-    _plot_curves(document, out / "curves.png")
+    plots.curves_figure(document, out / "curves.png")
     write_json(out / "curves.json", document)
-
-
-def _plot_curves(document: dict[str, Any], path: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    from matplotlib.ticker import FuncFormatter
-
-    scalars = document["scalars"]
-    panels = [("loss/policy", "policy loss"), ("loss/value", "value loss"),
-              ("loss/entropy", "entropy")]  # fmt: skip
-    fig, axes = plt.subplots(1, 4, figsize=(16, 3.4))
-    for ax, (tag, label) in zip(axes[:3], panels, strict=True):
-        rows = scalars.get(tag) or []
-        if rows:
-            ax.plot([r[0] for r in rows], [r[1] for r in rows])
-        ax.set_title(label)
-        ax.set_xlabel("learner version (updates)")
-    if scalars.get("loss/entropy"):
-        axes[2].axhline(math.log(9), color="grey", linestyle=":", label="uniform (ln 9)")
-        axes[2].legend()
-    validation = document["validation"]
-    ax = axes[3]
-    points = [p for p in validation["points"] if p["mean"] is not None]
-    ax.plot([p["version"] for p in points], [p["mean"] for p in points], marker="o",
-            label="learned")  # fmt: skip
-    ax.axhline(validation["compliant"], color="tab:orange", linestyle="--", label="compliant")
-    if validation["open_loop"] is not None:
-        ax.axhline(validation["open_loop"], color="tab:green", linestyle=":", label="open loop")
-    ax.set_title(f"validation: {validation['trials']} fixed arrays, cycles/m")
-    ax.set_xlabel("learner version (updates)")
-    ax.legend()
-    thousands = FuncFormatter(lambda value, _: f"{value / 1000:g}k")
-    for ax in axes:
-        ax.xaxis.set_major_formatter(thousands)  # 300,000 updates: full numbers overlap
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
 
 
 def evaluation_stage(settings: PaperSettings, out: Path, echo: Callable[[str], None]) -> None:
@@ -534,50 +495,3 @@ def evaluation_stage(settings: PaperSettings, out: Path, echo: Callable[[str], N
 
 def _floats(values: list[float | None]) -> list[float]:
     return [math.nan if v is None else float(v) for v in values]
-
-
-# ---------------------------------------------------------------------------------------------
-
-
-def run_paper(settings: PaperSettings, echo: Callable[[str], None] = print) -> dict[str, Any]:
-    """Every stage in order; returns (and writes) ``results.json``. SIGTERM stops it as Ctrl-C
-    does: the running stage's pools and services are stopped, finished stages are kept."""
-    with sigterm_as_interrupt():
-        return _run_stages(settings, echo)
-
-
-def _run_stages(settings: PaperSettings, echo: Callable[[str], None]) -> dict[str, Any]:
-    out = settings.out.resolve()
-    out.mkdir(parents=True, exist_ok=True)
-    write_json(out / "settings.json", json.loads(settings.model_dump_json()))
-    runner = StageRunner(out, echo)
-    runner.run("hardware", out / "hardware.json", lambda: hardware_stage(settings, out))
-    runner.run("sim-db", out / "db" / "sim.json", lambda: sim_db_stage(settings, out, echo))
-    runner.run(
-        "calibration", out / "calibration.json", lambda: calibration_stage(settings, out, echo)
-    )
-    runner.run("training", out / "training.json", lambda: training_stage(settings, out, echo))
-    runner.run("curves", out / "curves.json", lambda: curves_stage(settings, out, echo))
-    runner.run("evaluation", out / "evaluation.json", lambda: evaluation_stage(settings, out, echo))
-    results = {
-        "settings": read_json(out / "settings.json"),
-        "stages": read_json(out / "stages.json"),
-        "hardware": read_json(out / "hardware.json"),
-        "sim_db": read_json(out / "db" / "sim.json"),
-        "calibration": read_json(out / "calibration.json"),
-        "training": _training_brief(read_json(out / "training.json")),
-        "validation": read_json(out / "curves.json")["validation"],
-        "evaluation": read_json(out / "evaluation.json"),
-        "figures": sorted(p.name for p in out.glob("*.png")),
-    }
-    write_json(out / "results.json", results)
-    from seasnake.services.experiments.report import markdown
-
-    (out / "report.md").write_text(markdown(read_json(out / "results.json")))
-    return results
-
-
-def _training_brief(training: dict[str, Any]) -> dict[str, Any]:
-    return {k: v for k, v in training.items() if k != "checkpoints"} | {
-        "checkpoints": len(training.get("checkpoints", []))
-    }

@@ -233,19 +233,55 @@ def run_training(
     at most ``UNTIL_GRACE_S``, so that a slow start changes how long a session takes, not what
     it shows.
     """
-    from seasnake.common.bus import open_session, query_json
-    from seasnake.common.bus_settings import BusSettings
-    from seasnake.common.keys import Keys
     from seasnake.deploy import COMPOSE_FILE
 
     run_dir = run_dir.resolve()
     run_dir.mkdir(parents=True, exist_ok=True)
-    progress_path = run_dir / "progress.json"
-    spent = json.loads(progress_path.read_text())["train_s"] if progress_path.is_file() else 0.0
-    left = plan.budget_s - spent
-    compose = write_compose(plan, run_dir, compose_source or COMPOSE_FILE)
-    endpoint = free_endpoint()
-    namespace = f"paper{os.getpid()}"
+    progress = _Progress(run_dir / "progress.json")
+    left = plan.budget_s - progress.spent
+    endpoint, namespace = free_endpoint(), f"paper{os.getpid()}"
+    argv = _launcher_argv(plan, run_dir, compose_source or COMPOSE_FILE, left, endpoint, namespace)
+    echo(
+        f"training: {', '.join(w.name for w in plan.workers())}, budget {left:.0f} s, "
+        f"router {endpoint}"
+    )
+    follow = _Follow(plan, left, progress, echo, observe, until)
+    with (run_dir / "launcher.log").open("ab") as launcher_log:
+        process = subprocess.Popen(
+            argv, stdout=launcher_log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL
+        )
+        session = None
+        try:
+            session = _connect(lambda: _reader_session(run_dir, endpoint, namespace), process)
+            with (run_dir / "status.jsonl").open("a") as rows:
+                follow.run(session, process, namespace, rows)
+        finally:
+            _stop_launcher(process)
+            if session is not None:
+                session.close()
+    return _write_summary(plan, run_dir, follow, process.returncode, progress)
+
+
+class _Progress:
+    """The training time spent so far (``progress.json``): what a resumed run's budget lacks."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self.spent = float(json.loads(path.read_text())["train_s"]) if path.is_file() else 0.0
+
+    def write(self, train_s: float) -> None:
+        write_json(self.path, {"train_s": train_s})
+
+    def train_s(self) -> float:
+        return float(json.loads(self.path.read_text())["train_s"]) if self.path.is_file() else 0.0
+
+
+def _launcher_argv(
+    plan: TrainingPlan, run_dir: Path, source: Path, left: float, endpoint: str, namespace: str
+) -> list[str]:
+    """The session's compose file and preset written into ``run_dir``; the ``seasnake up``
+    command line that runs them."""
+    compose = write_compose(plan, run_dir, source)
     preset = run_dir / "session-preset.yaml"
     preset.write_text(
         yaml.safe_dump(
@@ -257,114 +293,141 @@ def run_training(
             }
         )
     )
-    argv = [
+    return [
         sys.executable, "-m", "seasnake.cli.app", "up", "-f", str(compose), "-p", str(preset),
         "--listen", endpoint, "--namespace", namespace, "--run-dir", str(run_dir / "session"),
     ]  # fmt: skip
-    names = plan.learners()
-    echo(
-        f"training: {', '.join(w.name for w in plan.workers())}, budget {left:.0f} s, "
-        f"router {endpoint}"
-    )
-    launcher_log = (run_dir / "launcher.log").open("ab")
-    process = subprocess.Popen(
-        argv, stdout=launcher_log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL
-    )
-    session = None
-    status: dict[str, Any] | None = None
-    reason = "budget"
-    met = until is None
-    started = time.monotonic()
-    train_started: float | None = None
-    try:
-        from seasnake.common.bus import tls_endpoints
-        from seasnake.services.launcher.credentials import READER
 
-        # The launcher is secure by default: a TLS router and throwaway credentials under its
-        # run folder; the experiment reads status with the session's reader identity.
-        reader = run_dir / "session" / "credentials" / READER
-        session = _connect(
-            lambda: open_session(
-                BusSettings(
-                    zenoh_connect=[tls_endpoints([endpoint])[0]],
-                    namespace=namespace,
-                    credentials=reader,
-                )
-            ),
-            process,
+
+def _reader_session(run_dir: Path, endpoint: str, namespace: str) -> Any:
+    """The launcher is secure by default (a TLS router, throwaway credentials under its run
+    folder): the experiment reads status with the session's reader identity."""
+    from seasnake.common.bus import open_session, tls_endpoints
+    from seasnake.common.bus_settings import BusSettings
+    from seasnake.services.launcher.credentials import READER
+
+    return open_session(
+        BusSettings(
+            zenoh_connect=[tls_endpoints([endpoint])[0]],
+            namespace=namespace,
+            credentials=run_dir / "session" / "credentials" / READER,
         )
+    )
+
+
+class _Follow:
+    """Follows the learner's status until the session should end: every learning worker has
+    its episodes, the budget is spent (and ``until`` held), or the start-up failed."""
+
+    def __init__(
+        self,
+        plan: TrainingPlan,
+        left: float,
+        progress: _Progress,
+        echo: Callable[[str], None],
+        observe: Callable[[Any, dict[str, Any]], dict[str, Any]] | None,
+        until: Callable[[dict[str, Any]], bool] | None,
+    ) -> None:
+        self.plan, self.left, self.progress, self.echo = plan, left, progress, echo
+        self.observe, self.until = observe, until
+        self.names = plan.learners()
+        self.status: dict[str, Any] | None = None
+        self.reason = "budget"
+        self.met = until is None
+        self.started = time.monotonic()
+        self.train_started: float | None = None
+        self.next_row = 0.0
+
+    def run(
+        self, session: Any, process: subprocess.Popen[bytes], namespace: str, rows: Any
+    ) -> None:
+        from seasnake.common.bus import query_json
+        from seasnake.common.keys import Keys
+
         key = Keys(namespace).learner_status
-        rows = (run_dir / "status.jsonl").open("a")
-        next_row = 0.0
         while True:
             if process.poll() is not None:
-                reason = f"launcher exited ({process.returncode})"
+                self.reason = f"launcher exited ({process.returncode})"
                 break
-            status = query_json(session, key, timeout=2.0) or status
-            now = time.monotonic()
-            workers = _by_worker(status or {}, names, "episodes")
-            applied = _by_worker(status or {}, names, "applied")
-            if train_started is None and sum(applied.values()) > 0:
-                train_started = now  # the first learning worker's gradient
-                echo(f"training: workers pushing after {now - started:.0f} s of start-up")
-            elapsed = 0.0 if train_started is None else now - train_started
-            if status is not None and now >= next_row:
-                next_row = now + plan.status_every_s
-                row = _status_row(status, elapsed + spent, names)
-                if observe is not None:
-                    row.update(observe(session, status))
-                met = met or until is None or until(row)
-                rows.write(json.dumps(row) + "\n")
-                rows.flush()
-                write_json(progress_path, {"train_s": spent + elapsed})
-                losses = row["losses"] or {}
-                echo(
-                    f"  [{format_seconds(elapsed + spent)}] updates "
-                    f"{format_number(row['updates'])} ({format_number(row['updates_per_s'], '/s')})"
-                    f" entropy {format_number(losses.get('entropy'))} episodes/worker min "
-                    f"{format_number(min(workers.values(), default=0))}"
-                )
-            if (
-                names
-                and len(workers) == len(names)
-                and all(n >= plan.episodes_per_worker for n in workers.values())
-            ):
-                reason = "episodes"
-                break
-            if train_started is None and now - started > 600:
-                reason = "no worker trained within 600 s of start-up"
-                break
-            if elapsed >= left and met:
-                break
-            if elapsed >= left + UNTIL_GRACE_S:
-                reason = f"budget, extended {UNTIL_GRACE_S:.0f} s: the until condition never held"
+            self.status = query_json(session, key, timeout=2.0) or self.status
+            stop = self._step(session, time.monotonic(), rows)
+            if stop is not None:
+                self.reason = stop or self.reason
                 break
             time.sleep(1.0)
-        rows.close()
-        if train_started is not None:
-            write_json(progress_path, {"train_s": spent + time.monotonic() - train_started})
-    finally:
-        if process.poll() is None:
-            process.send_signal(signal.SIGINT)
-            try:
-                process.wait(timeout=180)
-            except subprocess.TimeoutExpired:
-                process.kill()
-                process.wait()
-        launcher_log.close()
-        if session is not None:
-            session.close()
+        if self.train_started is not None:
+            self.progress.write(self.progress.spent + time.monotonic() - self.train_started)
+
+    def _step(self, session: Any, now: float, rows: Any) -> str | None:
+        """One look at the status: a row when one is due; why to stop ("" for the budget),
+        or ``None`` to go on."""
+        plan, names, spent = self.plan, self.names, self.progress.spent
+        workers = _by_worker(self.status or {}, names, "episodes")
+        applied = _by_worker(self.status or {}, names, "applied")
+        if self.train_started is None and sum(applied.values()) > 0:
+            self.train_started = now  # the first learning worker's gradient
+            self.echo(f"training: workers pushing after {now - self.started:.0f} s of start-up")
+        elapsed = 0.0 if self.train_started is None else now - self.train_started
+        if self.status is not None and now >= self.next_row:
+            self.next_row = now + plan.status_every_s
+            self._row(session, elapsed + spent, workers, rows)
+        if (
+            names
+            and len(workers) == len(names)
+            and all(n >= plan.episodes_per_worker for n in workers.values())
+        ):
+            return "episodes"
+        if self.train_started is None and now - self.started > 600:
+            return "no worker trained within 600 s of start-up"
+        if elapsed >= self.left and self.met:
+            return ""
+        if elapsed >= self.left + UNTIL_GRACE_S:
+            return f"budget, extended {UNTIL_GRACE_S:.0f} s: the until condition never held"
+        return None
+
+    def _row(self, session: Any, train_s: float, workers: dict[str, int], rows: Any) -> None:
+        assert self.status is not None
+        row = _status_row(self.status, train_s, self.names)
+        if self.observe is not None:
+            row.update(self.observe(session, self.status))
+        self.met = self.met or self.until is None or self.until(row)
+        rows.write(json.dumps(row) + "\n")
+        rows.flush()
+        self.progress.write(train_s)
+        losses = row["losses"] or {}
+        self.echo(
+            f"  [{format_seconds(train_s)}] updates "
+            f"{format_number(row['updates'])} ({format_number(row['updates_per_s'], '/s')})"
+            f" entropy {format_number(losses.get('entropy'))} episodes/worker min "
+            f"{format_number(min(workers.values(), default=0))}"
+        )
+
+
+def _stop_launcher(process: subprocess.Popen[bytes]) -> None:
+    """SIGINT, as a Ctrl-C: actors, then the learner's final checkpoint, then replay."""
+    if process.poll() is None:
+        process.send_signal(signal.SIGINT)
+        try:
+            process.wait(timeout=180)
+        except subprocess.TimeoutExpired:
+            process.kill()
+            process.wait()
+
+
+def _write_summary(
+    plan: TrainingPlan, run_dir: Path, follow: _Follow, exit_code: int | None, progress: _Progress
+) -> dict[str, Any]:
+    """``run_dir/summary.json``: why the session ended, what the learner last said, and the
+    checkpoints it left (none is an error)."""
     from seasnake.common.checkpoints import latest_checkpoint, list_checkpoints
 
     checkpoints = list_checkpoints(run_dir / "checkpoints")
     final = latest_checkpoint(run_dir / "checkpoints")
-    status = status or {}
+    status, names = follow.status or {}, follow.names
     summary = {
-        "stop_reason": reason,
-        "launcher_exit_code": process.returncode,
-        "train_s": json.loads(progress_path.read_text())["train_s"]
-        if progress_path.is_file()
-        else 0.0,
+        "stop_reason": follow.reason,
+        "launcher_exit_code": exit_code,
+        "train_s": progress.train_s(),
         "budget_s": plan.budget_s,
         "updates": status.get("updates"),
         "version": status.get("version"),
@@ -378,6 +441,8 @@ def run_training(
         "plan": json.loads(plan.model_dump_json()),
     }
     if final is None:
-        raise RuntimeError(f"training left no checkpoint (see {run_dir}/launcher.log): {reason}")
+        raise RuntimeError(
+            f"training left no checkpoint (see {run_dir}/launcher.log): {follow.reason}"
+        )
     write_json(run_dir / "summary.json", summary)
     return summary
