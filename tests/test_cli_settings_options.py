@@ -169,3 +169,33 @@ def test_a_required_option_is_still_required(tmp_path: Path) -> None:
     assert result.exit_code == 2 and "--trial" in result.output
     result = CliRunner().invoke(app, ["experiment", "online", "--out", str(tmp_path)])
     assert result.exit_code == 2 and "--run" in result.output
+
+
+def test_the_router_takes_its_settings_from_the_environment_as_from_flags() -> None:
+    """A real ``seasnake router`` configured only by ``SEASNAKE_ROUTER_*`` (as compose.yaml
+    configures it) listens where they say, and stops cleanly on SIGTERM."""
+    import os
+    import signal
+    import socket
+
+    from processes import free_endpoint, start, stop, wait_until
+
+    endpoint = free_endpoint()
+    env = {**os.environ, "SEASNAKE_ROUTER_LISTEN": endpoint, "SEASNAKE_ROUTER_INSECURE": "1",
+           "SEASNAKE_ROUTER_CONNECT": "", "SEASNAKE_CREDENTIALS": ""}  # fmt: skip
+    proc = start(["-m", "seasnake.cli.app", "router"], env=env)
+
+    host, port = endpoint.removeprefix("tcp/").rsplit(":", 1)
+
+    def accepts() -> bool:
+        assert proc.poll() is None, proc.stdout.read().decode() if proc.stdout else ""
+        with socket.socket() as sock:
+            sock.settimeout(0.5)
+            return sock.connect_ex((host, int(port))) == 0
+
+    try:
+        wait_until(accepts, 60, what=f"the router on {endpoint}")
+    finally:
+        output = stop(proc, signal.SIGTERM)
+    assert proc.returncode == 0, output
+    assert f"listening on {endpoint}" in output and "insecure" in output
