@@ -15,11 +15,13 @@ from typer.testing import CliRunner
 
 from seasnake.common.settings import (
     RUN_DIR_ENV,
+    Flag,
     ProcessSettings,
     option,
     option_default_conflicts,
     read_effective_settings,
     run_directory,
+    settings_command,
     write_effective_settings,
 )
 
@@ -101,3 +103,30 @@ def test_the_effective_settings_are_written_into_the_run_directory(tmp_path, mon
     monkeypatch.setenv(RUN_DIR_ENV, str(tmp_path / "run"))
     assert run_directory(tmp_path / "fallback") == tmp_path / "run"
     assert ExampleSettings.env_var("data_dir") == "SEASNAKE_EXAMPLE_DATA_DIR"
+
+
+def test_settings_command_names_each_field_once_and_keeps_the_command_s_own_options() -> None:
+    seen: list[tuple[ExampleSettings, bool]] = []
+
+    @settings_command(ExampleSettings, "capacity", Flag("data_dir", "--data", "-d"))
+    def main(settings: ExampleSettings, verbose: bool = False) -> None:
+        seen.append((settings, verbose))
+
+    app = typer.Typer()
+    app.command()(main)
+    runner = CliRunner()
+    env = {"SEASNAKE_EXAMPLE_CAPACITY": "7", "SEASNAKE_EXAMPLE_DATA_DIR": "/from/env"}
+    assert runner.invoke(app, [], env=env).exit_code == 0
+    assert (
+        runner.invoke(app, ["--capacity", "9", "-d", "/flag", "--verbose"], env=env).exit_code == 0
+    )
+    (from_env, quiet), (from_flags, verbose) = seen
+    assert (from_env.capacity, from_env.data_dir, quiet) == (7, Path("/from/env"), False)
+    assert (from_flags.capacity, from_flags.data_dir, verbose) == (9, Path("/flag"), True)
+    bad = runner.invoke(app, ["--capacity", "0"])
+    assert bad.exit_code == 2 and "--capacity (env SEASNAKE_EXAMPLE_CAPACITY)" in " ".join(
+        bad.output.split()
+    )
+    helps = {p.name: p.help for p in typer.main.get_command(app).params}
+    assert helps["capacity"] == "things kept (default: 5; env SEASNAKE_EXAMPLE_CAPACITY)"
+    assert main.settings_options.flag_of("data_dir") == "--data"
