@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import signal
 import socket
 import subprocess
 import sys
@@ -121,13 +120,9 @@ def main() -> None:
         subscriber.undeclare()
         session.close()
     finally:
-        if proc.poll() is None:
-            proc.send_signal(signal.SIGINT)
-            try:
-                proc.wait(timeout=120)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
+        from seasnake.services.experiments.training import stop_launcher
+
+        stop_launcher(proc, timeout_s=120)
     started = packets[0][0]
     train_s = packets[-1][0] - started
     steps_after_first = sum(p[1] for p in packets[1:])

@@ -9,6 +9,25 @@ from typing import Any
 
 import numpy as np
 
+
+def _pyplot() -> Any:
+    """matplotlib's pyplot on the file-only Agg backend (no display on a server)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save(fig: Any, path: Path) -> None:
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
 #: the lateral joints' columns of tau_ext: joints 1, 3, ..., 15 (0-based columns 0, 2, ...)
 LATERAL = slice(0, 16, 2)
 
@@ -18,10 +37,7 @@ def calibration_figure(
 ) -> None:
     """Before training: set A's compliant and open-loop trials, the means of the robot's and
     the simulation's compliant runs, and lateral |tau_ext| of the robot against the simulation."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = _pyplot()
 
     from seasnake.common.trial_db import read_trials
 
@@ -60,17 +76,12 @@ def calibration_figure(
     ax_tau.set_yscale("log")
     ax_tau.legend()
     fig.suptitle("calibration before training: compliant vs open-loop gait, robot vs simulation")
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+    _save(fig, path)
 
 
 def curves_figure(document: dict[str, Any], path: Path) -> None:
     """The learner's losses and entropy, and the validation curve against the controllers."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = _pyplot()
     from matplotlib.ticker import FuncFormatter
 
     scalars = document["scalars"]
@@ -100,17 +111,12 @@ def curves_figure(document: dict[str, Any], path: Path) -> None:
     thousands = FuncFormatter(lambda value, _: f"{value / 1000:g}k")
     for ax in axes:
         ax.xaxis.set_major_formatter(thousands)  # 300,000 updates: full numbers overlap
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+    _save(fig, path)
 
 
 def online_figure(document: dict[str, Any], rows: list[dict[str, Any]], path: Path) -> None:
     """Set A after online learning, the online updates and the trial database over time."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = _pyplot()
 
     entries = [("compliant", document["compliant"], "tab:gray"),
                ("offline", document["offline"], "tab:blue"),
@@ -153,17 +159,12 @@ def online_figure(document: dict[str, Any], rows: list[dict[str, Any]], path: Pa
     ax_db.set_title("the recorder grows the database")
     ax_db.legend(fontsize=8)
     fig.suptitle("online learning from the offline policy (body + 6 window workers)")
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+    _save(fig, path)
 
 
 def ablations_figure(document: dict[str, Any], path: Path) -> None:
     """Each ablation's learned policy on set A beside the compliant controller."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = _pyplot()
 
     names = ["compliant", *document["variants"]]
     entries = [document["compliant"], *(v["learned"] for v in document["variants"].values())]
@@ -177,6 +178,4 @@ def ablations_figure(document: dict[str, Any], path: Path) -> None:
     ax.set_title(
         f"ablations on evaluation set A, {document['episodes_per_worker']} episodes per worker"
     )
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+    _save(fig, path)

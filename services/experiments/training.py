@@ -256,7 +256,7 @@ def run_training(
             with (run_dir / "status.jsonl").open("a") as rows:
                 follow.run(session, process, namespace, rows)
         finally:
-            _stop_launcher(process)
+            stop_launcher(process)
             if session is not None:
                 session.close()
     return _write_summary(plan, run_dir, follow, process.returncode, progress)
@@ -403,12 +403,13 @@ class _Follow:
         )
 
 
-def _stop_launcher(process: subprocess.Popen[bytes]) -> None:
-    """SIGINT, as a Ctrl-C: actors, then the learner's final checkpoint, then replay."""
+def stop_launcher(process: subprocess.Popen[bytes], timeout_s: float = 180.0) -> None:
+    """End a ``seasnake up`` with SIGINT, as a Ctrl-C does: actors, then the learner's final
+    checkpoint, then replay (killed if it outlives ``timeout_s``)."""
     if process.poll() is None:
         process.send_signal(signal.SIGINT)
         try:
-            process.wait(timeout=180)
+            process.wait(timeout=timeout_s)
         except subprocess.TimeoutExpired:
             process.kill()
             process.wait()
