@@ -3,13 +3,15 @@
 ``common/``, ``services/``, ``cli/`` and ``deploy/`` stay where a reader of the repository expects
 them, and are installed as ``seasnake.common``, ``seasnake.services``, ``seasnake.cli`` and
 ``seasnake.deploy`` (the compose file, presets and the shipped trial database as package data),
-so nothing of this project lands in site-packages under a generic top-level name. The rest of the
-metadata is in pyproject.toml.
+so nothing of this project lands in site-packages under a generic top-level name. The package
+itself is ``package/`` (its ``__init__.py``: importing it registers the gymnasium ids). The rest
+of the metadata is in pyproject.toml.
 
-One file goes to the top of site-packages: ``seasnake-gymnasium.pth``, which registers the
-``seasnake/*`` gymnasium ids when gymnasium is imported (gymnasium >= 1.0 no longer loads plugin
-entry points; see ``common/gym_registration.py``). It is copied in by :class:`BuildPy`, so
-wheels, plain and editable installs all carry it.
+One file goes to the top of site-packages: ``seasnake-gymnasium.pth``, which imports ``seasnake``
+at interpreter start, so that a non-editable install registers the ``seasnake/*`` gymnasium ids
+with no project import (gymnasium >= 1.0 no longer loads plugin entry points; see
+``common/gym_registration.py``). It is copied in by :class:`BuildPy`; an editable install has no
+``.pth`` of its own, there ``import seasnake`` (or of any ``seasnake.*`` module) registers.
 """
 
 from pathlib import Path
@@ -19,7 +21,7 @@ from setuptools.command.build_py import build_py
 
 ROOTS = ("common", "services", "cli", "deploy")
 FOUND = find_packages(include=[*ROOTS, *(f"{root}.*" for root in ROOTS)])
-PTH = Path("common") / "seasnake-gymnasium.pth"
+PTH = Path("package") / "seasnake-gymnasium.pth"
 
 
 class BuildPy(build_py):
@@ -34,8 +36,8 @@ class BuildPy(build_py):
 
 
 setup(
-    packages=[f"seasnake.{name}" for name in FOUND],
-    package_dir={f"seasnake.{root}": root for root in ROOTS},
+    packages=["seasnake", *(f"seasnake.{name}" for name in FOUND)],
+    package_dir={"seasnake": "package", **{f"seasnake.{root}": root for root in ROOTS}},
     package_data={
         "seasnake.deploy": ["compose.yaml", "Dockerfile", "presets/*.yaml", "trials/*.mcap"],
     },

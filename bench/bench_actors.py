@@ -35,25 +35,20 @@ import torch
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from seasnake.common.bus import open_session, start_router, wait_for_json  # noqa: E402
+from seasnake.common.bus import free_port, open_session, start_router, wait_for_json  # noqa: E402
 from seasnake.common.bus_settings import BusSettings  # noqa: E402
 from seasnake.common.codec import decode  # noqa: E402
+from seasnake.common.envs import make_env  # noqa: E402
 from seasnake.common.keys import Keys  # noqa: E402
 from seasnake.common.messages.body import BodyStep  # noqa: E402
 from seasnake.common.messages.learner import GradientPacket  # noqa: E402
 from seasnake.services.actors.a3c import RolloutBuilder, compute_gradient  # noqa: E402
-from seasnake.services.actors.env_actor import make_env, run_env_actor  # noqa: E402
+from seasnake.services.actors.env_actor import run_env_actor  # noqa: E402
 from seasnake.services.actors.runtime import ActorContext  # noqa: E402
 from seasnake.services.actors.settings import A3CSettings  # noqa: E402
 from seasnake.services.learner.client import LearnerClient  # noqa: E402
 
 FROZEN_LR = "1e-12"
-
-
-def free_port() -> int:
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        return sock.getsockname()[1]
 
 
 def spawn(args: list[str], env: dict[str, str]) -> subprocess.Popen:
@@ -184,7 +179,6 @@ def count_over(session, key: str, frame_type, seconds: float, field: str | None)
 
 
 def bench_windows(bus: BusSettings, env: dict[str, str], seconds: float) -> dict[str, float]:
-    import seasnake.common.envs  # noqa: F401
     from seasnake.common.model import ActorCritic, window_policy_spec
 
     model = ActorCritic(window_policy_spec())

@@ -21,7 +21,6 @@ from __future__ import annotations
 import argparse
 import os
 import shutil
-import socket
 import subprocess
 import sys
 import tempfile
@@ -34,16 +33,10 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from seasnake.common.bus import open_session, query_json, start_router  # noqa: E402
+from seasnake.common.bus import free_port, open_session, query_json, start_router  # noqa: E402
 from seasnake.common.bus_settings import BusSettings  # noqa: E402
 from seasnake.common.keys import Keys  # noqa: E402
 from seasnake.services.replay.client import ReplayClient  # noqa: E402
-
-
-def free_port() -> int:
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        return sock.getsockname()[1]
 
 
 def rss_bytes(pid: int) -> int:

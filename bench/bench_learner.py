@@ -25,7 +25,6 @@ import argparse
 import json
 import os
 import signal
-import socket
 import statistics
 import subprocess
 import sys
@@ -39,7 +38,7 @@ import zenoh
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from seasnake.common.bus import open_session, query_json, start_router  # noqa: E402
+from seasnake.common.bus import free_port, open_session, query_json, start_router  # noqa: E402
 from seasnake.common.bus_settings import BusSettings  # noqa: E402
 from seasnake.common.codec import decode, encode  # noqa: E402
 from seasnake.common.keys import Keys  # noqa: E402
@@ -48,12 +47,6 @@ from seasnake.common.model import window_policy_spec  # noqa: E402
 from seasnake.services.learner.apply import GradientApplier  # noqa: E402
 
 BIG = 10**12
-
-
-def _free_port() -> int:
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        return sock.getsockname()[1]
 
 
 def in_process(packets: int, publish: bool) -> tuple[float, float]:
@@ -103,7 +96,7 @@ def _wait_applied(session: zenoh.Session, keys: Keys, target: int, deadline_s: f
 
 
 def distributed(args: argparse.Namespace) -> dict:
-    endpoint = f"tcp/127.0.0.1:{_free_port()}"
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
     namespace = f"bench{os.getpid()}"
     router = start_router([endpoint])
     env = dict(os.environ, SEASNAKE_ZENOH_CONNECT=endpoint, SEASNAKE_NAMESPACE=namespace)

@@ -41,7 +41,6 @@ from seasnake.common.keys import Keys  # noqa: E402
 
 def in_process_split(seconds: float) -> dict[str, float]:
     """The in-process loop's ms per step: physics (env.step) and the policy (model.act)."""
-    import seasnake.common.envs  # noqa: F401
     from seasnake.common.model import ActorCritic, window_policy_spec
 
     model = ActorCritic(window_policy_spec())

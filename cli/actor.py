@@ -97,8 +97,8 @@ def _settings(cls: type[S], **flags: Any) -> S:
 def _refuse_dict_observation(env_id: str, env_kwargs: dict[str, Any]) -> None:
     """An exploring actor (DDPG/TD3) takes a flat Box observation: a usage error otherwise,
     before joining the bus (``common/flat_observation.py``)."""
+    from seasnake.common.envs import make_env
     from seasnake.common.flat_observation import flat_observation_dim
-    from seasnake.services.actors.env_actor import make_env
 
     try:
         env = make_env(env_id, env_kwargs)

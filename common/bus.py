@@ -34,6 +34,18 @@ from seasnake.common.credentials import MANIFEST, CredentialsError, Manifest, lo
 log = logging.getLogger("seasnake.bus")
 
 
+def free_port() -> int:
+    """A TCP port on 127.0.0.1 that nothing listens on right now (for a router of one's own)."""
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]
+
+
+def free_endpoint() -> str:
+    """A Zenoh endpoint on a free loopback port."""
+    return f"tcp/127.0.0.1:{free_port()}"
+
+
 def zenoh_error_reason(exc: BaseException) -> str:
     """The readable part of a Zenoh error: its message without the Rust source location
     (``"Unable to connect to any of [...]!  at /root/.cargo/.../orchestrator.rs:447."``)."""

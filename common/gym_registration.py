@@ -1,52 +1,69 @@
-"""Registers seasnake's gymnasium ids whenever gymnasium is used: no project import needed.
+"""The one registration of the seasnake gymnasium ids (:data:`ENVS`), whenever gymnasium is used.
 
-After ``pip install seasnake``, ``gymnasium.make("seasnake/SnakeWindows-v0")`` works in any
-program. Two mechanisms, because gymnasium changed:
+Importing ``seasnake`` (``package/__init__.py``), which importing any ``seasnake.*`` module does
+first, calls :func:`install_hook`; a non-editable install also imports ``seasnake`` at
+interpreter start (``seasnake-gymnasium.pth`` at the top of site-packages), so after
+``pip install .`` ``gymnasium.make("seasnake/SnakeWindows-v0")`` works in any program. Gymnasium
+>= 1.0 (1.4.0 here) no longer loads the ``gymnasium.envs`` entry points of installed
+distributions, so the project declares none.
 
-- gymnasium < 1.0 loads the ``gymnasium.envs`` entry points of installed distributions when it is
-  imported; ours (``pyproject.toml``, name ``__root__`` so that no namespace is forced on the
-  ids) calls :func:`register_envs`.
-- gymnasium >= 1.0 (1.4.0 here) no longer loads plugin entry points at all. The distribution
-  therefore installs ``seasnake-gymnasium.pth`` into site-packages; at interpreter start it
-  imports only this module (nothing but ``sys``, never gymnasium: about 1 ms, the least of 30
-  ``python -X importtime -c pass`` runs, of a 3.5 ms ``site``), which puts a one-shot
-  *post-import hook* at the front of ``sys.meta_path``. When
-  a program imports gymnasium, the hook lets the real finder load
-  ``gymnasium.envs.registration`` and, once that module has executed, registers the seasnake ids
-  in its registry (lazily: the entry point is a ``"module:Class"`` string, so the simulator is
-  imported only by ``make``). A program that never imports gymnasium pays nothing else.
+:func:`install_hook` imports only this module (nothing but ``sys``, never gymnasium: about 1 ms,
+the least of 30 ``python -X importtime -c pass`` runs, of a 3.5 ms ``site``). It registers at once
+if gymnasium's registry is already loaded, else puts a one-shot *post-import hook* at the front
+of ``sys.meta_path``: when a program imports gymnasium, the hook lets the real finder load
+``gymnasium.envs.registration`` and, once that module has executed, registers the seasnake ids in
+its registry (lazily: the entry point is a ``"module:Class"`` string, so the simulator is
+imported only by ``make``). A program that never imports gymnasium pays nothing else.
 
 Registration is idempotent and never breaks gymnasium's import: a failure is a warning.
-``import seasnake.common.envs`` still registers too (for source checkouts without the ``.pth``).
 """
 
 from __future__ import annotations
 
 import sys
 
+TYPE_CHECKING = False  # typing.TYPE_CHECKING without importing typing (5 ms at every start)
+if TYPE_CHECKING:
+    from collections.abc import Sequence
+    from importlib.abc import Loader
+    from importlib.machinery import ModuleSpec
+    from types import ModuleType
+    from typing import Any
+
+    _LoaderBase = Loader
+else:
+    _LoaderBase = object
+
+SNAKE_WINDOWS_ID = "seasnake/SnakeWindows-v0"
+SNAKE3_ID = "seasnake/Snake3Joint-v0"
+SNAKE2_ID = "seasnake/Snake2Joint-v0"
+SNAKE_TARGET_ID = "seasnake/SnakeTarget-v0"
+ARM_TRACK_ID = "seasnake/ArmTrack-v0"
+PLANAR_ARM_ID = "seasnake/PlanarArm-v0"
+
 #: The ids and ``gymnasium.register`` arguments of every seasnake environment.
-ENVS: dict[str, dict[str, object]] = {
-    "seasnake/SnakeWindows-v0": {
+ENVS: dict[str, dict[str, Any]] = {
+    SNAKE_WINDOWS_ID: {
         "entry_point": "seasnake.common.envs.snake_windows:SnakeWindowsEnv",
         "disable_env_checker": False,
     },
-    "seasnake/Snake3Joint-v0": {
+    SNAKE3_ID: {
         "entry_point": "seasnake.common.envs.snake3joint:CubeSnakeEnv",
         "kwargs": {"n_joints": 3},
         "disable_env_checker": False,
     },
-    "seasnake/Snake2Joint-v0": {
+    SNAKE2_ID: {
         "entry_point": "seasnake.common.envs.snake3joint:CubeSnakeEnv",
         "kwargs": {"n_joints": 2},
         "disable_env_checker": False,
     },
-    "seasnake/SnakeTarget-v0": {
+    SNAKE_TARGET_ID: {
         "entry_point": "seasnake.common.envs.snake_target:SnakeTargetEnv",
         "max_episode_steps": 200,
         "disable_env_checker": False,
     },
-    "seasnake/ArmTrack-v0": {"entry_point": "seasnake.common.envs.arm_track:ArmTrackEnv"},
-    "seasnake/PlanarArm-v0": {"entry_point": "seasnake.common.envs.planar_arm:PlanarArmEnv"},
+    ARM_TRACK_ID: {"entry_point": "seasnake.common.envs.arm_track:ArmTrackEnv"},
+    PLANAR_ARM_ID: {"entry_point": "seasnake.common.envs.planar_arm:PlanarArmEnv"},
 }
 
 TARGET = "gymnasium.envs.registration"
@@ -70,18 +87,18 @@ def _register_quietly() -> None:
         warnings.warn(f"seasnake: registering the gymnasium ids failed: {exc}", stacklevel=2)
 
 
-class _RegisteringLoader:
+class _RegisteringLoader(_LoaderBase):
     """Wraps the real loader of ``gymnasium.envs.registration``: execute it, then register."""
 
-    def __init__(self, loader: object) -> None:
+    def __init__(self, loader: Loader) -> None:
         self._loader = loader
 
-    def create_module(self, spec: object) -> object:
+    def create_module(self, spec: ModuleSpec) -> ModuleType | None:
         return self._loader.create_module(spec)
 
-    def exec_module(self, module: object) -> None:
+    def exec_module(self, module: ModuleType) -> None:
         module.__loader__ = self._loader  # introspection sees the real loader
-        if getattr(module, "__spec__", None) is not None:
+        if module.__spec__ is not None:
             module.__spec__.loader = self._loader
         self._loader.exec_module(module)
         _register_quietly()
@@ -93,7 +110,9 @@ class _RegisteringLoader:
 class GymnasiumHook:
     """A ``sys.meta_path`` finder that acts once, on ``gymnasium.envs.registration``."""
 
-    def find_spec(self, fullname: str, path: object = None, target: object = None) -> object:
+    def find_spec(
+        self, fullname: str, path: Sequence[str] | None = None, target: ModuleType | None = None
+    ) -> ModuleSpec | None:
         if fullname != TARGET:
             return None
         remove_hook()
@@ -117,6 +136,3 @@ def install_hook() -> None:
         _register_quietly()
     elif not any(isinstance(f, GymnasiumHook) for f in sys.meta_path):
         sys.meta_path.insert(0, GymnasiumHook())
-
-
-install_hook()

@@ -45,6 +45,7 @@ RUN set -e; \
     rm -rf /opt/venv/lib/python3.11/site-packages/torch/include \
         /opt/venv/lib/python3.11/site-packages/pybullet_data
 COPY setup.py README.md ./
+COPY package ./package
 COPY common ./common
 COPY services ./services
 COPY cli ./cli

@@ -19,7 +19,6 @@ from __future__ import annotations
 import contextlib
 import os
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -27,20 +26,10 @@ from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any, TypeVar
 
+from seasnake.common.bus import free_endpoint, free_port  # noqa: F401 - the harness's too
+
 T = TypeVar("T")
 REPO = Path(__file__).resolve().parents[1]
-
-
-def free_port() -> int:
-    """A TCP port on 127.0.0.1 that nothing listens on right now."""
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        return sock.getsockname()[1]
-
-
-def free_endpoint() -> str:
-    """A Zenoh endpoint on a free loopback port."""
-    return f"tcp/127.0.0.1:{free_port()}"
 
 
 @contextlib.contextmanager

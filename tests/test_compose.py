@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import json
 import re
-import socket
 import subprocess
 import sys
 from pathlib import Path
@@ -14,6 +13,7 @@ import jsonschema
 import pytest
 import yaml
 from conftest import COMPOSE_SCHEMA
+from processes import free_endpoint
 
 from seasnake.deploy import TRIAL_DB
 from seasnake.services.launcher.compose import interpolate, load_services
@@ -261,9 +261,7 @@ def _up_one_service(tmp_path: Path, service: str, duration: float) -> subprocess
         "  router: {image: 'eclipse/zenoh:1.10.0', labels: {org.seasnake.local: router}}\n"
         f"  {service}\n"
     )
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        endpoint = f"tcp/127.0.0.1:{sock.getsockname()[1]}"
+    endpoint = free_endpoint()
     return subprocess.run(
         [sys.executable, "-m", "seasnake.cli.app", "up", "-f", str(compose), "--preset", "full",
          "--duration", str(duration), "--listen", endpoint, "--run-dir", str(tmp_path / "run")],

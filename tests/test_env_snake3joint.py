@@ -9,7 +9,6 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-import seasnake.common.envs  # noqa: F401 - registers the ids
 from seasnake.common.envs.snake3joint import CubeSnakeEnv, action_moves, discretize
 from seasnake.common.sim.snake3joint import CubeSnake, CubeSnakeSpec
 

@@ -217,7 +217,6 @@ def test_dict_observations_of_the_camera_are_refused_with_a_clear_error() -> Non
     (the CLI's refusal: ``tests/test_cli_errors.py``)."""
     import gymnasium as gym
 
-    import seasnake.common.envs  # noqa: F401
     from seasnake.common.deterministic_actor import deterministic_spec
     from seasnake.common.flat_observation import flat_observation_dim
     from seasnake.services.learner.ddpg_local import train_local

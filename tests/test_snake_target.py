@@ -11,7 +11,6 @@ import pybullet as pb
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-import seasnake.common.envs  # noqa: F401 - registers the ids
 from seasnake.common.envs.snake_target import OBS_SIZE, SnakeTargetEnv
 from seasnake.common.sim.planar_snake import PlanarSnakeSim, PlanarSnakeSpec
 

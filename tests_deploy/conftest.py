@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import os
 import shutil
-import socket
 import subprocess
 import sys
 import tempfile
@@ -19,17 +18,12 @@ from pathlib import Path
 
 import pytest
 
+from seasnake.common.bus import free_port  # noqa: F401 - the tests import it from here
 from tests_deploy.engine import Engine, compose_v1, compose_v2, run
 from tests_deploy.stack import PHASES, REPO, phase
 
 IMAGE = os.environ.get("SEASNAKE_IMAGE", "seasnake:latest")
 BASE_IMAGE = os.environ.get("SEASNAKE_BASE_IMAGE", "seasnake-base:bookworm")
-
-
-def free_port() -> int:
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        return sock.getsockname()[1]
 
 
 @pytest.fixture(scope="session")

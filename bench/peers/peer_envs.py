@@ -67,7 +67,7 @@ def make_env(key: str, log_dir: str | Path | None = None, flatten: bool = True) 
     """The comparison's environment ``key`` (cartpole, snake), flattened, logging episodes."""
     env_id = ENV_IDS[key]
     if env_id.startswith("seasnake/"):
-        import seasnake.common.envs  # noqa: F401 - registers seasnake/* (also without the .pth)
+        import seasnake  # noqa: F401 - registers seasnake/* (an installed seasnake needs no import)
     env = gym.make(env_id)
     if flatten and len(env.observation_space.shape or ()) > 1:
         env = gym.wrappers.FlattenObservation(env)

@@ -19,7 +19,6 @@ from __future__ import annotations
 import argparse
 import os
 import signal
-import socket
 import subprocess
 import sys
 import tempfile
@@ -29,14 +28,10 @@ from pathlib import Path
 
 from peer_envs import CURVE_WINDOW, add_run_arguments, tree_memory, write_result
 
+from seasnake.common.bus import free_port
+
 HERE = Path(__file__).resolve().parent
 SEASNAKE = Path(sys.executable).parent / "seasnake"
-
-
-def free_port() -> int:
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        return sock.getsockname()[1]
 
 
 class GradientLog:

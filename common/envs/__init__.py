@@ -13,25 +13,33 @@
   seed's task; ``seasnake/PlanarArm-v0``: its planar 3-link arm
   (:class:`seasnake.common.envs.planar_arm.PlanarArmEnv`).
 
-An installed seasnake registers these ids whenever gymnasium is imported, with no project import
-(:mod:`seasnake.common.gym_registration`: a post-import hook installed by a ``.pth`` file, and the
-``gymnasium.envs`` entry point for gymnasium versions that load plugins). Importing this package
-registers them too (a source checkout run without installing).
+The ids are declared once, in :data:`seasnake.common.gym_registration.ENVS`, and registered
+whenever a program that imported seasnake (any ``seasnake.*`` module imports the package first)
+uses gymnasium; after a non-editable ``pip install .``, with no project import at all.
 """
 
 from __future__ import annotations
 
-from seasnake.common.gym_registration import register_envs
+from collections.abc import Mapping
+from typing import Any
 
-SNAKE_WINDOWS_ID = "seasnake/SnakeWindows-v0"
-SNAKE_TARGET_ID = "seasnake/SnakeTarget-v0"
+import gymnasium as gym
 
-register_envs()
+from seasnake.common.gym_registration import (
+    ARM_TRACK_ID,
+    PLANAR_ARM_ID,
+    SNAKE2_ID,
+    SNAKE3_ID,
+    SNAKE_TARGET_ID,
+    SNAKE_WINDOWS_ID,
+    register_envs,
+)
 
-SNAKE3_ID = "seasnake/Snake3Joint-v0"
-SNAKE2_ID = "seasnake/Snake2Joint-v0"
-ARM_TRACK_ID = "seasnake/ArmTrack-v0"
-PLANAR_ARM_ID = "seasnake/PlanarArm-v0"
+
+def make_env(env_id: str, env_kwargs: Mapping[str, Any] | None = None) -> gym.Env:
+    """``gymnasium.make`` of any registered id, with its kwargs as one mapping."""
+    return gym.make(env_id, **(env_kwargs or {}))
+
 
 __all__ = [
     "ARM_TRACK_ID",
@@ -40,5 +48,6 @@ __all__ = [
     "SNAKE3_ID",
     "SNAKE_TARGET_ID",
     "SNAKE_WINDOWS_ID",
+    "make_env",
     "register_envs",
 ]

@@ -20,8 +20,8 @@ import numpy as np
 import zenoh
 
 from seasnake.common.codec import FrameError, decode, encode
+from seasnake.common.envs import make_env
 from seasnake.common.messages.body import BodyStep, WindowAction
-from seasnake.services.actors.env_actor import make_env
 from seasnake.services.actors.replay_adder import ReplayAdder
 from seasnake.services.actors.runtime import ActorContext
 from seasnake.services.actors.settings import BusClientSettings

@@ -24,9 +24,9 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
 
+from seasnake.common.envs import make_env
 from seasnake.common.exploration import ExplorationSettings, exploring_action
 from seasnake.common.flat_observation import flat_observation_dim
 from seasnake.common.model import ModelSpec
@@ -42,14 +42,6 @@ from seasnake.services.learner.client import (
 )
 
 log = logging.getLogger("seasnake.actors.env")
-
-
-def make_env(env_id: str, env_kwargs: dict[str, Any] | None = None) -> gym.Env:
-    """``gymnasium.make`` after importing the project's registrations."""
-    if env_id.startswith("seasnake/"):
-        import seasnake.common.envs  # noqa: F401 - registers seasnake/* ids
-
-    return gym.make(env_id, **(env_kwargs or {}))
 
 
 def run_env_actor(

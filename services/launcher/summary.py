@@ -35,7 +35,7 @@ def checkpoint_dir_of(argv: list[str], env: dict[str, str]) -> Path | None:
 def gym_returns(checkpoint: Path, env_id: str, episodes: int, seed: int = 0) -> list[float]:
     """Greedy episode returns of a checkpoint's policy on a gymnasium environment."""
     from seasnake.common.checkpoints import load_policy
-    from seasnake.services.actors.env_actor import make_env
+    from seasnake.common.envs import make_env
 
     policy = load_policy(checkpoint)
     env = make_env(env_id)

@@ -13,9 +13,9 @@ from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
 
+from seasnake.common.envs import make_env
 from seasnake.common.exploration import ExplorationSettings, exploring_action
 from seasnake.common.flat_observation import flat_observation_dim
 from seasnake.services.learner.ddpg import (
@@ -26,12 +26,6 @@ from seasnake.services.learner.ddpg import (
 )
 
 Policy = Callable[[np.ndarray], np.ndarray]
-
-
-def make_env(env_id: str, **kwargs: Any) -> gym.Env:
-    if env_id.startswith("seasnake/"):
-        import seasnake.common.envs  # noqa: F401 - registers seasnake/* ids
-    return gym.make(env_id, **kwargs)
 
 
 @dataclass
@@ -46,7 +40,7 @@ class Evaluation:
 
 def evaluate(policy: Policy, env_id: str, seeds: list[int], **env_kwargs: Any) -> Evaluation:
     """Run the deterministic ``policy`` for one episode per seed."""
-    env = make_env(env_id, **env_kwargs)
+    env = make_env(env_id, env_kwargs)
     returns, successes = [], []
     try:
         for seed in seeds:
@@ -92,7 +86,7 @@ def train_local(
     exploration = exploration or ExplorationSettings()
     env_kwargs = env_kwargs or {}
     eval_seeds = eval_seeds or EVAL_SEEDS
-    env = make_env(env_id, **env_kwargs)
+    env = make_env(env_id, env_kwargs)
     space = env.action_space
     low, high = space.low.astype(np.float32), space.high.astype(np.float32)
     try:

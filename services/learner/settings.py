@@ -13,7 +13,7 @@ algorithm (``services/learner/kind.py``); a kind's own knobs are fields here too
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from pydantic import Field, field_validator
 from pydantic_settings import SettingsConfigDict
@@ -22,6 +22,8 @@ from seasnake.common.settings import ProcessSettings
 from seasnake.services.learner.ddpg_settings import DDPGSettings
 
 if TYPE_CHECKING:  # torch is imported only when a model is built (the CLI's --help stays fast)
+    from gymnasium import Space
+
     from seasnake.common.model import ModelSpec
 
 
@@ -191,20 +193,18 @@ class LearnerSettings(ProcessSettings):
         """The network this learner trains: from ``env``'s spaces, else the window policy."""
         from seasnake.common.model import window_policy_spec
 
-        widths = {"actor_hidden": self.actor_hidden, "critic_hidden": self.critic_hidden}
+        widths: dict[str, Any] = {
+            "actor_hidden": self.actor_hidden,
+            "critic_hidden": self.critic_hidden,
+        }
         if self.env is None:
             return window_policy_spec(**widths)
         return spec_from_env(self.env, **widths)
 
 
-def env_spaces(env_id: str) -> tuple[object, object]:
+def env_spaces(env_id: str) -> tuple[Space, Space]:
     """An environment's observation and action spaces (built once, then closed)."""
-    import importlib.util
-
     import gymnasium
-
-    if importlib.util.find_spec("seasnake.common.envs") is not None:
-        import seasnake.common.envs  # noqa: F401 - registers seasnake/* ids
 
     try:
         env = gymnasium.make(env_id)
@@ -216,16 +216,11 @@ def env_spaces(env_id: str) -> tuple[object, object]:
         env.close()
 
 
-def spec_from_env(env_id: str, **widths: object) -> ModelSpec:
-    """Build an environment once to read its spaces (registers seasnake's envs first)."""
-    import importlib.util
-
+def spec_from_env(env_id: str, **widths: Any) -> ModelSpec:
+    """Build an environment once to read its spaces (any registered id)."""
     import gymnasium
 
     from seasnake.common.model import ModelSpec
-
-    if importlib.util.find_spec("seasnake.common.envs") is not None:
-        import seasnake.common.envs  # noqa: F401 - registers seasnake/* ids
 
     try:
         env = gymnasium.make(env_id)
