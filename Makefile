@@ -18,10 +18,20 @@ setup: $(STAMP)
 up: $(STAMP)
 	$(BIN)/seasnake up $(ARGS)
 
+# Static tools (lint-imports, mypy) read the package through a view of symlinks, where every
+# module sits at its installed name ([tool.mypy] in pyproject.toml says why).
+VIEW := $(VENV)/typecheck
+PACKAGE_FOLDERS := common services cli deploy
+
 lint: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
-	$(BIN)/lint-imports --no-cache  # the layering contract in pyproject.toml
+	mkdir -p $(VIEW)/seasnake
+	ln -sfn ../../../package/__init__.py $(VIEW)/seasnake/__init__.py
+	for folder in $(PACKAGE_FOLDERS); do ln -sfn ../../../$$folder $(VIEW)/seasnake/$$folder; done
+	PYTHONPATH=$(VIEW) $(BIN)/lint-imports --no-cache  # the layering contract in pyproject.toml
+	$(BIN)/mypy -p seasnake.common -p seasnake.services -p seasnake.cli > $(VENV)/mypy.out; \
+		status=$$?; sed 's#^$(VIEW)/seasnake/##' $(VENV)/mypy.out; exit $$status
 
 test: $(STAMP) lint
 	$(BIN)/python -m pytest -q $(ARGS)

@@ -49,6 +49,9 @@ class DeterministicActor(FlatParams, nn.Module):
     actors and ``eval-track`` rebuild it from the weights' spec) whose tanh output is scaled to
     the action box ``[low, high]``."""
 
+    scale: torch.Tensor  # buffers (register_buffer)
+    bias: torch.Tensor
+
     def __init__(self, spec: ModelSpec) -> None:
         super().__init__()
         if spec.policy != "deterministic" or spec.action_kind != "continuous":

@@ -37,6 +37,9 @@ class ExportedPolicy(nn.Module):
     """The greedy view of a trained network: ``obs -> (probs, logits, action)`` for discrete
     actions, ``obs -> action`` for continuous ones (see the module docstring)."""
 
+    low: torch.Tensor  # buffers (register_buffer)
+    high: torch.Tensor
+
     def __init__(self, model: ActorCritic | DeterministicActor) -> None:
         super().__init__()
         self.model = model

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 import torch
@@ -76,7 +76,7 @@ class ModelSpec(BaseModel):
 
     @classmethod
     def from_spaces(
-        cls, observation_space: spaces.Space, action_space: spaces.Space, **widths: object
+        cls, observation_space: spaces.Space, action_space: spaces.Space, **widths: Any
     ) -> ModelSpec:
         """Infer the network's input and output from an environment's spaces."""
         if not isinstance(observation_space, spaces.Box):
@@ -135,15 +135,15 @@ def mlp(
     return nn.Sequential(*layers)
 
 
-class FlatParams:
+class FlatParams(nn.Module):
     """The flat float32 view of a network's parameters that the wire and checkpoints carry
     (parameters only: buffers follow from the spec). Mixed into every published network."""
 
     def num_params(self) -> int:
-        return sum(p.numel() for p in self.parameters())  # type: ignore[attr-defined]
+        return sum(p.numel() for p in self.parameters())
 
     def flat_params(self) -> np.ndarray:
-        vector = nn.utils.parameters_to_vector(self.parameters())  # type: ignore[attr-defined]
+        vector = nn.utils.parameters_to_vector(self.parameters())
         return vector.detach().numpy().astype(np.float32)
 
     def load_flat_params(self, flat: np.ndarray) -> None:
@@ -151,11 +151,14 @@ class FlatParams:
         if vector.numel() != self.num_params():
             raise ValueError(f"expected {self.num_params()} parameters, got {vector.numel()}")
         with torch.no_grad():
-            nn.utils.vector_to_parameters(vector, self.parameters())  # type: ignore[attr-defined]
+            nn.utils.vector_to_parameters(vector, self.parameters())
 
 
 class ActorCritic(FlatParams, nn.Module):
     """Policy and value networks of one agent (one window, or one environment row)."""
+
+    obs_shift: torch.Tensor  # buffers (register_buffer)
+    obs_scale: torch.Tensor
 
     def __init__(self, spec: ModelSpec) -> None:
         super().__init__()
@@ -229,7 +232,7 @@ class ActorCritic(FlatParams, nn.Module):
             offset += n
 
 
-def window_policy_spec(n_windows: int = 6, **widths: object) -> ModelSpec:
+def window_policy_spec(n_windows: int = 6, **widths: Any) -> ModelSpec:
     """The paper's network: a window's 7-number state in, its 9 shape increments out.
 
     This is the spec of ``seasnake/SnakeWindows-v0`` (one policy shared by the window rows),

@@ -45,7 +45,7 @@ class ArmTrackEnv(GoalReachingArmEnv):
     ) -> None:
         if render_mode is not None:
             raise ValueError("ArmTrack-v0 has no render modes")
-        self.spec_arm = ArmSpec(dynamics=dynamics)  # type: ignore[arg-type]
+        self.spec_arm = ArmSpec(dynamics=dynamics)
         self.min_goal_height = float(min_goal_height)
         self.min_goal_radius = float(min_goal_radius)
         super().__init__(

@@ -60,7 +60,7 @@ class TrialSpec:
         joints = numbers[2] if len(numbers) > 2 else n_joints
         if its < 1 or joints not in (2, 3):
             raise ValueError(f"trial {text!r}: iterations >= 1 and 2 or 3 joints")
-        return cls(policy=parts[0], seed=seed, iterations=its, n_joints=joints)  # type: ignore[arg-type]
+        return cls(policy=parts[0], seed=seed, iterations=its, n_joints=joints)
 
 
 def _drain(ctx: ActorContext) -> None:
@@ -84,7 +84,7 @@ def run_qlearning_actor(
     """Run the trials to the end (or the stop flag); returns the actor's counters."""
     adders: list[ReplayAdder] = []
 
-    def sink_for(spec: TrialSpec):  # type: ignore[no-untyped-def]
+    def sink_for(spec: TrialSpec):
         """One adder per trial, under its own stream id ``<actor_id>.<trial>``: replay
         deduplicates on ``(actor_id, seq)``, and adders sharing the actor's id would number
         their batches from nearly the same clock reading, so their seqs would collide."""
@@ -97,7 +97,7 @@ def run_qlearning_actor(
         )  # fmt: skip
         adders.append(adder)
 
-        def sink(obs, action, reward, next_obs) -> None:  # type: ignore[no-untyped-def]
+        def sink(obs, action, reward, next_obs) -> None:
             adder.add(obs, action, reward, next_obs, False, False)
 
         return sink

@@ -157,4 +157,4 @@ def kind_class(name: str) -> type[LearnerKind]:
 
 def make_kind(settings: LearnerSettings) -> LearnerKind:
     """A fresh learner of ``settings.kind`` configured from ``settings``."""
-    return kind_class(settings.kind)(settings)  # type: ignore[call-arg]
+    return kind_class(settings.kind)(settings)

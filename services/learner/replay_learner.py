@@ -188,7 +188,7 @@ class ReplayDDPGLearner(LearnerKind):
     # persistence -------------------------------------------------------------------------------
     def state(self) -> LearnerState:
         return LearnerState(
-            model=self.agent.actor,  # type: ignore[arg-type] - the published network
+            model=self.agent.actor,  # type: ignore[arg-type]  # the published network
             optimizer_state={"ddpg": self.agent.state_dict()},
             counters={
                 "ddpg_sampled": self.sampled,

@@ -161,7 +161,7 @@ class ReplayServer:
         )
         self._load_recovered(self.recovery)
         log.info("recovered %s", json.dumps(self.recovery.summary()))
-        self._spawn("writer", lambda: self.writer.run(self._writes, self._stop))  # type: ignore[union-attr]
+        self._spawn("writer", lambda: self.writer.run(self._writes, self._stop))
         self._spawn("ingest", self._ingest_loop)
         if ingest_paths:  # the same request `seasnake replay ingest` sends, without a reply
             request = {
