@@ -19,9 +19,9 @@ import numpy as np
 import zenoh
 
 from seasnake.common.codec import FrameError, decode, encode
+from seasnake.common.envs import make_env
 from seasnake.common.messages.body import BodyStep, WindowAction
 from seasnake.common.roles import Actor, Step
-from seasnake.services.actors.env_actor import make_env
 from seasnake.services.actors.loop import ActorLoop
 from seasnake.services.actors.replay_adder import ReplayAdder
 from seasnake.services.actors.runtime import ActorContext

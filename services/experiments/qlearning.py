@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import json
 import logging
-import socket
 import sys
 import time
 import uuid
@@ -33,6 +32,7 @@ from typing import Any
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
+from seasnake.common.bus import free_endpoint
 from seasnake.common.interrupts import sigterm_as_interrupt
 from seasnake.services.actors.qlearning.settings import POLICIES, QLearningSettings
 from seasnake.services.actors.qlearning.trial import TrialRecord, load_record
@@ -83,19 +83,13 @@ class QLearningExperiment(BaseModel):
         return out
 
 
-def _free_port() -> int:
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        return sock.getsockname()[1]
-
-
 def run_experiment(config: QLearningExperiment, out_dir: Path) -> dict[str, Any]:
     """Run the trials as actors of the service, then analyse; returns what results.json holds."""
     out_dir.mkdir(parents=True, exist_ok=True)
     trials_dir = out_dir / "trials"
     for old in trials_dir.glob("*.npz"):
         old.unlink()  # records of a previous run must not mix into this one
-    endpoint = f"tcp/127.0.0.1:{_free_port()}"
+    endpoint = free_endpoint()
     namespace = f"qlearning-{uuid.uuid4().hex[:8]}"
     started = time.monotonic()
 

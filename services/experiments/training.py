@@ -17,7 +17,6 @@ from __future__ import annotations
 import json
 import os
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -28,6 +27,7 @@ from typing import Any
 import yaml
 from pydantic import BaseModel, Field
 
+from seasnake.common.bus import free_endpoint
 from seasnake.common.progress import format_number, format_seconds
 from seasnake.services.experiments.stages import write_json
 
@@ -85,12 +85,6 @@ class TrainingPlan(BaseModel):
 
 #: how far past the budget a session waits for ``run_training``'s ``until`` condition
 UNTIL_GRACE_S = 600.0
-
-
-def free_endpoint() -> str:
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        return f"tcp/127.0.0.1:{sock.getsockname()[1]}"
 
 
 def _absolute_binds(service: dict[str, Any], base: Path) -> None:

@@ -38,7 +38,7 @@ def learner_checkpoint_dir(run_dir: Path) -> Path | None:
 def gym_returns(checkpoint: Path, env_id: str, episodes: int, seed: int = 0) -> list[float]:
     """Greedy episode returns of a checkpoint's policy on a gymnasium environment."""
     from seasnake.common.checkpoints import load_policy
-    from seasnake.services.actors.env_actor import make_env
+    from seasnake.common.envs import make_env
 
     policy = load_policy(checkpoint)
     env = make_env(env_id)

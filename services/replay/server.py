@@ -173,7 +173,7 @@ class ReplayServer:
         )
         self._load_recovered(self.recovery)
         log.info("recovered %s", json.dumps(self.recovery.summary()))
-        self._spawn("writer", lambda: self.writer.run(self._writes, self._stop))  # type: ignore[union-attr]
+        self._spawn("writer", lambda: self.writer.run(self._writes, self._stop))
         uploads = TrialRoute(
             self._upload,
             encode(InsertAck(status="rejected", reason="internal_error", detail="see log")),

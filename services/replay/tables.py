@@ -337,11 +337,8 @@ class Tables:
 
     def _signature(self, config: TableConfig, block: TransitionBlock) -> Signature:
         if config.signature == "env" and self.signature_from_env and block.env_id:
-            import gymnasium
+            import gymnasium  # the seasnake/* ids are registered by importing seasnake
 
-            from seasnake.common.gym_registration import register_envs
-
-            register_envs()
             if block.env_id in gymnasium.registry:
                 try:
                     return Signature.from_env(block.env_id)
