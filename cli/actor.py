@@ -16,9 +16,10 @@ from pathlib import Path
 from typing import Annotated, Any, TypeVar
 
 import typer
+from pydantic import BaseModel
 
 from seasnake.cli import actor_qlearning
-from seasnake.common.settings import Flag, ProcessSettings, settings_command
+from seasnake.common.settings import Flag, ProcessSettings, options_of, settings_command
 from seasnake.services.actors.settings import (
     BodySettings,
     EnvActorSettings,
@@ -240,11 +241,11 @@ def recorder_command(ctx: Any, s: RecorderSettings) -> dict[str, Any]:
 
 
 #: command -> (its function, its settings class, {parameter: field} where the names differ)
-COMMANDS: dict[str, tuple[Any, type[ProcessSettings], dict[str, str]]] = {
+COMMANDS: dict[str, tuple[Any, type[BaseModel], dict[str, str]]] = {
     name: (
         command,
-        command.settings_options.settings,
-        {f.parameter: f.field for f in command.settings_options.flags.values()},
+        options_of(command).settings,
+        {f.parameter: f.field for f in options_of(command).flags.values()},
     )
     for name, command in {
         "env": env_command,

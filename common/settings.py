@@ -244,6 +244,14 @@ def settings_command(
     return decorate
 
 
+def options_of(command: Callable[..., Any]) -> SettingsOptions:
+    """The :class:`SettingsOptions` :func:`settings_command` kept on ``command``."""
+    options = getattr(command, "settings_options", None)
+    if not isinstance(options, SettingsOptions):
+        raise TypeError(f"{command!r} was not made by settings_command")
+    return options
+
+
 def _option_type(settings: type[BaseModel], flag: Flag) -> Any:
     """The CLI type of a field: its own when click has one (int, float, str, bool, Path, a
     list of those), else ``str`` (a JSON object, a literal), always optional (``None``: not

@@ -71,7 +71,7 @@ class A3CActor(Actor):
         self.finished: list[float] = []  # returns of the episodes ended since the last push
         self._pushed = False
 
-    def select_action(self, observation: np.ndarray) -> np.ndarray:
+    def select_action(self, observation: np.ndarray) -> Any:
         assert self.learner.model is not None
         return self.learner.model.act(observation)
 

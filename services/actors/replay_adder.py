@@ -12,6 +12,7 @@ declares it.
 from __future__ import annotations
 
 import logging
+from typing import Any
 
 import numpy as np
 import zenoh
@@ -82,7 +83,7 @@ class ReplayAdder(Adder):
     ) -> None:
         self.append(obs, action, reward, next_obs, terminated, truncated)
 
-    def append(self, *values: object) -> None:
+    def append(self, *values: Any) -> None:
         """Record one transition given as the schema's fields, in the schema's order."""
         buffers = self._buffers
         if buffers and any(np.shape(values[i]) != buffers[i].shape[1:] for i in self._of_spaces):
