@@ -2,52 +2,20 @@
 
 Registered into ``seasnake actor`` by :func:`register`; the experiment
 (``seasnake experiment qlearning``) starts two of these, each hosting half the trials. Its
-options are the fields of :class:`QLearningActorSettings` (``common/settings.py``'s
-:func:`~seasnake.common.settings.settings_command`), as every actor's are.
+options are the fields of
+:class:`~seasnake.services.actors.qlearning.settings.QLearningActorSettings`
+(:func:`~seasnake.common.settings.settings_command`), as every actor's are.
 """
 
 from __future__ import annotations
 
 import json
-from pathlib import Path
 from typing import Annotated
 
 import typer
-from pydantic import Field
 
-from seasnake.common.settings import Flag, field_default, settings_command
-from seasnake.services.actors.qlearning.settings import QLearningSettings
-from seasnake.services.actors.settings import ActorSettings
-
-Q = QLearningSettings
-
-
-class QLearningActorSettings(ActorSettings):
-    """``seasnake actor qlearning``: which trials this process hosts and how it records them
-    (the learners' own knobs, with their defaults, are :class:`QLearningSettings`')."""
-
-    trial: list[str] = Field(
-        description="POLICY:SEED[:ITERATIONS[:JOINTS]], POLICY = random | tabular | ifdd; "
-        "repeatable"
-    )
-    out: Path = Field(description="folder for the trials' records")
-    iterations: int = Field(default=25_000, ge=1, description="default iterations per trial")
-    joints: int = Field(default=3, ge=2, le=3, description="default joints (2 or 3)")
-    learning_rate: float = Field(
-        default=field_default(Q, "learning_rate"), gt=0, le=1, description="step size"
-    )
-    threshold: float = Field(
-        default=field_default(Q, "discovery_threshold"),
-        gt=0,
-        description="iFDD relevance threshold, m",
-    )
-    stream: bool = Field(default=True, description="stream transitions to replay")
-    checkpoint_every: int = Field(default=25_000, ge=1, description="rounds between record writes")
-
-    def qlearning(self) -> QLearningSettings:
-        return QLearningSettings(
-            learning_rate=self.learning_rate, discovery_threshold=self.threshold
-        )
+from seasnake.common.settings import Flag, settings_command
+from seasnake.services.actors.qlearning.settings import QLearningActorSettings
 
 
 def register(actor_app: typer.Typer) -> None:
