@@ -11,16 +11,17 @@ learner and to replay only through them; the loop an :class:`Actor` lives in is
 from __future__ import annotations
 
 import abc
-from dataclasses import dataclass, field
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from types import MappingProxyType
+from typing import Any, NamedTuple
 
 import numpy as np
 
 
-@dataclass(frozen=True)
-class Step:
-    """One environment step as the loop hands it to :meth:`Actor.observe`.
+class Step(NamedTuple):
+    """One environment step as the loop hands it to :meth:`Actor.observe` (a named tuple: one
+    is made every step, and a tuple is made in a third of a frozen dataclass's time).
 
     ``episode_return`` is the finished episode's return on the step that ended it, else ``None``.
     """
@@ -31,7 +32,7 @@ class Step:
     next_obs: Any
     terminated: bool
     truncated: bool
-    info: dict[str, Any] = field(default_factory=dict)
+    info: Mapping[str, Any] = MappingProxyType({})  # the env's info dict (read only)
     episode_return: float | None = None
 
     @property

@@ -151,7 +151,8 @@ class ActorLoop:
         obs, _ = env.reset(seed=seed)
         actor.observe_first(obs)
         episode_return = 0.0
-        while self.running(self.at_most(max_steps, count)):
+        bound = self.at_most(max_steps, count)
+        while self.running(bound):
             action = actor.select_action(obs)
             next_obs, reward, terminated, truncated, info = env.step(action)
             self.counters[count] += 1

@@ -86,7 +86,7 @@ class ReplayAdder(Adder):
     def append(self, *values: Any) -> None:
         """Record one transition given as the schema's fields, in the schema's order."""
         buffers = self._buffers
-        if buffers and any(np.shape(values[i]) != buffers[i].shape[1:] for i in self._of_spaces):
+        if buffers and any(_shape(values[i]) != buffers[i].shape[1:] for i in self._of_spaces):
             self._seal()  # the shapes changed (a new environment): start a new batch
             buffers.clear()
         if not buffers:
@@ -125,3 +125,8 @@ class ReplayAdder(Adder):
         """Send what is left (if replay listens) and undeclare."""
         self.flush()
         self.stream.close()
+
+
+def _shape(value: Any) -> tuple[int, ...]:
+    """``np.shape`` without its dispatch for the common case, an array (once per step)."""
+    return value.shape if isinstance(value, np.ndarray) else np.shape(value)
