@@ -28,6 +28,7 @@ from pathlib import Path
 from peer_envs import CURVE_WINDOW, add_run_arguments, tree_memory, write_result
 
 from seasnake.common.bus import free_port
+from seasnake.services.experiments.training import stop_launcher
 
 HERE = Path(__file__).resolve().parent
 SEASNAKE = Path(sys.executable).parent / "seasnake"
@@ -115,8 +116,6 @@ def main() -> None:
         subscriber.undeclare()
         session.close()
     finally:
-        from seasnake.services.experiments.training import stop_launcher
-
         stop_launcher(proc, timeout_s=120)
     started = packets[0][0]
     train_s = packets[-1][0] - started
