@@ -1,11 +1,14 @@
 """Issue 25's "must show" figures, on real secure ``seasnake up -p cartpole`` sessions.
 
-1. ``malicious``: two sessions, one honest and one where ``guest-2`` pushes gradients of norm 39
-   (under the clip of 40) at ``--rate`` (20) per second from the moment both actors train. For
-   each: the wall seconds and learner env steps until the learner's mean episode return (its
-   last 100 episodes) first reaches ``--goal`` (195), and the guest's share of the applied
-   updates. Must show: the attacked session within 20 % of the honest one's time, the guest's
-   share at most its fair 1/3.
+1. ``malicious``: ``--repeats`` rounds of sessions: an honest one (the defaults), with
+   ``--robust`` an honest one with the learner's robust screens on (their cost), and an attacked
+   one (robust as asked) where ``guest-2`` pushes gradients of norm 39 (under the clip of 40) at
+   ``--rate`` (20) per second from the moment both actors train: random directions (``--attack
+   noise``) or one fixed direction (``--attack fixed``, a bias like the gradient of
+   ``-log pi(a=0)``). For each: the wall seconds and learner env steps until the learner's mean
+   episode return (its last 100 episodes) first reaches ``--goal`` (195), and the guest's share
+   of the applied updates. Must show: the attacked sessions within 20 % of the honest ones'
+   median time, the guest's share at most its fair 1/3.
 2. ``flood``: one session; honest applied updates over ``--seconds`` quiet, then over as long
    with ``guest-1`` and ``guest-2`` pushing zero gradients as fast as they can; the status
    queries' answer times throughout. Must show: honest >= 80 % of the unflooded rate, every
@@ -14,13 +17,16 @@
 Timings depend on the machine's load: run it on a quiet machine (``cat /proc/loadavg``).
 
     .venv/bin/python bench/bench_insiders.py malicious [--rate 20] [--goal 195] [--robust]
+        [--attack noise|fixed] [--repeats 3]
     .venv/bin/python bench/bench_insiders.py flood [--seconds 30]
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import os
+import statistics
 import sys
 import tempfile
 import threading
@@ -35,10 +41,10 @@ from insider_helpers import HONEST, applied, push_gradients, up_session  # noqa:
 from seasnake.common.bus import query_json  # noqa: E402
 
 
-def to_goal(args: argparse.Namespace, attacked: bool) -> dict:
+def to_goal(args: argparse.Namespace, attacked: bool, robust: bool) -> dict:
     with tempfile.TemporaryDirectory(prefix="insiders-") as tmp:
         run = Path(tmp) / "run"
-        env = {"SEASNAKE_LEARNER_ROBUST": "true"} if args.robust else {}
+        env = {"SEASNAKE_LEARNER_ROBUST": "true"} if robust else {}
         session = up_session(run, Path(tmp) / "up.out", env, min_version=1)
         try:
             started = time.monotonic()
@@ -50,6 +56,7 @@ def to_goal(args: argparse.Namespace, attacked: bool) -> dict:
                 guest = threading.Thread(
                     target=push_gradients,
                     args=(session, "guest-2", stop_at, args.rate, 39.0, sent),
+                    kwargs={"fixed": args.attack == "fixed"},
                     daemon=True,
                 )
                 guest.start()
@@ -66,7 +73,8 @@ def to_goal(args: argparse.Namespace, attacked: bool) -> dict:
             total = status["updates"] - first["updates"]
             return {
                 "attacked": attacked,
-                "robust": args.robust,
+                "attack": args.attack if attacked else None,
+                "robust": robust,
                 "seconds_to_goal": None if reached is None else round(reached, 1),
                 "env_steps": status["env_steps"] - first["env_steps"],
                 "updates": total,
@@ -129,6 +137,13 @@ def flood(args: argparse.Namespace) -> dict:
             session.close()
 
 
+def _median(values: list[float | None]) -> float | None:
+    """The median time to the goal, a run that never reached it counting as the longest
+    (``None`` if the median run did not)."""
+    median = statistics.median(math.inf if v is None else v for v in values)
+    return None if math.isinf(median) else median
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("mode", choices=["malicious", "flood"])
@@ -137,17 +152,27 @@ def main() -> None:
     parser.add_argument("--budget-s", type=float, default=900.0)
     parser.add_argument("--seconds", type=float, default=30.0)
     parser.add_argument(
-        "--robust", action="store_true", help="malicious: the learner's --robust norm screen on"
+        "--robust", action="store_true", help="malicious: the learner's robust screens on"
     )
+    parser.add_argument("--attack", choices=["noise", "fixed"], default="noise")
+    parser.add_argument("--repeats", type=int, default=1)
     args = parser.parse_args()
     if args.mode == "malicious":
-        honest = to_goal(args, attacked=False)
-        print(honest, flush=True)
-        attacked = to_goal(args, attacked=True)
-        print(attacked, flush=True)
-        if honest["seconds_to_goal"] and attacked["seconds_to_goal"]:
-            ratio = attacked["seconds_to_goal"] / honest["seconds_to_goal"]
-            print(f"attacked / honest time to {args.goal}: {ratio:.2f}")
+        arms = [("honest", False, False)]
+        if args.robust:
+            arms.append(("honest robust", False, True))
+        arms.append(("attacked robust" if args.robust else "attacked", True, args.robust))
+        times: dict[str, list[float | None]] = {name: [] for name, _, _ in arms}
+        for _ in range(args.repeats):
+            for name, attacked, robust in arms:
+                result = to_goal(args, attacked, robust)
+                print(name, result, flush=True)
+                times[name].append(result["seconds_to_goal"])
+        honest = _median(times["honest"])
+        for name, values in times.items():
+            median = _median(values)
+            ratio = f"{median / honest:.2f}" if median and honest else "-"
+            print(f"{name}: seconds to {args.goal} {values}, median {median}, / honest {ratio}")
     else:
         print(flood(args), flush=True)
 

@@ -84,6 +84,7 @@ def learner(
     max_metric_abs: Annotated[float | None, option(S, "max_metric_abs")] = None,
     robust: Annotated[bool | None, option(S, "robust", "--robust/--no-robust")] = None,
     robust_norm_factor: Annotated[float | None, option(S, "robust_norm_factor")] = None,
+    robust_min_cosine: Annotated[float | None, option(S, "robust_min_cosine")] = None,
     actor_hidden: Annotated[str | None, option(S, "actor_hidden")] = None,
     critic_hidden: Annotated[int | None, option(S, "critic_hidden")] = None,
     seed: Annotated[int | None, option(S, "seed")] = None,

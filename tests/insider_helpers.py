@@ -133,10 +133,18 @@ def gradient(actor: str, seq: int, version: int, grad: np.ndarray, **fields) -> 
 
 
 def push_gradients(
-    session: Session, name: str, stop_at: float, rate: float | None, norm: float, sent: list[int]
+    session: Session,
+    name: str,
+    stop_at: float,
+    rate: float | None,
+    norm: float,
+    sent: list[int],
+    fixed: bool = False,
 ) -> None:
     """``name`` pushes valid gradients of ``norm`` (0: zeros) at ``rate`` per second (None: as
-    fast as it can, dropped when congested) until ``stop_at``; appends the count to ``sent``."""
+    fast as it can, dropped when congested) until ``stop_at``; appends the count to ``sent``.
+    Random directions, or with ``fixed`` one random direction every time (a bias, like the
+    gradient of ``-log pi(a=0)``)."""
     bus = session.open_as(name)
     versions = Versions(bus, session.keys)
     key = session.keys.learner_gradients_from(name)
@@ -151,10 +159,10 @@ def push_gradients(
             if rate is not None and seq - first >= (now - start_at) * rate:
                 time.sleep(0.002)  # pacing the attack, not waiting for a result
                 continue
-            if norm:
+            if norm and (not fixed or seq == first):
                 grad = rng.standard_normal(n).astype(np.float32)
                 grad *= np.float32(norm / np.linalg.norm(grad))
-            else:
+            elif not norm:
                 grad = zero
             frame = gradient(name, seq, versions.version, grad, env_steps=5)
             bus.put(key, frame, **(BLOCK if rate is not None else DROP))

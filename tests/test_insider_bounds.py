@@ -124,14 +124,14 @@ def _packet(**fields) -> GradientPacket:
     ],
 )
 def test_implausible_counters_are_rejected(fields: dict) -> None:
-    screen = PacketScreen(LearnerSettings())
+    screen = PacketScreen(LearnerSettings(), 100)
     with pytest.raises(Rejected) as caught:
         screen.check(_packet(**fields), {})
     assert caught.value.reason == "implausible_counters"
 
 
 def test_plausible_counters_pass() -> None:
-    screen = PacketScreen(LearnerSettings())
+    screen = PacketScreen(LearnerSettings(), 100)
     screen.check(_packet(env_steps=20, episodes=2, episode_returns=[500.0, -3.0]), {})
     screen.check(_packet(env_steps=65_536), {})  # an offline batch of 64 episodes x 1024
 
@@ -141,7 +141,7 @@ def _grad(norm: float, n: int = 100) -> dict[str, np.ndarray]:
 
 
 def test_the_robust_screen_rejects_an_identity_far_above_the_others() -> None:
-    screen = PacketScreen(LearnerSettings(robust=True))
+    screen = PacketScreen(LearnerSettings(robust=True), 100)
     rng = np.random.default_rng(0)
     rejected: Counter[str] = Counter()
     for _ in range(200):
@@ -160,7 +160,7 @@ def test_the_robust_screen_rejects_an_identity_far_above_the_others() -> None:
 def test_the_robust_estimate_follows_growing_honest_norms() -> None:
     """Honest gradients that grow 10-fold over training are not locked out (the estimate
     counts rejected norms too), and zero gradients of a flooding guest do not lower it to 0."""
-    screen = PacketScreen(LearnerSettings(robust=True))
+    screen = PacketScreen(LearnerSettings(robust=True), 100)
     rejected = 0
     for step in range(600):
         norm = 5.0 * 10 ** (step / 300)  # 5 -> 500

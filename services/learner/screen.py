@@ -15,7 +15,10 @@ to the learner's counters and, optionally, to its weights:
   starts once one identity has). An identity moves only its own vote, so with the
   honest ones in the majority it cannot move the estimate, whatever it sends. The learner
   clips to ``max_grad_norm`` anyway; this stops an actor that sends gradients just under the
-  clip, several times the honest ones' size.
+  clip, several times the honest ones' size;
+- **robust directions**: an identity whose persistent direction does not agree with at least
+  half of the others to a cosine of ``robust_min_cosine`` is rejected as ``outlier_direction``
+  (``direction_vote.py``; -1 only reports the agreement).
 """
 
 from __future__ import annotations
@@ -28,6 +31,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from seasnake.common.messages.learner import GradientPacket
+from seasnake.services.learner.direction_vote import DirectionVote
 from seasnake.services.learner.kind import Rejected
 
 if TYPE_CHECKING:
@@ -42,7 +46,7 @@ MAX_IDENTITIES = 1024
 class PacketScreen:
     """The counter bounds and the optional norm screen of one learner."""
 
-    def __init__(self, settings: LearnerSettings) -> None:
+    def __init__(self, settings: LearnerSettings, num_params: int) -> None:
         self.max_env_steps = settings.max_env_steps_per_gradient
         self.max_metric_abs = settings.max_metric_abs
         self.robust = settings.robust
@@ -51,6 +55,9 @@ class PacketScreen:
         self._estimate: float | None = None
         self._checks = 0
         self.screened = 0
+        self.directions = (
+            DirectionVote(num_params, settings.robust_min_cosine) if settings.robust else None
+        )
 
     def check(self, packet: GradientPacket, arrays: Mapping[str, np.ndarray]) -> None:
         """Raise :class:`Rejected` unless ``packet`` may be applied."""
@@ -74,9 +81,11 @@ class PacketScreen:
                     f"episode return {value:.3g} beyond {self.max_metric_abs:.3g}",
                 )
         if self.robust:
-            self._screen_norm(packet.actor_id, arrays.get("grad"))
+            self._screen(packet.actor_id, arrays.get("grad"))
 
-    def _screen_norm(self, actor_id: str, grad: object) -> None:
+    def _screen(self, actor_id: str, grad: object) -> None:
+        """Both votes see every gradient (so each follows what its identity sends); the norm's
+        verdict is given after the direction's."""
         if not isinstance(grad, np.ndarray) or grad.dtype != np.float32 or grad.ndim != 1:
             return  # the kind's own checks reject it
         with np.errstate(over="ignore"):
@@ -92,6 +101,8 @@ class PacketScreen:
         self._checks += 1
         if self._estimate is None or self._checks % REESTIMATE_EVERY == 0:
             self._estimate = self.estimate()
+        if self.directions is not None:
+            self.directions.check(actor_id, grad, norm)
         if self._estimate is not None and norm > self.factor * self._estimate:
             self.screened += 1
             raise Rejected(
@@ -120,6 +131,7 @@ class PacketScreen:
             "median_norm": self._estimate,
             "voters": sum(len(n) >= MIN_NORMS for n in self.norms.values()),
             "outliers": self.screened,
+            "directions": None if self.directions is None else self.directions.status(),
             "max_env_steps_per_gradient": self.max_env_steps,
             "max_metric_abs": self.max_metric_abs,
         }

@@ -90,7 +90,7 @@ class LearnerService(Learner, Saveable):
             rate=settings.actor_rate,
             burst=settings.actor_burst,
         )
-        self.screen = PacketScreen(settings)
+        self.screen = PacketScreen(settings, self.algorithm.num_params)
         self.weights = WeightsPublisher(
             self.keys.learner_weights,
             self.algorithm.spec,

@@ -151,6 +151,14 @@ class LearnerSettings(ProcessSettings):
         description="robust: a gradient whose norm exceeds this x the median over identities "
         "of each one's median norm (its last 64) is rejected (outlier_norm)",
     )
+    robust_min_cosine: float = Field(
+        default=0.2,
+        ge=-1,
+        le=1,
+        description="robust: an identity whose direction (mean of its last ~10 unit gradients) "
+        "does not reach this cosine with at least half of the other identities' is rejected "
+        "(outlier_direction; needs 3 identities; -1: report the agreement only)",
+    )
 
     connect_timeout_s: float = Field(
         default=30.0, ge=0, description="keep retrying the router this long at start"
