@@ -14,11 +14,16 @@
    queries' answer times throughout. Must show: honest >= 80 % of the unflooded rate, every
    status answered within 2 s.
 
+3. ``screen``: in-process CPU microseconds per ``PacketScreen.check`` with the robust screens
+   off and on (three honest-like identities), for ``--params`` (the CartPole network's 4,995 and
+   200,000), beside the cost of applying a gradient of that size with Adam-like arithmetic.
+
 Timings depend on the machine's load: run it on a quiet machine (``cat /proc/loadavg``).
 
     .venv/bin/python bench/bench_insiders.py malicious [--rate 20] [--goal 195] [--robust]
         [--attack noise|fixed] [--repeats 3]
     .venv/bin/python bench/bench_insiders.py flood [--seconds 30]
+    .venv/bin/python bench/bench_insiders.py screen [--params 4995 200000]
 """
 
 from __future__ import annotations
@@ -137,6 +142,51 @@ def flood(args: argparse.Namespace) -> dict:
             session.close()
 
 
+def screen_cost(args: argparse.Namespace) -> list[dict]:
+    import numpy as np
+
+    from seasnake.common.messages.learner import GradientPacket
+    from seasnake.services.learner.kind import Rejected
+    from seasnake.services.learner.screen import PacketScreen
+    from seasnake.services.learner.settings import LearnerSettings
+
+    rows = []
+    for n in args.params:
+        rng = np.random.default_rng(0)
+        mean = rng.standard_normal(n).astype(np.float32)
+        grads = [(mean + rng.standard_normal(n).astype(np.float32)) for _ in range(64)]
+        packets = [
+            GradientPacket(actor_id=f"actor-{i}", seq=0, weights_version=0, env_steps=5)
+            for i in range(3)
+        ]
+        row: dict = {"params": n}
+        arms = (("off", LearnerSettings()), ("robust", LearnerSettings(robust=True)))
+        for name, settings in arms:
+            screen = PacketScreen(settings, n)
+            count, rejected = 2_000, 0
+            started = time.process_time()
+            for k in range(count):
+                try:
+                    screen.check(packets[k % 3], {"grad": grads[k % 64]})
+                except Rejected:
+                    rejected += 1
+            row[f"{name}_us"] = round((time.process_time() - started) / count * 1e6, 1)
+            row[f"{name}_rejected"] = rejected
+        m, v, w = np.zeros(n, np.float32), np.zeros(n, np.float32), np.zeros(n, np.float32)
+        started = time.process_time()
+        for k in range(2_000):  # the arithmetic of one Adam step, for scale
+            g = grads[k % 64]
+            m *= 0.9
+            m += 0.1 * g
+            v *= 0.999
+            v += 0.001 * g * g
+            w -= 1e-3 * m / (np.sqrt(v) + 1e-8)
+        row["adam_step_us"] = round((time.process_time() - started) / 2_000 * 1e6, 1)
+        print(row, flush=True)
+        rows.append(row)
+    return rows
+
+
 def _median(values: list[float | None]) -> float | None:
     """The median time to the goal, a run that never reached it counting as the longest
     (``None`` if the median run did not)."""
@@ -146,7 +196,8 @@ def _median(values: list[float | None]) -> float | None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("mode", choices=["malicious", "flood"])
+    parser.add_argument("mode", choices=["malicious", "flood", "screen"])
+    parser.add_argument("--params", type=int, nargs="+", default=[4_995, 200_000])
     parser.add_argument("--rate", type=float, default=20.0)
     parser.add_argument("--goal", type=float, default=195.0)
     parser.add_argument("--budget-s", type=float, default=900.0)
@@ -173,6 +224,8 @@ def main() -> None:
             median = _median(values)
             ratio = f"{median / honest:.2f}" if median and honest else "-"
             print(f"{name}: seconds to {args.goal} {values}, median {median}, / honest {ratio}")
+    elif args.mode == "screen":
+        screen_cost(args)
     else:
         print(flood(args), flush=True)
 

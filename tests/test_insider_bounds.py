@@ -90,6 +90,41 @@ def test_rejected_frames_do_not_count_toward_a_share() -> None:
     assert "guest" not in inbox.shares()
 
 
+def test_a_screened_sender_does_not_freeze_the_others() -> None:
+    """A guest had 15 frames applied, then the screen rejects all of its frames: the honest
+    actors keep being served within the window (before, each was over 1/3 of a total the guest
+    no longer added to, and nobody was served until its 15 expired)."""
+    inbox = _inbox(fair_share=1.0, window_s=60.0)
+    _, reject = _refused()
+    served: Counter[str] = Counter()
+
+    def serve(screen_guest: bool) -> None:
+        while (item := inbox.take(0)) is not None:
+            served[item[1]] += 1
+            if item[1] == "guest" and screen_guest:
+                inbox.refund("guest")
+            else:
+                inbox.applied(item[1])
+
+    for _ in range(15):
+        for sender in ("actor-1", "actor-2", "guest"):
+            inbox.submit(FRAME, reject, sender)
+        serve(screen_guest=False)
+    assert served == {"actor-1": 15, "actor-2": 15, "guest": 15}
+    for _ in range(100):  # now every guest frame is rejected
+        for sender in ("actor-1", "actor-2", "guest", "guest"):
+            inbox.submit(FRAME, reject, sender)
+        serve(screen_guest=True)
+    assert served["actor-1"] == served["actor-2"] == 115  # none held back
+    assert len(inbox) == 0
+    # applied again, it shares the window again: 35 of 265 frames, under its third
+    for _ in range(20):
+        inbox.submit(FRAME, reject, "guest")
+    serve(screen_guest=False)
+    assert served["guest"] == 15 + 200 + 20
+    assert inbox.shares()["guest"] == round(35 / 265, 4)
+
+
 def test_a_lone_sender_is_not_held() -> None:
     inbox = _inbox(fair_share=1.0)
     _, reject = _refused()

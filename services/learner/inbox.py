@@ -13,7 +13,12 @@ round robin, skipping one that is over its bounds:
   exceeds ``fair_share / n`` (``n`` = senders served in that window or waiting now) by
   ``slack`` frames waits, even when the learner is idle: an actor sending faster than the
   others gets no more than its share of the updates, whatever it sends (a frame the learner
-  rejects is refunded, :meth:`Inbox.refund`: it cost a decode, not an update);
+  rejects is refunded, :meth:`Inbox.refund`: it cost a decode, not an update). A sender whose
+  last handled frame was rejected counts neither as one of the ``n`` nor in the total until one
+  of its frames is applied again (:meth:`Inbox.applied`): else a screened sender's few applied
+  frames froze the others for a whole window (a guest whose noise was rejected after 15 applied
+  gradients stopped two honest CartPole actors for 9 s: each was over 1/3 of a total the guest
+  no longer added to);
 - **rate**: with ``rate`` > 0, a token bucket per sender (``burst`` tokens, ``rate`` per second).
 
 A frame that waits too long goes stale and is rejected by the learner's staleness check, so a
@@ -36,10 +41,11 @@ POLL_S = 0.02  # re-check throttled senders this often while nothing else is eli
 
 
 class _Sender:
-    __slots__ = ("frames", "refilled_at", "served", "tokens")
+    __slots__ = ("frames", "refilled_at", "rejected", "served", "tokens")
 
     def __init__(self, burst: int) -> None:
         self.frames: deque[bytes] = deque()
+        self.rejected = False  # its last handled frame was rejected: out of the share count
         self.served: deque[float] = deque()  # monotonic times frames were handed out
         self.tokens = float(burst)
         self.refilled_at = time.monotonic()
@@ -159,17 +165,22 @@ class Inbox:
             return len(state.served) < self.fair_share * total / active + self.slack
         return True
 
+    def _share_counts(self, now: float) -> tuple[int, int]:
+        """Frames served in the window and senders sharing it (lock held), rejected ones out."""
+        total = active = 0
+        for state in self._senders.values():
+            self._expire(state, now)
+            if not state.rejected:
+                total += len(state.served)
+                active += bool(state.served or state.frames)
+        return total, active
+
     def _pick(self) -> tuple[bytes, str | None] | None:
         """The next frame by round robin among the eligible senders (lock held)."""
         if not self._order:
             return None
         now = time.monotonic()
-        total = 0
-        active = 0
-        for state in self._senders.values():
-            self._expire(state, now)
-            total += len(state.served)
-            active += bool(state.served or state.frames)
+        total, active = self._share_counts(now)
         for _ in range(len(self._order)):
             sender = self._order[0]
             self._order.rotate(-1)
@@ -211,8 +222,18 @@ class Inbox:
         share (the share bounds *updates*; a rejected frame only cost a decode)."""
         with self._cond:
             state = self._senders.get(sender)
-            if state is not None and state.served:
-                state.served.pop()
+            if state is not None:
+                state.rejected = True
+                if state.served:
+                    state.served.pop()
+                self._cond.notify()
+
+    def applied(self, sender: str | None) -> None:
+        """The last frame handed out for ``sender`` was applied: it shares the window again."""
+        with self._cond:
+            state = self._senders.get(sender)
+            if state is not None and state.rejected:
+                state.rejected = False
                 self._cond.notify()
 
     def shares(self) -> dict[str, float]:
@@ -232,9 +253,8 @@ class Inbox:
         with self._cond:
             if not self._order:
                 return True
+            total, active = self._share_counts(time.monotonic())
             now = time.monotonic()
-            total = sum(len(s.served) for s in self._senders.values())
-            active = sum(bool(s.served or s.frames) for s in self._senders.values())
             return not any(
                 self._eligible(self._senders[sender], now, total, active) for sender in self._order
             )

@@ -235,7 +235,9 @@ class LearnerService(Learner, Saveable):
     def _handle(self, frame: bytes, sender: str | None = None) -> None:
         """Decode, check and apply one gradient frame; count every outcome (a rejected frame
         does not count toward its sender's share of the updates)."""
-        if not self._apply_frame(frame, sender):
+        if self._apply_frame(frame, sender):
+            self.inbox.applied(sender)
+        else:
             self.inbox.refund(sender)
 
     def _apply_frame(self, frame: bytes, sender: str | None) -> bool:
