@@ -153,3 +153,24 @@ def test_minus_one_reports_the_agreement_and_rejects_nothing() -> None:
     )
     assert sum(rejected.values()) == 0
     assert PacketScreen(LearnerSettings(), N).status()["directions"] is None
+
+
+def test_a_late_noise_sender_is_judged_from_its_first_gradient() -> None:
+    """Joining a session whose two honest identities already vote, it gets nothing applied; a
+    late honest identity gets in from its first gradients (at most a couple lost)."""
+    rng = np.random.default_rng(6)
+    mean = _mean(rng)
+    vote = DirectionVote(N, 0.2)
+    rejected: Counter[str] = Counter()
+    for step in range(120):
+        senders = ["actor-1", "actor-2"] + (["guest-2", "actor-3"] if step >= 50 else [])
+        for actor in senders:
+            grad = rng.standard_normal(N).astype(np.float32) if actor == "guest-2" else None
+            grad = _honest(rng, mean) if grad is None else grad
+            try:
+                vote.check(actor, grad, float(np.linalg.norm(grad)))
+            except Rejected:
+                rejected[actor] += 1
+    assert rejected["guest-2"] == 70
+    assert rejected["actor-3"] <= 2
+    assert rejected["actor-1"] == rejected["actor-2"] == 0

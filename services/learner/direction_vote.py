@@ -12,7 +12,10 @@ towards zero and a bias unrelated to the task points elsewhere.
 The verdict is a vote of the others: an identity's *agreement* is the ``ceil((n - 1) / 2)``-th
 largest cosine between its direction and those of the other ``n - 1`` voters (identities with
 at least :data:`MIN_DIRECTIONS` gradients, one heard from in the last :data:`VOTER_TIMEOUT_S`),
-so it must agree with at least half of the others. An honest identity in an honest majority
+so it must agree with at least half of the others. A newcomer is judged from its first
+gradient (its direction is then that gradient's) but votes only once it has sent
+:data:`MIN_DIRECTIONS`: a noise sender that joined a training session had 15 gradients applied
+before it was judged, enough to set the policy back. An honest identity in an honest majority
 does; a noise sender (cosine about 0 with everyone) or a bias, or a minority of colluders that
 agree only with each other, do not. Below ``min_cosine`` its gradient is rejected as
 ``outlier_direction``; accepted or not, its gradients keep moving its own direction, so it is
@@ -37,7 +40,7 @@ import numpy as np
 from seasnake.services.learner.kind import Rejected
 
 BETA = np.float32(0.9)  # an identity's direction averages its last ~10 unit gradients
-MIN_DIRECTIONS = 16  # gradients before an identity votes and is judged
+MIN_DIRECTIONS = 16  # gradients before an identity votes (it is judged from its first)
 MIN_VOTERS = 3  # an honest majority needs at least three
 VOTER_TIMEOUT_S = 30.0  # an identity that stopped sending stops voting
 MAX_IDENTITIES = 64  # directions kept (each one float32 per parameter); the oldest go first
@@ -65,8 +68,6 @@ class DirectionVote:
         direction += np.float32((1 - BETA) / norm) * grad
         self.counts[actor_id] += 1
         now = self.heard[actor_id] = time.monotonic()
-        if self.counts[actor_id] < MIN_DIRECTIONS:
-            return
         cosines = sorted(
             (
                 _cosine(direction, other)
