@@ -73,7 +73,7 @@ def to_goal(args: argparse.Namespace, attacked: bool, robust: bool) -> dict:
                 if mean is not None and mean >= args.goal:
                     reached = time.monotonic() - started
                     break
-                time.sleep(1.0)  # the sampling period of the curve
+                time.sleep(0.25)  # the sampling period of the curve
             guest_applied = applied(status).get("guest-2", 0) - applied(first).get("guest-2", 0)
             total = status["updates"] - first["updates"]
             return {
