@@ -114,21 +114,27 @@ def flood(args: argparse.Namespace) -> dict:
             sent: list[int] = []
             stop_at = time.monotonic() + args.seconds
             floods = [
-                threading.Thread(target=push_gradients, args=(session, g, stop_at, None, 0.0, sent))
+                threading.Thread(
+                    target=push_gradients, args=(session, g, stop_at, args.flood_rate, 0.0, sent)
+                )
                 for g in ("guest-1", "guest-2")
             ]
+            cpu_before = time.process_time()
             for thread in floods:
                 thread.start()
             probe(stop_at)
             for thread in floods:
                 thread.join()
+            flooder_cpu = time.process_time() - cpu_before
             flooded = session.status()
             honest_quiet = sum(applied(quiet)[a] - applied(before)[a] for a in HONEST)
             honest_flooded = sum(applied(flooded)[a] - applied(quiet)[a] for a in HONEST)
             answered = [x for x in latencies if x is not None]
             return {
                 "seconds": args.seconds,
+                "flood_rate": args.flood_rate,
                 "sent": sum(sent),
+                "flooders_cpu_s": round(flooder_cpu, 1),
                 "honest_quiet": honest_quiet,
                 "honest_flooded": honest_flooded,
                 "kept": round(honest_flooded / honest_quiet, 3) if honest_quiet else None,
@@ -207,6 +213,12 @@ def main() -> None:
     )
     parser.add_argument("--attack", choices=["noise", "fixed"], default="noise")
     parser.add_argument("--repeats", type=int, default=1)
+    parser.add_argument(
+        "--flood-rate",
+        type=float,
+        default=None,
+        help="flood: frames per second per guest (default: as fast as it can)",
+    )
     args = parser.parse_args()
     if args.mode == "malicious":
         arms = [("honest", False, False)]
