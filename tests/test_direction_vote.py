@@ -4,9 +4,11 @@ majority."""
 
 from __future__ import annotations
 
+import contextlib
 from collections import Counter
 
 import numpy as np
+import pytest
 
 from seasnake.common.messages.learner import GradientPacket
 from seasnake.services.learner.direction_vote import MIN_DIRECTIONS, DirectionVote
@@ -174,3 +176,25 @@ def test_a_late_noise_sender_is_judged_from_its_first_gradient() -> None:
     assert rejected["guest-2"] == 70
     assert rejected["actor-3"] <= 2
     assert rejected["actor-1"] == rejected["actor-2"] == 0
+
+
+def test_an_identity_out_of_agreement_has_no_say_in_the_norm_estimate() -> None:
+    """Honest norms about 3.2 and 6.3; a screened guest's tiny ones would make the median of the
+    three votes the lower honest one."""
+    rng = np.random.default_rng(7)
+    mean = _mean(rng)
+    screen = PacketScreen(LearnerSettings(robust=True), N)
+    scale = {"actor-1": 1.0, "actor-2": 2.0}
+    for step in range(64):
+        for actor in ("actor-1", "actor-2", "guest-2"):
+            if actor == "guest-2":
+                grad = rng.standard_normal(N).astype(np.float32)
+                grad *= np.float32(0.1 / np.linalg.norm(grad))
+            else:
+                grad = _honest(rng, mean) * np.float32(scale[actor])
+            packet = GradientPacket(actor_id=actor, seq=step, weights_version=0, env_steps=5)
+            with contextlib.suppress(Rejected):
+                screen.check(packet, {"grad": grad})
+    assert screen.directions is not None and screen.directions.outliers == {"guest-2"}
+    honest = float(np.linalg.norm(_honest(rng, mean)))
+    assert screen.estimate() == pytest.approx(1.5 * honest, rel=0.05)

@@ -56,6 +56,7 @@ class DirectionVote:
         self.counts: dict[str, int] = {}
         self.heard: dict[str, float] = {}  # monotonic time of each identity's last gradient
         self.agreement: dict[str, float] = {}
+        self.outliers: set[str] = set()  # identities whose last verdict was a rejection
         self.screened = 0
 
     def check(self, actor_id: str, grad: np.ndarray, norm: float) -> None:
@@ -81,7 +82,10 @@ class DirectionVote:
             return
         agreement = cosines[math.ceil(len(cosines) / 2) - 1]
         self.agreement[actor_id] = agreement
-        if agreement < self.min_cosine:
+        if agreement >= self.min_cosine:
+            self.outliers.discard(actor_id)
+        else:
+            self.outliers.add(actor_id)
             self.screened += 1
             raise Rejected(
                 "outlier_direction",
@@ -96,6 +100,7 @@ class DirectionVote:
                 oldest = min(self.heard, key=self.heard.__getitem__)
                 for table in (self.directions, self.counts, self.heard, self.agreement):
                     table.pop(oldest, None)  # type: ignore[attr-defined]
+                self.outliers.discard(oldest)
             direction = self.directions[actor_id] = np.zeros(self.num_params, np.float32)
             self.counts[actor_id] = 0
         return direction

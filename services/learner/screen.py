@@ -85,7 +85,10 @@ class PacketScreen:
 
     def _screen(self, actor_id: str, grad: object) -> None:
         """Both votes see every gradient (so each follows what its identity sends); the norm's
-        verdict is given after the direction's."""
+        verdict is given after the direction's, and an identity whose direction is out of
+        agreement has no say in the norm estimate (a noise guest's constant norm of 39 beside
+        honest norms of about 260 had honest gradients rejected as ``outlier_norm`` twice as
+        often)."""
         if not isinstance(grad, np.ndarray) or grad.dtype != np.float32 or grad.ndim != 1:
             return  # the kind's own checks reject it
         with np.errstate(over="ignore"):
@@ -113,10 +116,11 @@ class PacketScreen:
     def estimate(self) -> float | None:
         """The median over identities of each one's median norm (``None``: no votes yet, or
         all of them zero)."""
+        outliers = set() if self.directions is None else self.directions.outliers
         votes = [
             float(np.median(np.fromiter(norms, np.float64)))
-            for norms in self.norms.values()
-            if len(norms) >= MIN_NORMS
+            for actor_id, norms in self.norms.items()
+            if len(norms) >= MIN_NORMS and actor_id not in outliers
         ]
         middle = float(np.median(votes)) if votes else 0.0
         return middle if middle > 0 else None
