@@ -89,6 +89,7 @@ def learner_tables(doc: dict[str, Any]) -> list[Any]:
         ("updates/s", doc.get("updates_per_s")),
         ("gradients received", gradients.get("received")),
         ("gradients applied", gradients.get("applied")),
+        ("gradients missing", gradients.get("missing")),  # never arrived: gaps in the seqs
         ("rejected", gradients.get("rejected") or "none"),
         ("queued", gradients.get("queued")),
         (

@@ -16,6 +16,7 @@ import pytest
 from seasnake.common.codec import FrameError
 from seasnake.common.messages.learner import GradientPacket
 from seasnake.common.private_files import loose_files, make_private
+from seasnake.services.learner.actor_registry import ActorRegistry
 from seasnake.services.learner.inbox import Inbox
 from seasnake.services.learner.kind import Rejected
 from seasnake.services.learner.screen import MIN_NORMS, PacketScreen
@@ -107,6 +108,61 @@ def test_the_token_bucket_bounds_a_senders_rate() -> None:
     senders = [item[1] for _ in range(8) if (item := inbox.take(0)) is not None]
     assert Counter(senders) == {"guest": 3, "actor-1": 3}
     assert inbox.take(timeout=0.05) is None
+
+
+def _seq(seq: int, actor: str = "actor-1") -> GradientPacket:
+    return GradientPacket(actor_id=actor, seq=seq, weights_version=0)
+
+
+def test_seq_gaps_count_the_frames_that_never_arrived() -> None:
+    registry = ActorRegistry(max_gap=100)
+    seqs = (1000, 1001, 1005, 1003, 1005, 1006)  # 1002-1004 lost; then a late and a repeated one
+    assert [registry.packet(_seq(s), applied=True) for s in seqs] == [0, 0, 3, 0, 0, 0]
+    registry.dropped("actor-1")  # two frames the learner dropped itself (its queue was full)
+    registry.dropped("actor-1")
+    assert registry.packet(_seq(1010), applied=False) == 1  # of 1007-1009, rejected or not
+    registry.packet(_seq(7, actor="actor-2"), applied=True)  # another actor: its own numbering
+    record, other = registry.snapshot()
+    assert (record["missing"], record["dropped"], record["renumbered"]) == (4, 2, 0)
+    assert (other["missing"], other["renumbered"]) == (0, 0)
+
+
+def test_a_peers_seq_jumps_cannot_blow_up_its_missing_count() -> None:
+    """A gap counts at most max_gap frames; a jump beyond, forward or back, is a new numbering
+    (a restarted actor starts at the microsecond clock), not a loss."""
+    registry = ActorRegistry(max_gap=100)
+    seqs = (0, 101, 10**18, 10**18 + 2, 5, 7, 7 + 102)
+    assert [registry.packet(_seq(s), applied=False) for s in seqs] == [0, 100, 0, 1, 0, 1, 0]
+    (record,) = registry.snapshot()
+    assert (record["missing"], record["renumbered"]) == (102, 3)
+
+
+def test_the_learner_counts_missing_gradients_but_not_the_ones_it_dropped() -> None:
+    from seasnake.common.codec import encode
+    from seasnake.services.learner.service import LearnerService
+    from seasnake.services.learner.status import LearnerStats
+
+    service = LearnerService(LearnerSettings(actor_queue=4))
+    zero = np.zeros(service.algorithm.num_params, np.float32)
+
+    def frame(seq: int) -> bytes:
+        packet = GradientPacket(actor_id="guest-1", seq=seq, weights_version=0)
+        return encode(packet, {"grad": zero})
+
+    # 0-3 queued, 4-5 dropped (its queue of 4 is full), 6-7 never arrive, 8-9, then a jump
+    assert [service.submit(frame(s), "guest-1") for s in range(6)] == [True] * 4 + [False] * 2
+    assert service.process_pending() == 4
+    assert all(service.submit(frame(s), "guest-1") for s in (8, 9, 10**18))
+    assert service.process_pending() == 3
+    doc = service.status()
+    (guest,) = doc["actors"]
+    assert (guest["packets"], guest["dropped"], guest["missing"], guest["renumbered"]) == (
+        7, 2, 2, 1,
+    )  # fmt: skip
+    assert doc["gradients"]["missing"] == 2
+    restarted = LearnerStats()  # the total is checkpointed with the other counters
+    restarted.restore(service.stats.counters())
+    assert restarted.missing == 2
 
 
 def _packet(**fields) -> GradientPacket:

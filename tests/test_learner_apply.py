@@ -163,6 +163,8 @@ def test_actor_registry_counts_applied_packets_only() -> None:
         "applied": 1,
         "rejected": 1,
         "dropped": 0,
+        "missing": 0,
+        "renumbered": 0,
         "share": 1.0,
         "recent_share": 0.0,
         "env_steps": 89,

@@ -74,7 +74,7 @@ class LearnerService(Learner, Saveable):
         self.algorithm: LearnerKind = make_kind(settings)
         self.stats = LearnerStats()
         self.stats.max_metric_abs = settings.max_metric_abs
-        self.actors = ActorRegistry()
+        self.actors = ActorRegistry(max_gap=settings.actor_queue)  # one seq gap counts <= it
         self.resumed_from: Path | None = None
         self.learner_id = uuid.uuid4().hex[:16]  # this run; actors see restarts through it
         self._lock = threading.Lock()
@@ -253,13 +253,13 @@ class LearnerService(Learner, Saveable):
                 applied = self.algorithm.apply_gradient(packet, arrays)
             except Rejected as exc:
                 self.stats.reject(exc.reason, exc.detail)
-                self.actors.packet(packet, applied=False)
+                self.stats.missing += self.actors.packet(packet, applied=False)
                 return False
             now = time.time()
             self.stats.record_applied(
                 packet, applied.lag, applied.grad_norm, applied.clipped, now, applied.own_lag
             )
-            self.actors.packet(packet, applied=True, now=now)
+            self.stats.missing += self.actors.packet(packet, applied=True, now=now)
         self._after_update()
         return True
 

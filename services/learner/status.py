@@ -3,8 +3,8 @@
 The status document is the learner's public face (``Keys.learner_status``): the CLI, the
 session supervisor and any plain Zenoh client read it, so its top-level names are a contract:
 ``version, updates, updates_per_s, gradients {received, applied, rejected {reason: n},
-queued}, staleness, latency_ms, actors, mean_episode_return, losses {policy, value, entropy},
-checkpoint {path, time, version}, uptime_s, config``.
+missing, queued}, staleness, latency_ms, actors, mean_episode_return, losses {policy, value,
+entropy}, checkpoint {path, time, version}, uptime_s, config``.
 """
 
 from __future__ import annotations
@@ -51,6 +51,7 @@ class LearnerStats:
         self.received = 0
         self.applied = 0
         self.rejected: Counter[str] = Counter()
+        self.missing = 0  # gradient frames that never arrived (actor_registry.py: seq gaps)
         self.weights_published = 0
         self.env_steps = 0
         self.episodes = 0
@@ -140,6 +141,7 @@ class LearnerStats:
             "received": self.received,
             "applied": self.applied,
             "rejected": dict(self.rejected),
+            "missing": self.missing,
             "weights_published": self.weights_published,
             "env_steps": self.env_steps,
             "episodes": self.episodes,
@@ -150,6 +152,7 @@ class LearnerStats:
         self.received = int(counters.get("received", 0))
         self.applied = int(counters.get("applied", 0))
         self.rejected = Counter({str(k): int(v) for k, v in counters.get("rejected", {}).items()})
+        self.missing = int(counters.get("missing", 0))
         self.weights_published = int(counters.get("weights_published", 0))
         self.env_steps = int(counters.get("env_steps", 0))
         self.episodes = int(counters.get("episodes", 0))
@@ -182,6 +185,7 @@ class LearnerStats:
                 "applied": self.applied,
                 "rejected": dict(sorted(self.rejected.items())),
                 "rejected_total": sum(self.rejected.values()),
+                "missing": self.missing,
                 "queued": queued,
                 "queue_size": queue_size,
                 "clipped": self.clipped,

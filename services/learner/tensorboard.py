@@ -16,6 +16,7 @@ SCALARS: dict[str, tuple[str, ...]] = {
     "learner/updates_per_s": ("updates_per_s",),
     "learner/received": ("gradients", "received"),
     "learner/rejected": ("gradients", "rejected_total"),
+    "learner/missing": ("gradients", "missing"),
     "learner/staleness_mean": ("staleness", "mean"),
     "learner/own_lag_mean": ("staleness", "own_lag", "mean"),
     "learner/latency_ms_p50": ("latency_ms", "p50"),
