@@ -6,8 +6,9 @@ hosts' routers with ``--connect`` (router-to-router only: a host's actors and se
 their own router, the routers carry the traffic between hosts, and a cut link is retried until it
 is back). Multicast scouting stays off, as everywhere in the project, so routers find each other
 through the configured endpoints only. Secure by default: ``--credentials`` (TLS with client
-certificates and the access control of ``common/access_policy.py``), or ``--insecure`` said
-explicitly. It stops cleanly on SIGTERM/SIGINT (as PID 1 in a
+certificates, the access control of ``common/access_policy.py`` and at most
+``--max-gradient-rate`` gradient frames per second from each actor identity on each link), or
+``--insecure`` said explicitly. It stops cleanly on SIGTERM/SIGINT (as PID 1 in a
 container too). Health: ``seasnake status --require router`` exits 0 once it accepts clients.
 """
 
@@ -22,7 +23,7 @@ from typing import TYPE_CHECKING, Annotated
 
 import typer
 
-from seasnake.common.bus_settings import BusSettings, RouterSettings
+from seasnake.common.bus_settings import DEFAULT_MAX_GRADIENT_RATE, BusSettings, RouterSettings
 from seasnake.common.settings import Flag, env_var, settings_command
 
 if TYPE_CHECKING:
@@ -34,19 +35,23 @@ def _endpoints(text: str | None) -> list[str]:
 
 
 def router_config(
-    listen: list[str], connect: list[str], credentials: Path | None = None
+    listen: list[str],
+    connect: list[str],
+    credentials: Path | None = None,
+    max_gradient_rate: float = DEFAULT_MAX_GRADIENT_RATE,
 ) -> zenoh.Config:
     """The router's Zenoh configuration: router mode, the endpoints, no multicast scouting.
 
     With ``credentials`` (the router's folder, or a whole ``seasnake certs`` root): TLS only,
-    clients' certificates required (mutual TLS), the access control of ``identities.json``
-    (``common/bus.py``'s :func:`~seasnake.common.bus.router_config`), and the links to other
-    routers made with the router's own certificate (their ACL grants the ``router`` role).
+    clients' certificates required (mutual TLS), the access control of ``identities.json`` and
+    the per-identity gradient rate limit (``common/bus.py``'s
+    :func:`~seasnake.common.bus.router_config`), and the links to other routers made with the
+    router's own certificate (their ACL grants the ``router`` role).
     """
     from seasnake.common.bus import router_config as secure_config
     from seasnake.common.bus import router_identity_dir, tls_endpoints
 
-    config = secure_config(listen, credentials)
+    config = secure_config(listen, credentials, max_gradient_rate=max_gradient_rate)
     if not connect:
         return config
     if credentials is None:
@@ -64,7 +69,9 @@ def router_config(
     return config
 
 
-@settings_command(RouterSettings, "listen", "connect", Flag("insecure", "--insecure"))
+@settings_command(
+    RouterSettings, "listen", "connect", Flag("insecure", "--insecure"), "max_gradient_rate"
+)
 def router(
     settings: RouterSettings,
     credentials: Annotated[
@@ -99,15 +106,19 @@ def router(
     for signum in (signal.SIGTERM, signal.SIGINT):
         signal.signal(signum, lambda *_: stop.set())
     try:
-        session = zenoh.open(router_config(listen_on, peers, credentials))
+        session = zenoh.open(
+            router_config(listen_on, peers, credentials, settings.max_gradient_rate)
+        )
     except CredentialsError as exc:
         typer.echo(f"error: {exc}", err=True)
         raise typer.Exit(2) from None
     except zenoh.ZError as exc:
         typer.echo(f"error: cannot start the router on {','.join(listen_on)}: {exc}", err=True)
         raise typer.Exit(2) from None
+    rate = settings.max_gradient_rate
     log.info("router %s listening on %s (%s), joining %s", session.zid(), ",".join(listen_on),
-             "insecure: open tcp" if credentials is None else f"TLS + ACL from {credentials}",
+             "insecure: open tcp" if credentials is None else f"TLS + ACL from {credentials}, "
+             + (f"at most {rate:g} gradients/s per identity and link" if rate else "no rate limit"),
              ",".join(peers) or "no other router")  # fmt: skip
     try:
         # a timed wait: a signal delivered to one of Zenoh's threads only sets a flag the main

@@ -14,6 +14,8 @@ import typer
 from pydantic import ValidationError
 
 from seasnake.cli.errors import describe_validation
+from seasnake.common.bus_settings import RouterSettings
+from seasnake.common.settings import env_var, option
 from seasnake.deploy import COMPOSE_FILE
 from seasnake.services.launcher.presets import PresetError, available_presets, load_preset
 
@@ -89,6 +91,9 @@ def up(
             "tensorboard --logdir RUN_DIR/tensorboard)",
         ),
     ] = True,
+    max_gradient_rate: Annotated[
+        float | None, option(RouterSettings, "max_gradient_rate", "--max-gradient-rate")
+    ] = None,
 ) -> None:
     """Run a local training session: embedded router + the compose file's services."""
     import logging
@@ -111,6 +116,13 @@ def up(
     )
 
     logging.basicConfig(level=logging.WARNING, format="%(name)s %(levelname)s %(message)s")
+    if max_gradient_rate is None:  # the router child reads SEASNAKE_ROUTER_*: check them here
+        try:
+            max_gradient_rate = RouterSettings().max_gradient_rate
+        except ValidationError as exc:
+            error = exc.errors()[0]
+            where = env_var(RouterSettings, str(error["loc"][0])) if error["loc"] else "?"
+            raise typer.BadParameter(f"{where} {error.get('input')!r}: {error['msg']}") from None
     if listen is None:
         listen = DEFAULT_LISTEN
     elif not insecure and listen.startswith("tcp/"):
@@ -124,6 +136,7 @@ def up(
             compose_file=file, preset=preset, scale=_parse_scale(scale or []), duration=duration,
             listen=listen, namespace=namespace, run_dir=run_dir, print_plan=print_plan,
             insecure=insecure, guests=guests, tensorboard=tensorboard,
+            max_gradient_rate=max_gradient_rate,
         )  # fmt: skip
         code = run_session(options, echo=typer.echo)
     except SessionError as exc:

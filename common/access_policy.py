@@ -197,6 +197,33 @@ def acl_config(manifest: Manifest, namespace: str = "*") -> dict:
     }
 
 
+def gradient_rate_limits(manifest: Manifest, namespace: str = "*", rate: float = 0.0) -> list[dict]:
+    """The router's ``downsampling`` section: at most ``rate`` gradient frames per second from
+    each actor identity on each link (issue 25; ``RouterSettings.max_gradient_rate``); ``[]``
+    when ``rate`` is 0 or there are no actors.
+
+    Zenoh's downsampling is a min-interval filter: per link (one client session, or a joined
+    router's link) and per *rule*, a put passes when at least 1/``rate`` s went by since the
+    last one that passed, else it is dropped without a word. One rule per identity
+    (``learner/gradients/<id>``, the only gradient key the ACL lets ``<id>`` write), not one for
+    ``learner/gradients/*``: a wildcard rule would be one budget for the whole link, so a joined
+    router's link, which carries every actor of its host, would be held to ``rate`` in sum.
+    Rule keys are full keys (``seasnake/<namespace>/...``): ``learner/gradients/*`` alone
+    matches nothing. Replay keys get no rule: their frames are data that must not be lost
+    silently (replay bounds them with its own quotas).
+    """
+    if rate <= 0:
+        return []
+    prefix = f"seasnake/{namespace}"
+    rules = [
+        {"key_expr": f"{prefix}/learner/gradients/{name}", "freq": float(rate)}
+        for name in manifest.of_role("actor")
+    ]
+    if not rules:
+        return []
+    return [{"id": "gradient-rate", "flows": ["ingress"], "messages": ["put"], "rules": rules}]
+
+
 def sender_of(key_expr: object) -> str:
     """The identity chunk of a key written by one identity (its last chunk)."""
     return str(key_expr).rsplit("/", 1)[-1]

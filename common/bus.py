@@ -6,8 +6,8 @@ through the configured endpoints only, so tests and trainings on one machine nev
 
 Security: with credentials (``BusSettings.credentials``, a folder made by ``seasnake certs`` or
 ``seasnake up``) a session authenticates with mutual TLS; :func:`router_config` builds the
-router's side (TLS listener + the access control of ``common/access_policy.py``). See
-``docs/security.md``.
+router's side (TLS listener + the access control and the per-identity gradient rate limit of
+``common/access_policy.py``). See ``docs/security.md``.
 
 Always close sessions (``with open_session(...) as s:`` or ``s.close()``): a process that exits
 with an open Zenoh session can hang in the library's shutdown.
@@ -27,8 +27,8 @@ from typing import Any
 
 import zenoh
 
-from seasnake.common.access_policy import acl_config
-from seasnake.common.bus_settings import DEFAULT_ROUTER, BusSettings
+from seasnake.common.access_policy import acl_config, gradient_rate_limits
+from seasnake.common.bus_settings import DEFAULT_MAX_GRADIENT_RATE, DEFAULT_ROUTER, BusSettings
 from seasnake.common.credentials import MANIFEST, CredentialsError, Manifest, load_identity
 
 log = logging.getLogger("seasnake.bus")
@@ -171,15 +171,18 @@ def router_config(
     listen: list[str] | None = None,
     credentials: Path | str | None = None,
     namespace: str = "*",
+    max_gradient_rate: float = DEFAULT_MAX_GRADIENT_RATE,
 ) -> zenoh.Config:
     """The Zenoh config of a router listening on ``listen``.
 
     With ``credentials`` (the router's folder or a whole credentials root): TLS listeners only
     (``tcp/`` endpoints become ``tls/``), client certificates required and verified against the
-    authority (mutual TLS), and the access control built from the folder's ``identities.json``
-    (``common/access_policy.py``; ``namespace`` limits it to one namespace). Without: an open
-    ``tcp`` router (``--insecure``). ``seasnake up``'s embedded router and ``seasnake router``
-    both start from this.
+    authority (mutual TLS), the access control built from the folder's ``identities.json``
+    (``common/access_policy.py``; ``namespace`` limits it to one namespace), and at most
+    ``max_gradient_rate`` gradient frames per second from each actor identity on each link,
+    the rest dropped in the router (``RouterSettings.max_gradient_rate``; 0: no limit). Without:
+    an open ``tcp`` router (``--insecure``), no rate limit (it has no identities).
+    ``seasnake up``'s embedded router and ``seasnake router`` both start from this.
     """
     listen = listen or [DEFAULT_ROUTER]
     if credentials is None:
@@ -197,6 +200,9 @@ def router_config(
     }
     config.insert_json5("transport/link/tls", json.dumps(tls))
     config.insert_json5("access_control", json.dumps(acl_config(manifest, namespace)))
+    limits = gradient_rate_limits(manifest, namespace, max_gradient_rate)
+    if limits:
+        config.insert_json5("downsampling", json.dumps(limits))
     return config
 
 
@@ -204,13 +210,14 @@ def start_router(
     listen: list[str] | None = None,
     credentials: Path | str | None = None,
     namespace: str = "*",
+    max_gradient_rate: float = DEFAULT_MAX_GRADIENT_RATE,
 ) -> zenoh.Session:
     """Start an in-process Zenoh router (see :func:`router_config`; default: open, on the local
     endpoint).
 
     Raises ``zenoh.ZError`` if the endpoint is taken (another router already runs there).
     """
-    return zenoh.open(router_config(listen, credentials, namespace))
+    return zenoh.open(router_config(listen, credentials, namespace, max_gradient_rate))
 
 
 def connect_with_backoff(

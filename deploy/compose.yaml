@@ -60,13 +60,16 @@ x-window: &window
 
 services:
   # the project's Zenoh router (`seasnake router`); SEASNAKE_ROUTER_CONNECT joins another host's
-  # router (deploy/multi-host.md). Documented alternative: image eclipse/zenoh:1.10.0 with
-  # command ["-l", "tcp/0.0.0.0:7447", "--no-multicast-scouting"] (then no health check).
+  # router (deploy/multi-host.md), SEASNAKE_ROUTER_MAX_GRADIENT_RATE sets its per-identity
+  # gradient rate limit (empty: the default, docs/security.md). Documented alternative: image
+  # eclipse/zenoh:1.10.0 with command ["-l", "tcp/0.0.0.0:7447", "--no-multicast-scouting"]
+  # (then no health check).
   router:
     <<: *seasnake
     command: ["seasnake", "router", "--listen", "tcp/0.0.0.0:7447"]
     environment:
       SEASNAKE_ROUTER_CONNECT: ${SEASNAKE_ROUTER_CONNECT:-}
+      SEASNAKE_ROUTER_MAX_GRADIENT_RATE: ${SEASNAKE_ROUTER_MAX_GRADIENT_RATE:-}
       SEASNAKE_CREDENTIALS: /run/secrets/router
     secrets: [router]
     volumes: []

@@ -43,6 +43,8 @@ def assert_clear(code: int, output: str, *mentions: str) -> None:
         (["up", "--duration", "-1"], ["--duration"]),
         (["up", "--run-dir", "/proc/nope", "--duration", "1"], ["/proc/nope"]),
         (["up", "--namespace", "a b"], ["--namespace"]),
+        (["up", "--max-gradient-rate", "-1"], ["--max-gradient-rate"]),
+        (["router", "--insecure", "--max-gradient-rate", "-1"], ["--max-gradient-rate"]),
         (["replay", "sample", "--trial", "t", "--window", "0", "--start", "0", "--namespace",
           "a/b"], ["--namespace"]),
         (["actor", "env", "--env-kwargs", "{not json"], ["--env-kwargs"]),
@@ -68,6 +70,25 @@ def test_bad_options_are_one_clear_line(
     captured = capsys.readouterr()
     assert_clear(info.value.code or 0, captured.out + captured.err, *mentions)
     assert _router_children() == []  # a session that failed to start closed its router child
+
+
+def test_a_bad_router_setting_in_the_environment_stops_up_before_its_router(
+    capsys, monkeypatch
+) -> None:
+    """``seasnake up``'s router child reads ``SEASNAKE_ROUTER_*``: a bad value there is named
+    before anything starts (not a router that exits and a hint about a busy endpoint)."""
+    from seasnake.cli.app import main
+
+    monkeypatch.setenv("SEASNAKE_ROUTER_MAX_GRADIENT_RATE", "fast")
+    argv = ["seasnake", "up", "--listen", f"tcp/127.0.0.1:{free_port()}", "--duration", "1"]
+    monkeypatch.setattr(sys, "argv", argv)
+    monkeypatch.setenv("COLUMNS", "200")
+    with pytest.raises(SystemExit) as info:
+        main()
+    captured = capsys.readouterr()
+    assert_clear(info.value.code or 0, captured.out + captured.err,
+                 "SEASNAKE_ROUTER_MAX_GRADIENT_RATE 'fast'")  # fmt: skip
+    assert _router_children() == []
 
 
 def _router_children() -> list[int]:

@@ -81,6 +81,7 @@ EXPECTED: dict[str, dict[str, tuple[str, Any, str | None]]] = {
         "--listen": ("listen", "tcp/0.0.0.0:7447", "SEASNAKE_ROUTER_LISTEN"),
         "--connect": ("connect", "", "SEASNAKE_ROUTER_CONNECT"),
         "--insecure": ("insecure", False, "SEASNAKE_ROUTER_INSECURE"),
+        "--max-gradient-rate": ("max_gradient_rate", 1000.0, "SEASNAKE_ROUTER_MAX_GRADIENT_RATE"),
     },
     "experiment online": {
         "--run": ("run", None, None),
@@ -135,15 +136,17 @@ def test_each_option_is_a_settings_field_with_the_same_flag_default_and_variable
 
 
 def test_an_environment_variable_sets_a_field_and_a_flag_beats_it(monkeypatch) -> None:
-    for name in ("LISTEN", "CONNECT", "INSECURE"):
+    for name in ("LISTEN", "CONNECT", "INSECURE", "MAX_GRADIENT_RATE"):
         monkeypatch.delenv(f"SEASNAKE_ROUTER_{name}", raising=False)
     assert RouterSettings().listen == "tcp/0.0.0.0:7447" and RouterSettings().insecure is False
     monkeypatch.setenv("SEASNAKE_ROUTER_INSECURE", "1")
     monkeypatch.setenv("SEASNAKE_ROUTER_LISTEN", "")  # empty: the default, as click had it
     monkeypatch.setenv("SEASNAKE_ROUTER_CONNECT", "tcp/10.0.0.2:7447")
+    monkeypatch.setenv("SEASNAKE_ROUTER_MAX_GRADIENT_RATE", "250")
     settings = RouterSettings()
     assert (settings.insecure, settings.listen) == (True, "tcp/0.0.0.0:7447")
     assert settings.connect == "tcp/10.0.0.2:7447"
+    assert settings.max_gradient_rate == 250.0
 
 
 @pytest.mark.parametrize(

@@ -98,7 +98,10 @@ def session(tmp_path_factory) -> Iterator[Session]:
     with output.open("wb") as out:
         up = start(
             ["-m", "seasnake.cli.app", "up", "-p", "cartpole", "--listen", endpoint,
-             "--run-dir", str(run), "--duration", "900", "--namespace", namespace],
+             "--run-dir", str(run), "--duration", "900", "--namespace", namespace,
+             # its bursts (200 forged frames back to back) test the ACL and the learner's
+             # checks; the router's rate limit would drop most: test_security_rate_limit.py
+             "--max-gradient-rate", "0"],
             stdout=out,
         )  # fmt: skip
     reader = None

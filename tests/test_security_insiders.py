@@ -55,6 +55,9 @@ def session(tmp_path_factory) -> Iterator[Session]:
     env = {
         "SEASNAKE_REPLAY_IDENTITY_BYTES": str(IDENTITY_BYTES),
         "SEASNAKE_REPLAY_SEGMENT_BYTES": str(SEGMENT_BYTES),
+        # what the learner does with every frame of a flood (and the 4 poisoned packets sent
+        # back to back): the router's rate limit, which drops most, is test_security_rate_limit
+        "SEASNAKE_ROUTER_MAX_GRADIENT_RATE": "0",
     }
     running = up_session(run, output, env)
     try:

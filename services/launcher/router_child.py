@@ -6,7 +6,9 @@ imports as it needs so that a restart, and the session's start, are quick on a l
     python -m seasnake.services.launcher.router_child LISTEN [CREDENTIALS_DIR]
 
 It prints ``router listening on LISTEN`` once it accepts connections and exits 0 on SIGTERM or
-SIGINT; 2 when it cannot listen (the endpoint taken or invalid).
+SIGINT; 2 when it cannot listen (the endpoint taken or invalid) or its settings are invalid.
+The gradient rate limit is ``RouterSettings.max_gradient_rate`` from the environment
+(``SEASNAKE_ROUTER_MAX_GRADIENT_RATE``; ``seasnake up --max-gradient-rate`` sets it).
 """
 
 from __future__ import annotations
@@ -17,8 +19,10 @@ import threading
 from pathlib import Path
 
 import zenoh
+from pydantic import ValidationError
 
 from seasnake.common.bus import router_config
+from seasnake.common.bus_settings import RouterSettings
 
 
 def main(argv: list[str]) -> int:
@@ -27,11 +31,18 @@ def main(argv: list[str]) -> int:
         return 2
     listen = argv[0]
     credentials = Path(argv[1]) if len(argv) == 2 else None
+    try:
+        rate = RouterSettings().max_gradient_rate
+    except ValidationError as exc:  # e.g. SEASNAKE_ROUTER_MAX_GRADIENT_RATE=-1
+        error = exc.errors()[0]
+        field = str(error["loc"][0]).upper() if error["loc"] else "?"
+        print(f"error: SEASNAKE_ROUTER_{field}: {error['msg']}", file=sys.stderr, flush=True)
+        return 2
     stop = threading.Event()
     for signum in (signal.SIGTERM, signal.SIGINT):
         signal.signal(signum, lambda *_: stop.set())
     try:
-        session = zenoh.open(router_config([listen], credentials))
+        session = zenoh.open(router_config([listen], credentials, max_gradient_rate=rate))
     except zenoh.ZError as exc:
         print(f"error: cannot start the router on {listen}: {exc}", file=sys.stderr, flush=True)
         return 2

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import os
 import signal
 import socket
 import subprocess
@@ -23,6 +24,8 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import IO
 
+from seasnake.common.bus_settings import RouterSettings
+from seasnake.common.settings import env_var
 from seasnake.services.launcher.supervisor import die_with_parent
 
 log = logging.getLogger("seasnake.launcher")
@@ -58,11 +61,18 @@ class SupervisedRouter:
         credentials: Path | None,
         log_path: Path,
         echo: Callable[[str], None] = print,
+        *,
+        max_gradient_rate: float | None = None,
     ) -> None:
         self.listen = listen
         self.address = _host_port(listen)
         self.argv = [sys.executable, "-m", "seasnake.services.launcher.router_child", listen,
                      *([] if credentials is None else [str(credentials)])]  # fmt: skip
+        # the child reads RouterSettings from the environment (this process's, unless given)
+        self.env = None
+        if max_gradient_rate is not None:
+            rate_env = env_var(RouterSettings, "max_gradient_rate")
+            self.env = {**os.environ, rate_env: str(max_gradient_rate)}
         self.log_path = log_path
         self.echo = echo
         self.restarts = 0
@@ -105,6 +115,7 @@ class SupervisedRouter:
             stderr=subprocess.STDOUT,
             start_new_session=True,
             preexec_fn=die_with_parent,
+            env=self.env,
         )
         log.info("started router (pid %d)", self.process.pid)
 

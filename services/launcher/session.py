@@ -89,6 +89,7 @@ class SessionOptions(BaseModel):
     insecure: bool = False
     guests: int = Field(default=2, ge=0, le=100)
     tensorboard: bool = True
+    max_gradient_rate: float | None = Field(default=None, ge=0)  # None: RouterSettings' (env)
 
 
 class SessionError(RuntimeError):
@@ -204,6 +205,7 @@ def run_session(options: SessionOptions, echo: Callable[[str], None] = print) ->
         None if credentials is None else credentials / "router",
         run_dir / "logs" / "router.log",
         echo,
+        max_gradient_rate=options.max_gradient_rate,
     )
     try:
         router.start()
