@@ -22,7 +22,7 @@ Timings depend on the machine's load: run it on a quiet machine (``cat /proc/loa
 
     .venv/bin/python bench/bench_insiders.py malicious [--rate 20] [--goal 195] [--robust]
         [--attack noise|fixed] [--repeats 3]
-    .venv/bin/python bench/bench_insiders.py flood [--seconds 30]
+    .venv/bin/python bench/bench_insiders.py flood [--seconds 30] [--router-rate 0]
     .venv/bin/python bench/bench_insiders.py screen [--params 4995 200000]
 """
 
@@ -41,7 +41,7 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "tests"))
 
-from insider_helpers import HONEST, applied, push_gradients, up_session  # noqa: E402
+from insider_helpers import HONEST, applied, by_id, push_gradients, up_session  # noqa: E402
 
 from seasnake.common.bus import query_json  # noqa: E402
 
@@ -94,8 +94,11 @@ def to_goal(args: argparse.Namespace, attacked: bool, robust: bool) -> dict:
 
 
 def flood(args: argparse.Namespace) -> dict:
+    env = {}
+    if args.router_rate is not None:
+        env["SEASNAKE_ROUTER_MAX_GRADIENT_RATE"] = str(args.router_rate)
     with tempfile.TemporaryDirectory(prefix="insiders-") as tmp:
-        session = up_session(Path(tmp) / "run", Path(tmp) / "up.out")
+        session = up_session(Path(tmp) / "run", Path(tmp) / "up.out", env)
         try:
             latencies: list[float | None] = []
 
@@ -133,6 +136,8 @@ def flood(args: argparse.Namespace) -> dict:
             return {
                 "seconds": args.seconds,
                 "flood_rate": args.flood_rate,
+                "router_rate": args.router_rate,
+                "honest_missing": {a: by_id(flooded)[a].get("missing") for a in HONEST},
                 "sent": sum(sent),
                 "flooders_cpu_s": round(flooder_cpu, 1),
                 "honest_quiet": honest_quiet,
@@ -218,6 +223,12 @@ def main() -> None:
         type=float,
         default=None,
         help="flood: frames per second per guest (default: as fast as it can)",
+    )
+    parser.add_argument(
+        "--router-rate",
+        type=float,
+        default=None,
+        help="flood: the router's max_gradient_rate (default: its default; 0: off)",
     )
     args = parser.parse_args()
     if args.mode == "malicious":
