@@ -14,8 +14,11 @@ largest cosine between its direction and those of the other ``n - 1`` voters (id
 at least :data:`MIN_DIRECTIONS` gradients, one heard from in the last :data:`VOTER_TIMEOUT_S`),
 so it must agree with at least half of the others. A newcomer is judged from its first
 gradient (its direction is then that gradient's) but votes only once it has sent
-:data:`MIN_DIRECTIONS`: a noise sender that joined a training session had 15 gradients applied
-before it was judged, enough to set the policy back. An honest identity in an honest majority
+:data:`MIN_DIRECTIONS`. Both matter at the start of a session, when nobody votes yet: a noise
+sender that joined two CartPole actors as they started had 15 of its gradients applied before
+its first verdict when it was judged from its 16th and the others voted from their 16th, 9 when
+it was judged from its first; those few early steps of noise were enough to slow the session
+to its return (``bench/bench_insiders.py malicious --robust``, docs/security.md). An honest identity in an honest majority
 does; a noise sender (cosine about 0 with everyone) or a bias, or a minority of colluders that
 agree only with each other, do not. Below ``min_cosine`` its gradient is rejected as
 ``outlier_direction``; accepted or not, its gradients keep moving its own direction, so it is
@@ -40,7 +43,7 @@ import numpy as np
 from seasnake.services.learner.kind import Rejected
 
 BETA = np.float32(0.9)  # an identity's direction averages its last ~10 unit gradients
-MIN_DIRECTIONS = 16  # gradients before an identity votes (it is judged from its first)
+MIN_DIRECTIONS = 4  # gradients before an identity votes (it is judged from its first)
 MIN_VOTERS = 3  # an honest majority needs at least three
 VOTER_TIMEOUT_S = 30.0  # an identity that stopped sending stops voting
 MAX_IDENTITIES = 64  # directions kept (each one float32 per parameter); the oldest go first
