@@ -12,21 +12,24 @@ towards zero and a bias unrelated to the task points elsewhere.
 The verdict is a vote of the others: an identity's *agreement* is the ``ceil((n - 1) / 2)``-th
 largest cosine between its direction and those of the other ``n - 1`` voters (identities with
 at least :data:`MIN_DIRECTIONS` gradients, one heard from in the last :data:`VOTER_TIMEOUT_S`),
-so it must agree with at least half of the others. A newcomer is judged from its first
-gradient (its direction is then that gradient's) but votes only once it has sent
-:data:`MIN_DIRECTIONS`. Both matter at the start of a session, when nobody votes yet: a noise
-sender that joined two CartPole actors as they started had 15 of its gradients applied before
-its first verdict when it was judged from its 16th and the others voted from their 16th, 9 when
-it was judged from its first; those few early steps of noise were enough to slow the session
-to its return (``bench/bench_insiders.py malicious --robust``, docs/security.md). An honest identity in an honest majority
+so it must agree with at least half of the others. An honest identity in an honest majority
 does; a noise sender (cosine about 0 with everyone) or a bias, or a minority of colluders that
 agree only with each other, do not. Below ``min_cosine`` its gradient is rejected as
 ``outlier_direction``; accepted or not, its gradients keep moving its own direction, so it is
 let back in when it agrees again. With fewer than :data:`MIN_VOTERS` voters nothing is judged:
-two identities are no majority. A coordinate-wise median of the directions was tried first: with
-three voters in a few thousand dimensions a bias kept a cosine of 0.34-0.41 with it (the median
-takes the bias's coordinate wherever it lies between the two honest ones), against 0.67-0.70
-for the honest identities.
+two identities are no majority.
+
+A newcomer is judged from its first gradient (its direction is then that gradient's) but votes
+only once it has sent :data:`MIN_DIRECTIONS`. Both matter at the start of a session, when
+nobody votes yet: a noise sender that joined two CartPole actors as they started had 15 of its
+gradients applied when it was judged from its 16th and everyone voted from their 16th, 9 when
+it was judged from its first; those few early steps of noise were enough to slow the session to
+its return (``bench/bench_insiders.py malicious --robust``, docs/security.md).
+
+A coordinate-wise median of the directions was tried first: with three voters in a few
+thousand dimensions a bias kept a cosine of 0.34-0.41 with it (the median takes the bias's
+coordinate wherever it lies between the two honest ones), against 0.67-0.70 for the honest
+identities.
 
 What it cannot stop: an identity that sends the honest direction (it is then one honest vote),
 a bias small enough to stay within the honest spread, or a majority of hostile identities.
