@@ -10,9 +10,11 @@
    of the applied updates. Must show: the attacked sessions within 20 % of the honest ones'
    median time, the guest's share at most its fair 1/3.
 2. ``flood``: one session; honest applied updates over ``--seconds`` quiet, then over as long
-   with ``guest-1`` and ``guest-2`` pushing zero gradients as fast as they can; the status
-   queries' answer times throughout. Must show: honest >= 80 % of the unflooded rate, every
-   status answered within 2 s.
+   with ``guest-1`` and ``guest-2`` pushing zero gradients as fast as they can (or
+   ``--flood-rate`` each), then over as long with no flood but a process burning the CPU share
+   the flooders took (the control: what an attacker on the same 2 cores costs whatever the
+   service does); the status queries' answer times throughout. Must show: honest >= 80 % of
+   the unflooded rate, every status answered within 2 s.
 
 3. ``screen``: in-process CPU microseconds per ``PacketScreen.check`` with the robust screens
    off and on (three honest-like identities), for ``--params`` (the CartPole network's 4,995 and
@@ -32,6 +34,7 @@ import argparse
 import math
 import os
 import statistics
+import subprocess
 import sys
 import tempfile
 import threading
@@ -133,6 +136,13 @@ def flood(args: argparse.Namespace) -> dict:
             honest_quiet = sum(applied(quiet)[a] - applied(before)[a] for a in HONEST)
             honest_flooded = sum(applied(flooded)[a] - applied(quiet)[a] for a in HONEST)
             answered = [x for x in latencies if x is not None]
+            # the control: no flood, a process burning the flooders' CPU share instead (what an
+            # attacker on the same 2 cores takes whatever the service does)
+            burner = _burner(min(flooder_cpu / args.seconds, 1.0), args.seconds)
+            time.sleep(args.seconds)
+            burner.wait(timeout=30)
+            burned = session.status()
+            honest_burned = sum(applied(burned)[a] - applied(flooded)[a] for a in HONEST)
             return {
                 "seconds": args.seconds,
                 "flood_rate": args.flood_rate,
@@ -143,6 +153,10 @@ def flood(args: argparse.Namespace) -> dict:
                 "honest_quiet": honest_quiet,
                 "honest_flooded": honest_flooded,
                 "kept": round(honest_flooded / honest_quiet, 3) if honest_quiet else None,
+                "honest_burned": honest_burned,
+                "kept_vs_burner": (
+                    round(honest_flooded / honest_burned, 3) if honest_burned else None
+                ),
                 "status_answered": f"{len(answered)}/{len(latencies)}",
                 "status_max_s": round(max(answered), 3) if answered else None,
                 "status_max_quiet_s": round(max(x for x in quiet_latencies if x), 3),
@@ -151,6 +165,23 @@ def flood(args: argparse.Namespace) -> dict:
             }
         finally:
             session.close()
+
+
+BURN = """
+import sys, time
+duty, seconds = float(sys.argv[1]), float(sys.argv[2])
+end = time.monotonic() + seconds
+while time.monotonic() < end:
+    start = time.monotonic()
+    while time.monotonic() - start < 0.01 * duty:
+        pass
+    time.sleep(0.01 * (1 - duty))
+"""
+
+
+def _burner(duty: float, seconds: float) -> subprocess.Popen:
+    """A process busy ``duty`` of every 10 ms for ``seconds``."""
+    return subprocess.Popen([sys.executable, "-c", BURN, str(duty), str(seconds)])
 
 
 def screen_cost(args: argparse.Namespace) -> list[dict]:
