@@ -25,6 +25,7 @@ Timings depend on the machine's load: run it on a quiet machine (``cat /proc/loa
     .venv/bin/python bench/bench_insiders.py malicious [--rate 20] [--goal 195] [--robust]
         [--attack noise|fixed] [--repeats 3]
     .venv/bin/python bench/bench_insiders.py flood [--seconds 30] [--router-rate 0]
+        [--flood-rate 2000] [--flooder-nice 19]
     .venv/bin/python bench/bench_insiders.py screen [--params 4995 200000]
 """
 
@@ -33,6 +34,7 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -44,7 +46,7 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "tests"))
 
-from insider_helpers import HONEST, applied, by_id, push_gradients, up_session  # noqa: E402
+from insider_helpers import HONEST, Session, applied, by_id, push_gradients, up_session  # noqa: E402
 
 from seasnake.common.bus import query_json  # noqa: E402
 
@@ -125,16 +127,20 @@ def flood(args: argparse.Namespace) -> dict:
                 )
                 for g in ("guest-1", "guest-2")
             ]
-            cpu_before = time.process_time()
-            for thread in floods:
-                thread.start()
-            probe(stop_at)
-            for thread in floods:
-                thread.join()
-            flooder_cpu = time.process_time() - cpu_before
+            flood_start = quiet
+            if args.flooder_nice is None:
+                cpu_before = time.process_time()
+                for thread in floods:
+                    thread.start()
+                probe(stop_at)
+                for thread in floods:
+                    thread.join()
+                flooder_cpu = time.process_time() - cpu_before
+            else:
+                flood_start, flooder_cpu = _flood_from_processes(session, args, probe, sent)
             flooded = session.status()
             honest_quiet = sum(applied(quiet)[a] - applied(before)[a] for a in HONEST)
-            honest_flooded = sum(applied(flooded)[a] - applied(quiet)[a] for a in HONEST)
+            honest_flooded = sum(applied(flooded)[a] - applied(flood_start)[a] for a in HONEST)
             answered = [x for x in latencies if x is not None]
             # the control: no flood, a process burning the flooders' CPU share instead (what an
             # attacker on the same 2 cores takes whatever the service does)
@@ -146,6 +152,7 @@ def flood(args: argparse.Namespace) -> dict:
             return {
                 "seconds": args.seconds,
                 "flood_rate": args.flood_rate,
+                "flooder_nice": args.flooder_nice,
                 "router_rate": args.router_rate,
                 "honest_missing": {a: by_id(flooded)[a].get("missing") for a in HONEST},
                 "sent": sum(sent),
@@ -165,6 +172,71 @@ def flood(args: argparse.Namespace) -> dict:
             }
         finally:
             session.close()
+
+
+def _flood_from_processes(
+    session: Session, args: argparse.Namespace, probe, sent: list[int]
+) -> tuple[dict, float]:
+    """The two guests as processes at ``nice --flooder-nice``: an attacker that gets only the
+    CPU the session leaves idle, as one on another host takes none of it. The flood starts once
+    both have started up; returns the status at its start and the flooders' CPU seconds."""
+    nice = args.flooder_nice
+    rate = [] if args.flood_rate is None else ["--flood-rate", str(args.flood_rate)]
+    procs = []
+    for guest in ("guest-1", "guest-2"):
+        command = [
+            sys.executable, __file__, "flooder", "--name", guest, "--seconds", str(args.seconds),
+            "--endpoint", session.endpoint, "--namespace", session.namespace,
+            "--credentials", str(session.credentials), *rate,
+        ]  # fmt: skip
+        pipes = {"stdin": subprocess.PIPE, "stdout": subprocess.PIPE}
+        procs.append(
+            subprocess.Popen(command, text=True, preexec_fn=lambda: os.nice(nice), **pipes)
+        )
+    for proc in procs:
+        assert proc.stdout is not None and proc.stdout.readline().strip() == "ready"
+    start = session.status()
+    stop_at = time.monotonic() + args.seconds
+    for proc in procs:
+        assert proc.stdin is not None
+        proc.stdin.write("go\n")
+        proc.stdin.flush()
+    probe(stop_at)
+    for proc in procs:
+        out, _ = proc.communicate(timeout=120)
+        sent.append(int(out.strip().splitlines()[-1]))
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)  # the two flooders (waited for)
+    return start, usage.ru_utime + usage.ru_stime
+
+
+def flooder(args: argparse.Namespace) -> None:
+    """One guest flooding, in its own process (``flood --flooder-nice``); prints its count."""
+    from seasnake.common.bus import open_session
+    from seasnake.common.bus_settings import BusSettings
+    from seasnake.common.keys import Keys
+
+    credentials = Path(args.credentials)
+    reader = open_session(
+        BusSettings(
+            zenoh_connect=[args.endpoint],
+            namespace=args.namespace,
+            credentials=credentials / "reader",
+        )
+    )
+    session = Session(
+        credentials.parent, args.endpoint, args.namespace, Keys(args.namespace), credentials,
+        None, reader,  # type: ignore[arg-type]
+    )  # fmt: skip
+    sent: list[int] = []
+    print("ready", flush=True)
+    sys.stdin.readline()  # "go": both flooders are up
+    try:
+        push_gradients(
+            session, args.name, time.monotonic() + args.seconds, args.flood_rate, 0.0, sent
+        )
+    finally:
+        reader.close()
+    print(sent[0], flush=True)
 
 
 BURN = """
@@ -238,7 +310,18 @@ def _median(values: list[float | None]) -> float | None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("mode", choices=["malicious", "flood", "screen"])
+    parser.add_argument("mode", choices=["malicious", "flood", "screen", "flooder"])
+    parser.add_argument(
+        "--flooder-nice",
+        type=int,
+        default=None,
+        help="flood: the guests as processes at this nice (19: an attacker that only gets the "
+        "CPU the session leaves idle, like one on another host)",
+    )
+    parser.add_argument("--name", help=argparse.SUPPRESS)
+    parser.add_argument("--endpoint", help=argparse.SUPPRESS)
+    parser.add_argument("--namespace", help=argparse.SUPPRESS)
+    parser.add_argument("--credentials", help=argparse.SUPPRESS)
     parser.add_argument("--params", type=int, nargs="+", default=[4_995, 200_000])
     parser.add_argument("--rate", type=float, default=20.0)
     parser.add_argument("--goal", type=float, default=195.0)
@@ -280,6 +363,8 @@ def main() -> None:
             print(f"{name}: seconds to {args.goal} {values}, median {median}, / honest {ratio}")
     elif args.mode == "screen":
         screen_cost(args)
+    elif args.mode == "flooder":
+        flooder(args)
     else:
         print(flood(args), flush=True)
 
