@@ -25,7 +25,7 @@ Timings depend on the machine's load: run it on a quiet machine (``cat /proc/loa
     .venv/bin/python bench/bench_insiders.py malicious [--rate 20] [--goal 195] [--robust]
         [--attack noise|fixed] [--repeats 3]
     .venv/bin/python bench/bench_insiders.py flood [--seconds 30] [--router-rate 0]
-        [--flood-rate 2000] [--flooder-nice 19]
+        [--flood-rate 2000] [--flooder-nice 19 | --flooder-cpu 0.1]
     .venv/bin/python bench/bench_insiders.py screen [--params 4995 200000]
 """
 
@@ -128,7 +128,7 @@ def flood(args: argparse.Namespace) -> dict:
                 for g in ("guest-1", "guest-2")
             ]
             flood_start = quiet
-            if args.flooder_nice is None:
+            if args.flooder_nice is None and args.flooder_cpu is None:
                 cpu_before = time.process_time()
                 for thread in floods:
                     thread.start()
@@ -153,6 +153,7 @@ def flood(args: argparse.Namespace) -> dict:
                 "seconds": args.seconds,
                 "flood_rate": args.flood_rate,
                 "flooder_nice": args.flooder_nice,
+                "flooder_cpu": args.flooder_cpu,
                 "router_rate": args.router_rate,
                 "honest_missing": {a: by_id(flooded)[a].get("missing") for a in HONEST},
                 "sent": sum(sent),
@@ -177,10 +178,10 @@ def flood(args: argparse.Namespace) -> dict:
 def _flood_from_processes(
     session: Session, args: argparse.Namespace, probe, sent: list[int]
 ) -> tuple[dict, float]:
-    """The two guests as processes at ``nice --flooder-nice``: an attacker that gets only the
-    CPU the session leaves idle, as one on another host takes none of it. The flood starts once
-    both have started up; returns the status at its start and the flooders' CPU seconds."""
-    nice = args.flooder_nice
+    """The two guests as processes, at ``nice --flooder-nice`` (an attacker that gets only the
+    CPU the session leaves idle) or held to ``--flooder-cpu`` cores. The flood starts once both
+    have started up; returns the status at its start and the flooders' CPU seconds."""
+    nice = args.flooder_nice or 0
     rate = [] if args.flood_rate is None else ["--flood-rate", str(args.flood_rate)]
     procs = []
     for guest in ("guest-1", "guest-2"):
@@ -195,6 +196,7 @@ def _flood_from_processes(
         )
     for proc in procs:
         assert proc.stdout is not None and proc.stdout.readline().strip() == "ready"
+    group = None if args.flooder_cpu is None else _cpu_group(args.flooder_cpu, procs)
     start = session.status()
     stop_at = time.monotonic() + args.seconds
     for proc in procs:
@@ -206,7 +208,23 @@ def _flood_from_processes(
         out, _ = proc.communicate(timeout=120)
         sent.append(int(out.strip().splitlines()[-1]))
     usage = resource.getrusage(resource.RUSAGE_CHILDREN)  # the two flooders (waited for)
+    if group is not None:
+        group.rmdir()
     return start, usage.ru_utime + usage.ru_stime
+
+
+def _cpu_group(cores: float, procs: list[subprocess.Popen]) -> Path:
+    """A cgroup (v1 ``cpu``, needs root) holding ``procs`` to ``cores`` of one core in sum: an
+    attacker whose frames arrive at the rate that much CPU sends, and who takes no more of the
+    session's 2 cores (one on another host takes none)."""
+    group = Path(f"/sys/fs/cgroup/cpu/seasnake-flood-{os.getpid()}")
+    group.mkdir()
+    period = 100_000
+    (group / "cpu.cfs_period_us").write_text(str(period))
+    (group / "cpu.cfs_quota_us").write_text(str(int(cores * period)))
+    for proc in procs:
+        (group / "cgroup.procs").write_text(str(proc.pid))
+    return group
 
 
 def flooder(args: argparse.Namespace) -> None:
@@ -317,6 +335,12 @@ def main() -> None:
         default=None,
         help="flood: the guests as processes at this nice (19: an attacker that only gets the "
         "CPU the session leaves idle, like one on another host)",
+    )
+    parser.add_argument(
+        "--flooder-cpu",
+        type=float,
+        default=None,
+        help="flood: the guests as processes held to this many cores in sum (a cgroup; root)",
     )
     parser.add_argument("--name", help=argparse.SUPPRESS)
     parser.add_argument("--endpoint", help=argparse.SUPPRESS)

@@ -105,7 +105,7 @@ class DirectionVote:
             if len(self.directions) >= MAX_IDENTITIES:
                 oldest = min(self.heard, key=self.heard.__getitem__)
                 for table in (self.directions, self.counts, self.heard, self.agreement):
-                    table.pop(oldest, None)  # type: ignore[attr-defined]
+                    table.pop(oldest, None)
                 self.outliers.discard(oldest)
             direction = self.directions[actor_id] = np.zeros(self.num_params, np.float32)
             self.counts[actor_id] = 0
