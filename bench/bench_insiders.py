@@ -11,9 +11,12 @@
    median time, the guest's share at most its fair 1/3.
 2. ``flood``: one session; honest applied updates over ``--seconds`` quiet, then over as long
    with ``guest-1`` and ``guest-2`` pushing zero gradients as fast as they can (or
-   ``--flood-rate`` each), then over as long with no flood but a process burning the CPU share
-   the flooders took (the control: what an attacker on the same 2 cores costs whatever the
-   service does); the status queries' answer times throughout. Must show: honest >= 80 % of
+   ``--flood-rate`` each; ``--flooder-cpu`` holds them to that many cores, as an attacker on
+   another host takes none of the session's), then quiet again (the flood is held against the
+   mean of both quiet phases: the honest rate drifts as the policy improves), and with
+   ``--burner`` as long with a process burning the CPU share the flooders took (the control:
+   what an attacker on the same 2 cores costs whatever the service does); the status queries'
+   answer times throughout. Must show: honest >= 80 % of
    the unflooded rate, every status answered within 2 s.
 
 3. ``screen``: in-process CPU microseconds per ``PacketScreen.check`` with the robust screens
@@ -34,7 +37,6 @@ from __future__ import annotations
 import argparse
 import math
 import os
-import resource
 import statistics
 import subprocess
 import sys
@@ -142,13 +144,21 @@ def flood(args: argparse.Namespace) -> dict:
             honest_quiet = sum(applied(quiet)[a] - applied(before)[a] for a in HONEST)
             honest_flooded = sum(applied(flooded)[a] - applied(flood_start)[a] for a in HONEST)
             answered = [x for x in latencies if x is not None]
-            # the control: no flood, a process burning the flooders' CPU share instead (what an
-            # attacker on the same 2 cores takes whatever the service does)
-            burner = _burner(min(flooder_cpu / args.seconds, 1.0), args.seconds)
-            time.sleep(args.seconds)
-            burner.wait(timeout=30)
-            burned = session.status()
-            honest_burned = sum(applied(burned)[a] - applied(flooded)[a] for a in HONEST)
+            # quiet again: the honest rate drifts as the policy improves, so the flood is held
+            # against the mean of the quiet phase before and the one after it
+            probe(time.monotonic() + args.seconds)
+            after = session.status()
+            honest_after = sum(applied(after)[a] - applied(flooded)[a] for a in HONEST)
+            honest_burned = None
+            if args.burner:
+                # the control: no flood, a process burning the flooders' CPU share instead (what
+                # an attacker on the same 2 cores takes whatever the service does)
+                burner = _burner(min(flooder_cpu / args.seconds, 1.0), args.seconds)
+                time.sleep(args.seconds)
+                burner.wait(timeout=30)
+                burned = session.status()
+                honest_burned = sum(applied(burned)[a] - applied(after)[a] for a in HONEST)
+            quiet_mean = (honest_quiet + honest_after) / 2
             return {
                 "seconds": args.seconds,
                 "flood_rate": args.flood_rate,
@@ -160,7 +170,9 @@ def flood(args: argparse.Namespace) -> dict:
                 "flooders_cpu_s": round(flooder_cpu, 1),
                 "honest_quiet": honest_quiet,
                 "honest_flooded": honest_flooded,
+                "honest_after": honest_after,
                 "kept": round(honest_flooded / honest_quiet, 3) if honest_quiet else None,
+                "kept_vs_both_quiet": round(honest_flooded / quiet_mean, 3) if quiet_mean else None,
                 "honest_burned": honest_burned,
                 "kept_vs_burner": (
                     round(honest_flooded / honest_burned, 3) if honest_burned else None
@@ -199,18 +211,25 @@ def _flood_from_processes(
     group = None if args.flooder_cpu is None else _cpu_group(args.flooder_cpu, procs)
     start = session.status()
     stop_at = time.monotonic() + args.seconds
+    cpu_at_go = sum(_cpu_seconds(proc.pid) for proc in procs)
     for proc in procs:
         assert proc.stdin is not None
         proc.stdin.write("go\n")
         proc.stdin.flush()
     probe(stop_at)
+    cpu = sum(_cpu_seconds(proc.pid) for proc in procs) - cpu_at_go  # the flood's, not start-up
     for proc in procs:
         out, _ = proc.communicate(timeout=120)
         sent.append(int(out.strip().splitlines()[-1]))
-    usage = resource.getrusage(resource.RUSAGE_CHILDREN)  # the two flooders (waited for)
     if group is not None:
         group.rmdir()
-    return start, usage.ru_utime + usage.ru_stime
+    return start, cpu
+
+
+def _cpu_seconds(pid: int) -> float:
+    """User + system CPU seconds of a live process (all its threads)."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
 def _cpu_group(cores: float, procs: list[subprocess.Popen]) -> Path:
@@ -341,6 +360,11 @@ def main() -> None:
         type=float,
         default=None,
         help="flood: the guests as processes held to this many cores in sum (a cgroup; root)",
+    )
+    parser.add_argument(
+        "--burner",
+        action="store_true",
+        help="flood: a last phase with a process burning the flooders' CPU share (the control)",
     )
     parser.add_argument("--name", help=argparse.SUPPRESS)
     parser.add_argument("--endpoint", help=argparse.SUPPRESS)
