@@ -144,6 +144,7 @@ def flood(args: argparse.Namespace) -> dict:
             honest_quiet = sum(applied(quiet)[a] - applied(before)[a] for a in HONEST)
             honest_flooded = sum(applied(flooded)[a] - applied(flood_start)[a] for a in HONEST)
             answered = [x for x in latencies if x is not None]
+            asked = len(latencies)
             # quiet again: the honest rate drifts as the policy improves, so the flood is held
             # against the mean of the quiet phase before and the one after it
             probe(time.monotonic() + args.seconds)
@@ -159,6 +160,13 @@ def flood(args: argparse.Namespace) -> dict:
                 burned = session.status()
                 honest_burned = sum(applied(burned)[a] - applied(after)[a] for a in HONEST)
             quiet_mean = (honest_quiet + honest_after) / 2
+            # the same in env steps (those of the applied gradients): steadier than the count,
+            # since a gradient's rollout shortens when an episode ends
+            steps = [
+                sum(by_id(b)[a]["env_steps"] - by_id(a_)[a]["env_steps"] for a in HONEST)
+                for a_, b in ((before, quiet), (flood_start, flooded), (flooded, after))
+            ]
+            steps_kept = steps[1] / ((steps[0] + steps[2]) / 2) if steps[0] + steps[2] else None
             return {
                 "seconds": args.seconds,
                 "flood_rate": args.flood_rate,
@@ -173,11 +181,13 @@ def flood(args: argparse.Namespace) -> dict:
                 "honest_after": honest_after,
                 "kept": round(honest_flooded / honest_quiet, 3) if honest_quiet else None,
                 "kept_vs_both_quiet": round(honest_flooded / quiet_mean, 3) if quiet_mean else None,
+                "honest_env_steps": steps,
+                "env_steps_kept": None if steps_kept is None else round(steps_kept, 3),
                 "honest_burned": honest_burned,
                 "kept_vs_burner": (
                     round(honest_flooded / honest_burned, 3) if honest_burned else None
                 ),
-                "status_answered": f"{len(answered)}/{len(latencies)}",
+                "status_answered": f"{len(answered)}/{asked}",
                 "status_max_s": round(max(answered), 3) if answered else None,
                 "status_max_quiet_s": round(max(x for x in quiet_latencies if x), 3),
                 "queue_full": flooded["gradients"]["rejected"].get("queue_full", 0),
