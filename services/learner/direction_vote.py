@@ -59,6 +59,7 @@ class DirectionVote:
         self.num_params = num_params
         self.min_cosine = min_cosine
         self.directions: dict[str, np.ndarray] = {}
+        self.lengths: dict[str, float] = {}  # each direction's norm, kept with it
         self.counts: dict[str, int] = {}
         self.heard: dict[str, float] = {}  # monotonic time of each identity's last gradient
         self.agreement: dict[str, float] = {}
@@ -73,11 +74,12 @@ class DirectionVote:
         direction = self._direction_of(actor_id)
         direction *= BETA
         direction += np.float32((1 - BETA) / norm) * grad
+        length = self.lengths[actor_id] = float(np.linalg.norm(direction))
         self.counts[actor_id] += 1
         now = self.heard[actor_id] = time.monotonic()
         cosines = sorted(
             (
-                _cosine(direction, other)
+                _cosine(direction, length, other, self.lengths[peer])
                 for peer, other in self.directions.items()
                 if peer != actor_id and self._votes(peer, now)
             ),
@@ -104,7 +106,8 @@ class DirectionVote:
         if direction is None:
             if len(self.directions) >= MAX_IDENTITIES:
                 oldest = min(self.heard, key=self.heard.__getitem__)
-                for table in (self.directions, self.counts, self.heard, self.agreement):
+                tables = (self.directions, self.lengths, self.counts, self.heard, self.agreement)
+                for table in tables:
                     table.pop(oldest, None)
                 self.outliers.discard(oldest)
             direction = self.directions[actor_id] = np.zeros(self.num_params, np.float32)
@@ -127,6 +130,6 @@ class DirectionVote:
         }
 
 
-def _cosine(a: np.ndarray, b: np.ndarray) -> float:
-    lengths = float(np.linalg.norm(a)) * float(np.linalg.norm(b))
+def _cosine(a: np.ndarray, a_length: float, b: np.ndarray, b_length: float) -> float:
+    lengths = a_length * b_length
     return float(np.dot(a, b)) / lengths if lengths > 0 else 0.0

@@ -253,8 +253,8 @@ class Inbox:
         with self._cond:
             if not self._order:
                 return True
-            total, active = self._share_counts(time.monotonic())
             now = time.monotonic()
+            total, active = self._share_counts(now)
             return not any(
                 self._eligible(self._senders[sender], now, total, active) for sender in self._order
             )
