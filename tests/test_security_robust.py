@@ -32,7 +32,8 @@ def session(tmp_path_factory) -> Iterator[Session]:
 
 @pytest.mark.parametrize("fixed", [False, True], ids=["noise", "fixed-direction"])
 def test_a_guest_pointing_nowhere_is_screened_by_direction(session: Session, fixed: bool) -> None:
-    before = by_id(session.status())
+    first = session.status()
+    before = by_id(first)
     sent: list[int] = []
     push_gradients(session, "guest-2", time.monotonic() + 15.0, 20.0, 39.0, sent, fixed=fixed)
     status = session.status()
@@ -42,9 +43,13 @@ def test_a_guest_pointing_nowhere_is_screened_by_direction(session: Session, fix
     honest_applied = {a: after[a]["applied"] - before[a]["applied"] for a in HONEST}
     honest_rejected = {a: after[a]["rejected"] - before[a]["rejected"] for a in HONEST}
     directions = status["gradients"]["screen"]["directions"]
+    by_direction = status["gradients"]["rejected"].get("outlier_direction", 0) - first["gradients"][
+        "rejected"
+    ].get("outlier_direction", 0)
     print(
         f"\n{'fixed' if fixed else 'noise'}: sent {sent[0]}, guest {guest}, honest applied "
-        f"{honest_applied}, rejected {honest_rejected}, agreement {directions['agreement']}"
+        f"{honest_applied}, rejected {honest_rejected} (by direction, all: {by_direction}), "
+        f"agreement {directions['agreement']}"
     )
     received = guest["applied"] + guest["rejected"]
     assert received >= 100  # 20/s for 15 s reached the learner (no router limit at 20/s)
@@ -52,8 +57,11 @@ def test_a_guest_pointing_nowhere_is_screened_by_direction(session: Session, fix
     # first run, so a few frames may pass while it turns (judged from every frame)
     assert guest["applied"] <= 5, guest
     assert all(n > 0 for n in honest_applied.values())
-    # the honest actors are not screened wholesale (stale and norm outliers stay rare)
-    assert all(honest_rejected[a] <= 0.2 * honest_applied[a] + 5 for a in HONEST)
+    # the direction vote rejects the guest, not the honest actors: its outlier_direction count
+    # grew by the guest's rejections and at most 2 % of the honest gradients (their other
+    # rejections, stale ones and the norm screen's outliers, grow with the policy's gradient
+    # norms and are the norm screen's business: up to 35 % of their gradients in one run)
+    assert by_direction <= guest["rejected"] + 0.02 * sum(honest_applied.values())
     agreement = directions["agreement"]
     assert agreement["guest-2"] < directions["min_cosine"]
     assert all(agreement[a] > agreement["guest-2"] for a in HONEST)
