@@ -30,6 +30,7 @@ import time
 from pathlib import Path
 
 import gymnasium as gym
+import numpy as np
 import torch
 
 REPO = Path(__file__).resolve().parents[1]
@@ -41,6 +42,7 @@ from seasnake.common.envs import make_env  # noqa: E402
 from seasnake.common.keys import Keys  # noqa: E402
 from seasnake.common.messages.body import BodyStep  # noqa: E402
 from seasnake.common.messages.learner import GradientPacket  # noqa: E402
+from seasnake.common.numpy_policy import NumpyActor  # noqa: E402
 from seasnake.services.actors.a3c import RolloutBuilder, compute_gradient  # noqa: E402
 from seasnake.services.actors.env_actor import run_env_actor  # noqa: E402
 from seasnake.services.actors.runtime import ActorContext  # noqa: E402
@@ -100,9 +102,10 @@ def local_loop(
     env = make_env(env_id)
     obs, _ = env.reset(seed=0)
     rollout = RolloutBuilder()
+    policy = NumpyActor(model, np.random.default_rng(0))  # as A3CActor acts (discrete envs)
     start, cpu = time.perf_counter(), time.process_time()
     for _ in range(steps):
-        action = model.act(obs)
+        action = policy.act(obs) if model.spec.rows else policy.act(obs).reshape(())
         next_obs, reward, terminated, truncated, _ = env.step(action)
         rollout.append(obs, action, float(reward), terminated)
         obs = next_obs

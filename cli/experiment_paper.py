@@ -8,6 +8,15 @@ from typing import Annotated
 
 import typer
 
+from seasnake.common.settings import option
+from seasnake.services.experiments.settings import QUICK, PaperSettings
+
+
+def _quick(field: str) -> str:
+    """A field's help with what ``--quick`` sets it to (the default is added by ``option``)."""
+    text = PaperSettings.model_fields[field].description or field.replace("_", " ")
+    return f"{text}; --quick: {QUICK[field]:g}"
+
 
 def paper(
     out: Annotated[Path, typer.Option("--out", "-o", help="output folder (resumable)")],
@@ -16,20 +25,15 @@ def paper(
     ] = False,
     budget: Annotated[
         float | None,
-        typer.Option(
-            "--budget", min=1.0, help="training wall-clock in seconds (default 1800; quick 120)"
-        ),
+        option(PaperSettings, "budget_s", "--budget", help=_quick("budget_s"), min=1.0),
     ] = None,
     sim_trials: Annotated[
-        int | None, typer.Option(help="simulated trials (default 310; quick 10)", min=1)
+        int | None, option(PaperSettings, "sim_trials", help=_quick("sim_trials"), min=1)
     ] = None,
     eval_trials: Annotated[
-        int | None, typer.Option(help="arrays per evaluation set (default 15; quick 6)", min=1)
+        int | None, option(PaperSettings, "eval_trials", help=_quick("eval_trials"), min=1)
     ] = None,
-    sim_max_s: Annotated[
-        float | None,
-        typer.Option(help="time box of the simulated database in seconds (keeps what finished)"),
-    ] = None,
+    sim_max_s: Annotated[float | None, option(PaperSettings, "sim_max_s")] = None,
     workers: Annotated[int, typer.Option(help="processes for simulation stages", min=1)] = 2,
 ) -> None:
     """Regenerate Sartoretti et al. (ICRA 2018): simulated trial database, calibration,
@@ -37,7 +41,6 @@ def paper(
     Figure 4 against the compliant controller on two evaluation sets and on the robot logs.
     Every number goes to OUT/*.json, every figure to OUT/*.png; finished stages are skipped."""
     from seasnake.services.experiments.paper import run_paper
-    from seasnake.services.experiments.settings import PaperSettings
 
     overrides: dict[str, object] = {"workers": workers}
     if budget is not None:

@@ -29,6 +29,7 @@ from seasnake.common.envs import make_env
 from seasnake.common.exploration import ExplorationSettings, exploring_action
 from seasnake.common.flat_observation import flat_observation_dim
 from seasnake.common.model import ModelSpec
+from seasnake.common.numpy_policy import NumpyActor
 from seasnake.common.roles import Actor, Step
 from seasnake.services.actors.a3c import RolloutBuilder, compute_gradient
 from seasnake.services.actors.episode_log import EpisodeLog
@@ -65,15 +66,30 @@ class A3CActor(Actor):
         settings: A3CSettings,
         counters: MutableMapping[str, Any],
         adder: ReplayAdder | None = None,
+        rng: np.random.Generator | None = None,
     ) -> None:
         self.learner, self.settings, self.counters, self.adder = learner, settings, counters, adder
         self.rollout = RolloutBuilder()
         self.finished: list[float] = []  # returns of the episodes ended since the last push
         self._pushed = False
+        self.rng = rng if rng is not None else np.random.default_rng()
+        self.policy: NumpyActor | None = None
+        self.policy_generation = -1
 
     def select_action(self, observation: np.ndarray) -> Any:
-        assert self.learner.model is not None
-        return self.learner.model.act(observation)
+        """Discrete policies act through a numpy copy of the actor network, rebuilt when the
+        weights change (torch's ``act`` costs about 0.3 ms a call, 6 % of a snake step and
+        most of a CartPole one: docs/benchmarks.md); continuous ones through torch."""
+        learner = self.learner
+        model = learner.model
+        assert model is not None
+        if model.spec.action_kind != "discrete":
+            return model.act(observation)
+        if self.policy is None or self.policy_generation != learner.weights_generation:
+            self.policy = NumpyActor(model, self.rng)
+            self.policy_generation = learner.weights_generation
+        actions = self.policy.act(observation)
+        return actions if model.spec.rows else actions.reshape(())
 
     def observe(self, step: Step) -> None:
         if self.adder is not None:
@@ -139,7 +155,9 @@ def run_env_actor(
         if not learner.wait_ready():
             return dict(loop.counters)
         log.info("%s: %s with weights v%d", ctx.actor_id, env_id, learner.version)
-        actor = A3CActor(learner, settings or A3CSettings(), loop.counters, adder)
+        actor = A3CActor(
+            learner, settings or A3CSettings(), loop.counters, adder, np.random.default_rng(seed)
+        )
         loop.run_episodes(env, actor, seed=seed, max_steps=max_steps)
     return loop.result(
         pushed=learner.sent, dropped=learner.dropped, transitions=adder.sent_transitions,

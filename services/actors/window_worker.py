@@ -21,7 +21,6 @@ import numpy as np
 from seasnake.common.codec import FrameError, decode, encode, require
 from seasnake.common.messages.body import BodyStep, WindowAction
 from seasnake.common.model import window_policy_spec
-from seasnake.common.numpy_policy import NumpyActor
 from seasnake.common.roles import Step
 from seasnake.common.window_mdp import STATE_SIZE
 from seasnake.services.actors.a3c import RolloutBuilder
@@ -39,18 +38,10 @@ log = logging.getLogger("seasnake.actors.window")
 
 
 class WindowActor(A3CActor):
-    """The A3C actor, acting with a numpy copy of the policy (rebuilt when the weights change)."""
-
-    policy: NumpyActor | None = None
-    policy_generation = -1
+    """The A3C actor for one window: its one state's action, as a plain index."""
 
     def select_action(self, observation: np.ndarray) -> int:
-        learner = self.learner
-        assert learner.model is not None
-        if self.policy is None or self.policy_generation != learner.weights_generation:
-            self.policy = NumpyActor(learner.model, np.random.default_rng())  # no torch per call
-            self.policy_generation = learner.weights_generation
-        return int(self.policy.act(observation)[0])
+        return int(np.asarray(super().select_action(observation)).reshape(-1)[0])
 
 
 def run_window(

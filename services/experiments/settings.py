@@ -14,17 +14,31 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
+#: What ``--quick`` changes: 10 simulated trials, 120 s of training, 6 arrays per evaluation
+#: set, 4 validation points on 2 arrays.
+QUICK: dict[str, object] = {
+    "sim_trials": 10,
+    "budget_s": 120.0,
+    "checkpoint_every": 2_000,
+    "max_validation_points": 4,
+    "validation_trials": 2,
+    "validation_seconds": 10.0,
+    "eval_trials": 6,
+}
+
 
 class PaperSettings(BaseModel):
     out: Path
     quick: bool = False
     workers: int = Field(default=2, ge=1, description="processes for the simulation stages")
     # (a) the simulated database
-    sim_trials: int = Field(default=310, ge=1)
+    sim_trials: int = Field(default=310, ge=1, description="simulated trials")
     sim_seconds: float = Field(default=15.0, gt=0)
     sim_seed: int = Field(default=1, description="generation seed (trial_seed stream)")
     sim_max_s: float | None = Field(
-        default=None, gt=0, description="time box of the database stage (None: all trials)"
+        default=None,
+        gt=0,
+        description="time box of the database stage in seconds, keeping what finished",
     )
     # (b) training through the service
     budget_s: float = Field(default=1800.0, gt=0, description="training wall-clock at most")
@@ -43,7 +57,7 @@ class PaperSettings(BaseModel):
     validation_seconds: float = Field(default=15.0, gt=0)
     validation_seed: int = Field(default=7, description="evaluation_seeds stream, fixed")
     # (c) evaluation: set A (the project's standing seed 0) and held-out set B
-    eval_trials: int = Field(default=30, ge=1)
+    eval_trials: int = Field(default=30, ge=1, description="arrays per evaluation set")
     eval_seconds: float = Field(default=15.0, gt=0)
     eval_seed: int = 0
     heldout_seed: int = Field(default=20261215, description="never used to choose anything")
@@ -56,19 +70,8 @@ class PaperSettings(BaseModel):
 
     @classmethod
     def quick_settings(cls, out: Path, **overrides: object) -> PaperSettings:
-        """The pipeline cut to minutes: 10 simulated trials, 120 s of training, 6 arrays per
-        evaluation set, 4 validation points on 2 arrays."""
-        values: dict[str, object] = {
-            "out": out,
-            "quick": True,
-            "sim_trials": 10,
-            "budget_s": 120.0,
-            "checkpoint_every": 2_000,
-            "max_validation_points": 4,
-            "validation_trials": 2,
-            "validation_seconds": 10.0,
-            "eval_trials": 6,
-        }
+        """The pipeline cut to minutes (:data:`QUICK`)."""
+        values: dict[str, object] = {"out": out, "quick": True, **QUICK}
         values.update(overrides)
         return cls.model_validate(values)
 
