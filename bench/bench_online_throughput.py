@@ -13,9 +13,9 @@ online shapes against the bare physics loop, and the learner's updates per secon
 Each shape runs on its own router, replay and learner, measured over ``--seconds`` once every
 actor is up and learning (``--repeat`` rounds, interleaved), from the gradients' ``env_steps``
 (env shape) or the body's published steps (window shape), and the learner's ``updates``.
-``per core`` divides a session's control steps/s by the 2 cores it may use; ``of physics``
-divides that by the bare loop's steps per CPU second. The CPU each role used comes from
-``/proc`` over the same interval.
+``per core, of physics`` divides a session's control steps/s by the 2 cores it may use and by
+the bare loop's steps per CPU second measured at the start of the same round. The CPU each
+process used comes from ``/proc`` over the same interval.
 
     .venv/bin/python bench/bench_online_throughput.py [--seconds 30] [--repeat 2] [--json]
 """
@@ -135,10 +135,16 @@ def main() -> None:
     load = os.getloadavg()
     physics, rounds = [], []
     for _ in range(args.repeat):  # interleaved, so a load swing hits every shape alike
-        physics.append(bare_physics(3))
+        bare = bare_physics(3)
+        physics.append(bare)
         for shape, copies in (("env", 1), ("env", 2), ("windows", 1)):
-            rounds.append(run_shape(shape, copies, args.seconds))
-    bare = max(physics)
+            result = run_shape(shape, copies, args.seconds)
+            # against this round's own bare loop: the machine's speed drifts between rounds
+            result["per_core_of_physics"] = round(
+                float(result["control_steps_per_s"]) / CORES / bare,  # type: ignore[arg-type]
+                3,
+            )
+            rounds.append(result)
     table = []
     for name in dict.fromkeys(str(r["shape"]) for r in rounds):
         mine = [r for r in rounds if r["shape"] == name]
@@ -148,7 +154,7 @@ def main() -> None:
                 "shape": name,
                 "control_steps_per_s": [r["control_steps_per_s"] for r in mine],
                 "window_transitions_per_s": round(steps * WINDOWS, 1),
-                "per_core_of_physics": round(steps / CORES / bare, 3),
+                "per_core_of_physics": [r["per_core_of_physics"] for r in mine],
                 "updates_per_s": [r["updates_per_s"] for r in mine],
                 "cores_used": [r["cores_used"] for r in mine],
                 "cores_by_process": mine[-1]["cores_by_process"],
@@ -165,8 +171,8 @@ def main() -> None:
         return
     print(f"load {report['load_at_start']} -> {report['load_at_end']}")
     print(
-        f"bare physics loop: {bare:,.1f} control steps per CPU second "
-        f"({bare * WINDOWS:,.0f} window-transitions), rounds {report['physics_steps_per_cpu_s']}"
+        f"bare physics loop, each round: {report['physics_steps_per_cpu_s']} control steps per "
+        f"CPU second (x{WINDOWS} window-transitions)"
     )
     print("| shape | control steps/s | window-transitions/s | per core, of physics | updates/s |")
     print("|---|---|---|---|---|")
