@@ -3,7 +3,7 @@
 A set-point controller in the paper's action space (one increment of 0.005 in A and 0.012 in O
 per window and step, ``SnakeWindows-v0``): every window moves its own A_j, O_j one increment
 toward (A*, O*) until within half an increment, then holds. From the start shape (pi/2, 3 pi)
-the set-points below are reached within about 250 steps of the 764. It shows the floor of the
+a set-point 1.9 from the start's O is reached in 160 steps of the 764. It shows the floor of the
 typical array (what any gait needs) and which shapes slow or jam, i.e. how much a window policy
 could gain at all, before a learner is blamed for not gaining it.
 
