@@ -65,8 +65,10 @@ def test_export_gives_load_policys_probabilities_and_greedy_actions(
         with torch.no_grad():
             probs, logits, actions = (t.numpy() for t in module(torch.as_tensor(states)))
     assert probs.shape == (1000, 9) and actions.shape == (1000,)
-    np.testing.assert_allclose(probs, expected_probs, rtol=0, atol=1e-6)
-    np.testing.assert_allclose(logits, expected_logits, rtol=0, atol=1e-5)
+    # float32 through two runtimes: onnxruntime 1.32 differs from torch by up to 3e-6 in a
+    # probability (fused kernels, another summation order); far below any action's margin
+    np.testing.assert_allclose(probs, expected_probs, rtol=0, atol=1e-5)
+    np.testing.assert_allclose(logits, expected_logits, rtol=1e-5, atol=1e-5)
     np.testing.assert_array_equal(actions, expected_actions)
     assert len(set(actions.tolist())) > 1  # the states reach more than one action
     # One observation of the snake is a batch of its 6 window rows.

@@ -1,6 +1,7 @@
-"""The project's own trial database (deploy/trials/hardware-trials.mcap) is exactly what
-``seasnake trials import`` makes of the robot's raw logs, is installed with the package, and is
-what compose's replay service (so every preset and ``seasnake up``) ingests."""
+"""The project's own trial database (deploy/trials/hardware-trials.mcap) is what ``seasnake
+trials import`` makes of the robot's raw logs (logged arrays exactly, replayed ones to 1e-12),
+is installed with the package, and is what compose's replay service (so every preset and
+``seasnake up``) ingests."""
 
 from __future__ import annotations
 
@@ -8,9 +9,10 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 from conftest import SHARED_TRIALS
 
-from seasnake.common.trial_db import read_trials, trial_infos
+from seasnake.common.trial_db import STEP_ARRAYS, Trial, read_trials, trial_infos
 from seasnake.deploy import COMPOSE_FILE, TRIAL_DB
 from seasnake.services.launcher.compose import load_services
 from seasnake.services.launcher.plan import build_plan
@@ -19,32 +21,56 @@ from seasnake.services.launcher.presets import available_presets, load_preset
 REPO = Path(__file__).resolve().parents[1]
 
 
-def _reimport(folders: list[Path], out: Path) -> dict[str, str]:
+#: Arrays the import computes by replaying the controller (the shape forces, the commanded
+#: angles, the window states): a fresh import on another machine may differ from the shipped
+#: one in the last bit (numpy's summation order), so they are compared to 1e-12; every logged
+#: array and all metadata are compared exactly.
+REPLAYED = ("shape_force", "angles", "window_states")
+
+
+def _reimport(folders: list[Path], out: Path) -> dict[str, Trial]:
     result = subprocess.run(
         [sys.executable, "-m", "seasnake.cli.app", "trials", "import", *map(str, folders),
          "--out", str(out), "--quiet"],
         capture_output=True, text=True, timeout=240,
     )  # fmt: skip
     assert result.returncode == 0, result.stderr
-    return {t.name: t.content_digest() for t in read_trials(out)}
+    return {t.name: t for t in read_trials(out)}
+
+
+def _assert_same_trials(fresh: dict[str, Trial], shipped: dict[str, Trial]) -> None:
+    assert sorted(fresh) == sorted(shipped)
+    for name, trial in fresh.items():
+        other = shipped[name]
+        assert trial.metadata() == other.metadata(), name
+        for array in STEP_ARRAYS:
+            mine, theirs = getattr(trial, array), getattr(other, array)
+            if array in REPLAYED:
+                np.testing.assert_allclose(mine, theirs, rtol=1e-12, atol=1e-12, err_msg=name)
+            else:
+                np.testing.assert_array_equal(mine, theirs, err_msg=f"{name} {array}")
+        if trial.logged_actions is None:
+            assert other.logged_actions is None, name
+        else:
+            np.testing.assert_array_equal(trial.logged_actions, other.logged_actions, name)
 
 
 def test_reimporting_the_raw_logs_reproduces_the_shipped_database(
     tmp_path: Path, hardware_trials: Path
 ) -> None:
-    """The example logs in examples/hardware-trials import to exactly their trials of the shipped
+    """The example logs in examples/hardware-trials import to their trials of the shipped
     database; with all 16 raw logs beside the clone (CI's ../shared), the whole database."""
-    shipped = {t.name: t.content_digest() for t in read_trials(TRIAL_DB)}
+    shipped = {t.name: t for t in read_trials(TRIAL_DB)}
     assert len(shipped) == 16
     controllers = [info["controller"] for info in trial_infos(TRIAL_DB)]
     assert controllers.count("compliant") == 8 and controllers.count("learned") == 8
     examples = _reimport([hardware_trials], tmp_path / "examples.mcap")
     assert sorted(examples) == ["forward-50445", "reverse-50639", "reverse-50640"]
-    assert examples == {name: shipped[name] for name in examples}
+    _assert_same_trials(examples, {name: shipped[name] for name in examples})
     if SHARED_TRIALS.is_dir():  # the optional extra source: every raw log
         assert len(list(SHARED_TRIALS.rglob("*.snake"))) == 16
         fresh = tmp_path / "fresh.mcap"
-        assert _reimport([SHARED_TRIALS], fresh) == shipped
+        _assert_same_trials(_reimport([SHARED_TRIALS], fresh), shipped)
         assert trial_infos(fresh) == trial_infos(TRIAL_DB)
 
 
