@@ -143,6 +143,13 @@ def sample_command(
     start: int = typer.Option(..., "--start", help="First step k0 (0-based)."),
     length: int = typer.Option(89, "--length", help="Episode length L."),
     as_json: bool = typer.Option(False, "--json", help="Machine-readable output."),
+    wait: float = typer.Option(
+        120.0,
+        "--wait",
+        min=0,
+        help="Seconds to wait while replay holds no trials yet "
+        "(a session's replay ingests its databases after it starts serving).",
+    ),
     connect: ConnectOption = None,
     namespace: NamespaceOption = None,
 ) -> None:
@@ -152,7 +159,9 @@ def sample_command(
     if window < 0 or start < 0 or length < 1:
         _fail("--window and --start must be >= 0 and --length >= 1")
     request = EpisodeRequest(trial=trial, window=window, start=start, length=length)
-    header, arrays = _ask_server(lambda replay: replay.sample_episodes(request), connect, namespace)
+    header, arrays = _ask_server(
+        lambda replay: replay.sample_episodes(request, wait_s=wait), connect, namespace
+    )
     if header.error:
         _fail(header.error)
     states, actions, rewards = arrays["states"][0], arrays["actions"][0], arrays["rewards"][0]

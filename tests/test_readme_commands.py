@@ -174,7 +174,15 @@ def test_every_using_it_command_runs_as_written(tmp_path: Path, default_sim_data
         actor_log = (tmp_path / "actor.log").read_text()
         assert "using the session of" in actor_log and "guest-1: connected" in actor_log
 
-        # the session's replay serves what `trials episode` cut from the local database
+        # the session's replay serves what `trials episode` cut from the local database, once
+        # it has ingested the databases (after it starts serving: the command waits for that,
+        # and so does the test, on a loaded machine longer than the command's default)
+        def replay_holds_trials() -> int:
+            result = clone.run(status_json, timeout=60)
+            replay = json.loads(result.stdout).get("replay") if result.returncode == 0 else None
+            return (replay or {}).get("trials", 0)
+
+        wait_until(replay_holds_trials, 300, 1.0, what="replay's ingested trials")
         served = json.loads(_ok(clone.run(commands[9])).stdout)
         assert served["actions"] == episode["actions"]
         # the shipped database was imported on another machine: its forces may differ from a

@@ -124,7 +124,9 @@ def test_ingest_sample_and_restart(bus_env, bus_session, namespace, tmp_path, lo
         assert again["stored"] == [] and len(again["duplicates"]) == 3
 
 
-def test_cli_sample_prints_what_trials_episode_prints(bus_env, tmp_path, logs, trials):
+def test_cli_sample_prints_what_trials_episode_prints(
+    bus_env, bus_session, namespace, tmp_path, logs, trials
+):
     database = tmp_path / "db.mcap"
     write_trials(database, [trials["reverse-50639"]])
     away = seasnake("replay", "ingest", str(database), env=bus_env)  # no server yet
@@ -135,17 +137,29 @@ def test_cli_sample_prints_what_trials_episode_prints(bus_env, tmp_path, logs, t
         result = seasnake("replay", *command, env=no_router)
         assert result.returncode == 3 and result.stderr.count("\n") == 1, result.stderr
         assert "cannot reach the Zenoh router" in result.stderr
-    with running_server(bus_env, tmp_path / "data", "--ingest", str(database)):
+    replay = ReplayClient(bus_session, Keys(namespace), timeout=20.0)
+    with running_server(bus_env, tmp_path / "data"):
         args = ["--trial", "reverse-50639", "--window", "3", "--start", "211", "--length", "40"]
         local = seasnake("trials", "episode", str(database), *args, "--json", env=bus_env)
         assert local.returncode == 0, local.stderr
-
-        def served():
-            result = seasnake("replay", "sample", *args, "--json", env=bus_env)
-            return result if result.returncode == 0 else None
-
-        remote = processes.wait_until(served, 60, 0.2, what="the ingested trial")
-        assert remote.stdout == local.stdout
+        wait_trials(replay, 0)
+        # asked before replay holds any trial, the command waits (rate-limited) for the upload
+        command = [sys.executable, "-m", "seasnake.cli.app", "replay", "sample", *args, "--json"]
+        waiting = subprocess.Popen(command, env=bus_env, stdout=subprocess.PIPE, text=True)
+        try:
+            processes.wait_until(
+                lambda: (replay.status() or {}).get("rate_limited", 0) >= 2, 60, 0.2,
+                what="the waiting command's rate-limited requests",
+            )  # fmt: skip
+            assert waiting.poll() is None
+            stored = replay.upload_trials([trials["reverse-50639"]], actor_id="rec", seq=0)
+            assert stored.status == "stored"
+            out, _ = waiting.communicate(timeout=120)
+        finally:
+            waiting.kill()
+        assert waiting.returncode == 0 and out == local.stdout
+        remote = seasnake("replay", "sample", *args, "--json", "--wait", "0", env=bus_env)
+        assert remote.returncode == 0 and remote.stdout == local.stdout
         assert len(json.loads(remote.stdout)["actions"]) == 40
         missing = seasnake(
             "replay", "sample", "--trial", "x", "--window", "0", "--start", "0", env=bus_env

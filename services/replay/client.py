@@ -268,13 +268,26 @@ class ReplayClient:
 
     # ------------------------------------------------------------------ sampling
     def sample_episodes(
-        self, request: EpisodeRequest | None = None, *, timeout: float | None = None, **fields: Any
+        self,
+        request: EpisodeRequest | None = None,
+        *,
+        wait_s: float = 0.0,
+        timeout: float | None = None,
+        **fields: Any,
     ) -> tuple[EpisodeBatch, dict[str, np.ndarray]]:
         """Trial episodes from the episode table (``request``, or its fields as keywords;
-        ``error`` set in the header when the request could not be served)."""
+        ``error`` set in the header when the request could not be served). With ``wait_s`` > 0,
+        ``rate_limited`` replies (a table still empty: replay ingests its databases after it
+        starts serving) are retried until that many seconds have passed."""
         request = request if request is not None else EpisodeRequest(**fields)
-        reply = self._ask(self.keys.replay_sample_episodes, encode(request), timeout)
-        return decode(reply, EpisodeBatch)
+        frame = encode(request)
+        deadline = time.monotonic() + wait_s
+        while True:
+            reply = self._ask(self.keys.replay_sample_episodes, frame, timeout)
+            header, arrays = decode(reply, EpisodeBatch)
+            if not header.error.startswith(RATE_LIMITED) or time.monotonic() >= deadline:
+                return header, arrays
+            time.sleep(min(0.25, max(0.0, deadline - time.monotonic())))
 
     def sample_transitions(
         self,
