@@ -13,6 +13,7 @@ from __future__ import annotations
 import multiprocessing
 import os
 from collections.abc import Callable, Iterable, Iterator
+from contextlib import contextmanager
 from typing import Any
 
 
@@ -46,3 +47,13 @@ def pool_imap(
 def pool_map(function: Callable[[Any], Any], jobs: Iterable[Any], workers: int) -> list[Any]:
     """:func:`pool_imap` collected into a list, in job order."""
     return list(pool_imap(function, jobs, workers))
+
+
+@contextmanager
+def worker_pool(workers: int) -> Iterator[Any]:
+    """A pool of ``workers`` processes kept for many rounds of jobs (a training loop's
+    rollouts: starting workers costs seconds of imports each time), terminated on leaving."""
+    if workers < 1:
+        raise ValueError(f"workers must be >= 1, got {workers}")
+    with _context().Pool(workers, initializer=_worker_init) as pool:
+        yield pool

@@ -104,6 +104,17 @@ class ShapeController:
         self._set_windows(p_left, p_right, a[:-1], a[1:])
         self._refresh_body()
 
+    def set_desired_shape(self, amplitude: float, frequency: float) -> None:
+        """Every window's desired shape x to (``amplitude``, ``frequency``): an exploring start
+        for training, applied after :meth:`reset` (the first step commands it)."""
+        if not (amplitude >= _MIN_AMPLITUDE and frequency >= _MIN_FREQUENCY):
+            raise ValueError(
+                f"desired shape ({amplitude}, {frequency}) is below the robot's limits "
+                f"({_MIN_AMPLITUDE}, {_MIN_FREQUENCY})"
+            )
+        w = self._w
+        self._x = np.concatenate([np.full(w, float(amplitude)), np.full(w, float(frequency))])
+
     def _set_windows(
         self, p_left: list[float], p_right: list[float], s_left: list[float], s_right: list[float]
     ) -> None:

@@ -14,6 +14,8 @@ Arrays are reproducible: ``reset(seed=s)`` seeds the environment, and each reset
 arena from the environment's generator; ``reset(options={"arena_seed": k})`` picks the arena of
 trial ``k`` directly (the arena :func:`seasnake.common.sim_trials.run_compliant_trial` uses for seed
 ``k``), so a policy and the compliant controller can be compared from identical starts.
+``options={"start_shape": (A, O)}`` starts every window's desired shape there instead of the
+controller's (pi/2, 3 pi): exploring starts for training; evaluations never set it.
 
 ``info``: ``position`` (3,) in the logs' frame ``(x, height, y)``, ``progress`` (ground-plane
 distance from the episode's start, m) and ``arena_seed``.
@@ -122,6 +124,9 @@ class SnakeWindowsEnv(gym.Env):
             arena_seed = int(self.np_random.integers(_ARENA_SEEDS))
         arena = sample_arena(arena_seed, self.peg_spec, self.world_spec.body, self._start)
         self._snake.reset(arena)
+        if "start_shape" in options:  # an exploring start: every window's desired (A, O)
+            amplitude, frequency = (float(v) for v in options["start_shape"])
+            self._snake.controller.set_desired_shape(amplitude, frequency)
         self._arena_seed = arena_seed
         self._steps = 0
         self._origin = self._world.position()
