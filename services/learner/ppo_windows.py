@@ -15,6 +15,12 @@ in the pegs' noise unless a critic carries it, so the choices here are about the
 - **Exploring starts**: a training episode may start every window's desired shape at a random
   (A, O) (``start_frequency`` / ``start_amplitude`` ranges), so the critic sees the value of
   shapes the current policy does not reach yet. Evaluation always starts at the nominal shape.
+- **Arena groups** (``group_size``): an iteration's episodes come in groups that share the
+  arena and the start and differ only in the policy's draws. With ``advantage="group"`` a
+  step's advantage is its return to go minus the mean of the other group members' returns
+  to go at the same step: the arena's luck, which no window state predicts (the critic's
+  explained variance stayed near 0 on the first run), cancels, and what is left is what the
+  actions did. ``advantage="gae"`` is the critic's estimate (kept for the comparison).
 - A gamma of 0.995 (200 steps, about one gait cycle of 178 steps), GAE, advantage
   normalisation, a clipped ratio, gradient norms clipped per network, and an early stop of the
   epochs when the approximate KL passes ``target_kl``.
@@ -33,7 +39,7 @@ import math
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 import torch
@@ -60,20 +66,22 @@ class PPOSettings(BaseModel):
     """Every choice of the algorithm, named and defaulted."""
 
     iterations: int = Field(default=200, ge=1)
-    episodes_per_iteration: int = Field(default=4, ge=1)
+    episodes_per_iteration: int = Field(default=8, ge=1)
     episode_seconds: float = Field(default=15.0, gt=0)
     workers: int = Field(default=2, ge=1)
-    gamma: float = Field(default=0.995, gt=0, le=1)
+    gamma: float = Field(default=0.995, ge=0, le=1)
     gae_lambda: float = Field(default=0.95, ge=0, le=1)
     clip: float = Field(default=0.2, gt=0)
-    epochs: int = Field(default=4, ge=1)
+    epochs: int = Field(default=8, ge=1)
     minibatch_steps: int = Field(default=512, ge=1, description="body steps per minibatch")
-    learning_rate: float = Field(default=3e-4, gt=0)
+    learning_rate: float = Field(default=1e-3, gt=0)
     entropy_coef: float = Field(default=0.003, ge=0)
     value_coef: float = Field(default=0.5, gt=0)
     max_grad_norm: float = Field(default=0.5, gt=0)
     target_kl: float | None = Field(default=0.02, gt=0)
     critic_warmup_iterations: int = Field(default=5, ge=0)
+    advantage: Literal["group", "gae"] = "group"
+    group_size: int = Field(default=4, ge=1, description="episodes sharing arena and start")
     start_amplitude: tuple[float, float] | None = Field(default=(1.2, 2.0))
     start_frequency: tuple[float, float] | None = Field(default=(7.0, 10.0))
     validate_every: int = Field(default=10, ge=1)
@@ -155,6 +163,37 @@ def gae(
     return advantages
 
 
+def returns_to_go(rewards: np.ndarray, last_value: float, gamma: float) -> np.ndarray:
+    """Discounted returns of one episode from each step (bootstrapped with ``last_value``)."""
+    returns = np.zeros(len(rewards), dtype=np.float64)
+    running = last_value
+    for t in range(len(rewards) - 1, -1, -1):
+        running = rewards[t] + gamma * running
+        returns[t] = running
+    return returns
+
+
+def group_advantages(returns: list[np.ndarray]) -> list[np.ndarray]:
+    """Each episode's returns minus the mean of the other group members' at the same step
+    (leave-one-out; steps past a shorter member's end use the members still running, and a
+    step no other member reached has no comparison: advantage 0)."""
+    if len(returns) == 1:
+        return [r - r.mean() for r in returns]
+    length = max(len(r) for r in returns)
+    table = np.full((len(returns), length), np.nan)
+    for k, r in enumerate(returns):
+        table[k, : len(r)] = r
+    present = np.isfinite(table)
+    total, count = np.where(present, table, 0.0).sum(0), present.sum(0)
+    out = []
+    for r in returns:
+        n = len(r)
+        others = count[:n] - 1
+        baseline = np.where(others > 0, (total[:n] - r) / np.maximum(others, 1), r)
+        out.append(r - baseline)
+    return out
+
+
 def _parameters(module: nn.Module) -> list[nn.Parameter]:
     return list(module.parameters())
 
@@ -169,6 +208,7 @@ def update(
 ) -> dict[str, float]:
     """PPO epochs on one iteration's episodes (value-only when ``policy_step`` is False)."""
     states_list, actions_list, advantages_list, returns_list = [], [], [], []
+    discounted: list[np.ndarray] = []
     with torch.no_grad():
         for episode in episodes:
             states = torch.as_tensor(episode["states"])
@@ -179,10 +219,19 @@ def update(
             episode_advantages = gae(
                 episode["rewards"], episode_values, last, settings.gamma, settings.gae_lambda
             )
+            discounted.append(returns_to_go(episode["rewards"], last, settings.gamma))
             states_list.append(states)
             actions_list.append(torch.as_tensor(episode["actions"]))
             advantages_list.append(torch.as_tensor(episode_advantages))
             returns_list.append(torch.as_tensor(episode_advantages + episode_values))
+        if settings.advantage == "group":
+            size = settings.group_size
+            grouped = [
+                a
+                for g in range(0, len(discounted), size)
+                for a in group_advantages(discounted[g : g + size])
+            ]
+            advantages_list = [torch.as_tensor(a, dtype=torch.float32) for a in grouped]
         states = torch.cat(states_list)
         actions = torch.cat(actions_list)
         advantages = torch.cat(advantages_list)
@@ -221,10 +270,10 @@ def update(
             nn.utils.clip_grad_norm_(actor_params, settings.max_grad_norm)
             nn.utils.clip_grad_norm_(critic_params, settings.max_grad_norm)
             optimizer.step()
-            stats["value_loss"].append(float(value_loss))
+            stats["value_loss"].append(value_loss.item())
             stats["clipped"].append(clipped)
             stats["kl"].append(kl)
-            stats["entropy"].append(float(entropy))
+            stats["entropy"].append(entropy.item())
         if policy_step and settings.target_kl is not None and stats["kl"][-1] > settings.target_kl:
             stopped_early = True
             break
@@ -247,15 +296,17 @@ def _episode_jobs(
     rng = np.random.default_rng([settings.seed, iteration, 0x9905])
     spec, params = model.spec.model_dump(mode="json"), model.flat_params()
     jobs = []
-    for _ in range(settings.episodes_per_iteration):
-        start_shape = None
-        if settings.start_frequency is not None or settings.start_amplitude is not None:
-            a_range = settings.start_amplitude or (math.pi / 2, math.pi / 2)
-            o_range = settings.start_frequency or (3 * math.pi, 3 * math.pi)
-            start_shape = (float(rng.uniform(*a_range)), float(rng.uniform(*o_range)))
+    for k in range(settings.episodes_per_iteration):
+        if k % settings.group_size == 0:  # a new group: its arena and start
+            arena_seed = int(rng.integers(2**31 - 1))
+            start_shape = None
+            if settings.start_frequency is not None or settings.start_amplitude is not None:
+                a_range = settings.start_amplitude or (math.pi / 2, math.pi / 2)
+                o_range = settings.start_frequency or (3 * math.pi, 3 * math.pi)
+                start_shape = (float(rng.uniform(*a_range)), float(rng.uniform(*o_range)))
         jobs.append({
             "spec": spec, "params": params, "seconds": settings.episode_seconds,
-            "arena_seed": int(rng.integers(2**31 - 1)), "action_seed": int(rng.integers(2**63)),
+            "arena_seed": arena_seed, "action_seed": int(rng.integers(2**63)),
             "start_shape": start_shape, "greedy": False,
         })  # fmt: skip
     return jobs
