@@ -20,8 +20,7 @@ import json
 
 import numpy as np
 
-from seasnake.common.envs.snake_windows import SnakeWindowsEnv
-from seasnake.common.evaluation import evaluation_seeds
+from seasnake.common.evaluation import evaluation_seeds, policy_positions
 from seasnake.common.process_pool import pool_imap
 from seasnake.common.shape_control import NO_CHANGE
 from seasnake.common.window_mdp import cycles_per_metre
@@ -42,24 +41,22 @@ def setpoint_actions(states: np.ndarray, a_star: float, o_star: float) -> np.nda
     return (3 * i_a + i_o).astype(np.int64)
 
 
+class SetpointPolicy:
+    """Every window one increment toward (A*, O*) per step (a :class:`WindowPolicy`)."""
+
+    def __init__(self, a_star: float, o_star: float) -> None:
+        self.a_star, self.o_star = a_star, o_star
+
+    def act(self, obs: np.ndarray, greedy: bool = False) -> np.ndarray:
+        return setpoint_actions(obs, self.a_star, self.o_star)
+
+
 def run_setpoint(job: tuple[float, float, int, float]) -> tuple[float, float, int, float]:
-    """(A*, O*, arena seed, cycles/m) of one 15-s run (worker-process entry)."""
+    """(A*, O*, arena seed, cycles/m) of one 15-s run (worker-process entry), scored as
+    ``common/evaluation.py`` scores a learned policy."""
     a_star, o_star, arena_seed, seconds = job
-    env = SnakeWindowsEnv(episode_seconds=seconds)
-    try:
-        states, info = env.reset(options={"arena_seed": arena_seed})
-        positions = [info["position"]]
-        done = False
-        while not done:
-            states, _, terminated, truncated, info = env.step(
-                setpoint_actions(states, a_star, o_star)
-            )
-            positions.append(info["position"])
-            done = terminated or truncated
-    finally:
-        env.close()
-    # Position when each step began, as evaluation.py scores a run.
-    return a_star, o_star, arena_seed, cycles_per_metre(np.array(positions[:-1]))
+    positions = policy_positions(SetpointPolicy(a_star, o_star), arena_seed, seconds, True)
+    return a_star, o_star, arena_seed, cycles_per_metre(positions)
 
 
 def main() -> None:

@@ -19,7 +19,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
@@ -126,10 +126,17 @@ def _compliant_positions(arena_seed: int, seconds: float) -> np.ndarray:
     return trial.position
 
 
-def _policy_positions(
-    model: ActorCritic | None, arena_seed: int, seconds: float, greedy: bool
+class WindowPolicy(Protocol):
+    """Anything that chooses the windows' actions: ``act((6, 7) states, greedy) -> (6,)``."""
+
+    def act(self, obs: np.ndarray, greedy: bool = False) -> np.ndarray: ...
+
+
+def policy_positions(
+    model: WindowPolicy | None, arena_seed: int, seconds: float, greedy: bool
 ) -> np.ndarray:
-    """Positions of a learned policy's run (``model``), or of the open loop (``None``)."""
+    """Positions of a policy's run in ``SnakeWindows-v0`` (a learned ``model``, or any
+    :class:`WindowPolicy`), or of the open loop (``None``), from the nominal start."""
     import torch
 
     from seasnake.common.envs.snake_windows import SnakeWindowsEnv
@@ -192,7 +199,7 @@ def _run(
 ) -> np.ndarray:
     if name == COMPLIANT:
         return _compliant_positions(arena_seed, seconds)
-    return _policy_positions(model, arena_seed, seconds, greedy)
+    return policy_positions(model, arena_seed, seconds, greedy)
 
 
 def _one_trial(job: tuple[str, int, float, bool]) -> tuple[float, float]:
