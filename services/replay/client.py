@@ -26,7 +26,7 @@ import time
 from collections import deque
 from collections.abc import Iterable, Mapping
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, TypeVar
 
 import numpy as np
 import zenoh
@@ -48,6 +48,8 @@ if TYPE_CHECKING:
     from seasnake.common.trial_db import Trial
 
 RATE_LIMITED = "rate_limited"
+#: The header of a sample reply (both carry ``error``).
+Batch = TypeVar("Batch", EpisodeBatch, TransitionBatch)
 
 
 def _wait(condition: Any, timeout: float, interval: float = 0.01) -> bool:
@@ -280,14 +282,8 @@ class ReplayClient:
         ``rate_limited`` replies (a table still empty: replay ingests its databases after it
         starts serving) are retried until that many seconds have passed."""
         request = request if request is not None else EpisodeRequest(**fields)
-        frame = encode(request)
-        deadline = time.monotonic() + wait_s
-        while True:
-            reply = self._ask(self.keys.replay_sample_episodes, frame, timeout)
-            header, arrays = decode(reply, EpisodeBatch)
-            if not header.error.startswith(RATE_LIMITED) or time.monotonic() >= deadline:
-                return header, arrays
-            time.sleep(min(0.25, max(0.0, deadline - time.monotonic())))
+        key = self.keys.replay_sample_episodes
+        return self._sample(key, encode(request), EpisodeBatch, wait_s, timeout, pause_s=0.25)
 
     def sample_transitions(
         self,
@@ -303,14 +299,26 @@ class ReplayClient:
         seconds have passed (the server itself holds each request up to its
         ``sample_timeout_s``); the last reply is returned, ``error`` set if it still failed."""
         request = request if request is not None else TransitionRequest(**fields)
-        frame = encode(request)
+        key = self.keys.replay_sample_transitions
+        return self._sample(key, encode(request), TransitionBatch, wait_s, timeout, pause_s=0.05)
+
+    def _sample(
+        self,
+        key: str,
+        frame: bytes,
+        header_type: type[Batch],
+        wait_s: float,
+        timeout: float | None,
+        pause_s: float,
+    ) -> tuple[Batch, dict[str, np.ndarray]]:
+        """Ask ``key`` until the reply is not ``rate_limited`` or ``wait_s`` has passed
+        (``pause_s`` between asks); the last reply."""
         deadline = time.monotonic() + wait_s
         while True:
-            reply = self._ask(self.keys.replay_sample_transitions, frame, timeout)
-            header, arrays = decode(reply, TransitionBatch)
+            header, arrays = decode(self._ask(key, frame, timeout), header_type)
             if not header.error.startswith(RATE_LIMITED) or time.monotonic() >= deadline:
                 return header, arrays
-            time.sleep(min(0.05, max(0.0, deadline - time.monotonic())))
+            time.sleep(min(pause_s, max(0.0, deadline - time.monotonic())))
 
     # ------------------------------------------------------------------ status
     def status(self) -> dict[str, Any] | None:
