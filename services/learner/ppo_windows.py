@@ -128,15 +128,16 @@ def run_episode(job: dict[str, Any]) -> dict[str, Any]:
         rewards.append(reward)
         positions.append(info["position"])
         done = terminated or truncated
+    window_states = np.asarray(states, dtype=np.float32)
     return {
-        "states": np.asarray(states, dtype=np.float32),
+        "states": window_states,
         "actions": np.asarray(actions, dtype=np.int64),
         "rewards": np.asarray(rewards, dtype=np.float32),
         "final_state": np.asarray(obs, dtype=np.float32),
         "terminated": bool(terminated),
         "cycles_per_m": cycles_per_metre(np.asarray(positions[:-1])),
-        "mean_frequency": float(np.mean(np.asarray(states)[:, :, 2])),
-        "mean_amplitude": float(np.mean(np.asarray(states)[:, :, 1])),
+        "mean_frequency": float(window_states[:, :, 2].mean()),
+        "mean_amplitude": float(window_states[:, :, 1].mean()),
     }
 
 
@@ -194,10 +195,6 @@ def group_advantages(returns: list[np.ndarray]) -> list[np.ndarray]:
     return out
 
 
-def _parameters(module: nn.Module) -> list[nn.Parameter]:
-    return list(module.parameters())
-
-
 def update(
     model: ActorCritic,
     optimizer: torch.optim.Optimizer,
@@ -242,7 +239,7 @@ def update(
     norm_adv = (advantages - advantages.mean()) / (advantages.std() + 1e-8)
     steps = len(states)
     stats: dict[str, list[float]] = {k: [] for k in ("value_loss", "clipped", "kl", "entropy")}
-    actor_params, critic_params = _parameters(model.actor), _parameters(model.critic)
+    actor_params, critic_params = list(model.actor.parameters()), list(model.critic.parameters())
     stopped_early = False
     for _ in range(settings.epochs):
         order = torch.randperm(steps, generator=generator)
