@@ -24,8 +24,12 @@ def main() -> None:
     parser.add_argument("--iterations", type=int, default=PPOSettings().iterations)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--no-exploring-starts", action="store_true")
+    parser.add_argument(
+        "--select-by", choices=["greedy", "sampled"], default=PPOSettings().select_by,
+        help="which validation score picks best.pt",
+    )  # fmt: skip
     args = parser.parse_args()
-    settings = PPOSettings(iterations=args.iterations, seed=args.seed)
+    settings = PPOSettings(iterations=args.iterations, seed=args.seed, select_by=args.select_by)
     if args.no_exploring_starts:
         settings = settings.model_copy(update={"start_amplitude": None, "start_frequency": None})
     start = load_policy(args.start) if args.start else None

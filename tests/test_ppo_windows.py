@@ -131,7 +131,9 @@ def test_a_short_run_writes_progress_and_checkpoints_and_resumes(tmp_path):
     rows = [json.loads(line) for line in (tmp_path / "progress.jsonl").read_text().splitlines()]
     assert [r["iteration"] for r in rows] == [1, 2]
     assert [r["policy_step"] for r in rows] == [False, True]
-    assert math.isfinite(rows[1]["validation_mean"]) and rows[1]["validation_mean"] > 0
+    for mode in ("validation", "validation_sampled"):  # greedy and sampled both recorded
+        assert math.isfinite(rows[1][f"{mode}_mean"]) and rows[1][f"{mode}_mean"] > 0
+    assert all(0.0 <= r["grad_clipped"] <= 1.0 for r in rows)
     assert all(6.5 < r["mean_frequency"] < 10.5 for r in rows)  # exploring starts in (7, 10)
     best = load_policy(tmp_path / "best.pt")
     assert isinstance(best, ActorCritic) and best.spec.rows == 6

@@ -28,8 +28,12 @@ in the pegs' noise unless a critic carries it, so the choices here are about the
 Rollouts run in a pool of worker processes, each a whole 15-s episode with a numpy copy of
 the actor; the update runs here. Every iteration appends a JSON line to ``progress.jsonl`` and
 writes a learner checkpoint (``seasnake eval --policy`` scores it); a run resumes from its
-newest checkpoint. Validation (greedy, on ``validation_seed``'s arrays, never an evaluation
-set's) picks ``best.pt``.
+newest checkpoint. Validation, greedy and sampled, on ``validation_seed``'s arrays (never an
+evaluation set's) picks ``best.pt`` by ``select_by``: sampled by default, because the greedy
+choice of a policy that is still far from deterministic (entropy 1.8-1.9 of ln 9 = 2.2 after
+150 iterations) is an integrator's bang-bang: a small change of the logits flips the argmax and
+the shape drifts to a bound. On the second seed's checkpoint of iteration 20 the 10 arrays gave
+3.82 greedy and 2.80 sampled (docs/results.md).
 """
 
 from __future__ import annotations
@@ -87,6 +91,7 @@ class PPOSettings(BaseModel):
     validate_every: int = Field(default=10, ge=1)
     validation_arrays: int = Field(default=10, ge=1)
     validation_seed: int = VALIDATION_SEED
+    select_by: Literal["greedy", "sampled"] = "sampled"
     seed: int = 0
 
 
@@ -238,7 +243,9 @@ def update(
         old_values = body_values(model, states)
     norm_adv = (advantages - advantages.mean()) / (advantages.std() + 1e-8)
     steps = len(states)
-    stats: dict[str, list[float]] = {k: [] for k in ("value_loss", "clipped", "kl", "entropy")}
+    stats: dict[str, list[float]] = {
+        k: [] for k in ("value_loss", "clipped", "kl", "entropy", "grad_clipped")
+    }
     actor_params, critic_params = list(model.actor.parameters()), list(model.critic.parameters())
     stopped_early = False
     for _ in range(settings.epochs):
@@ -264,13 +271,15 @@ def update(
                 loss = loss - surrogate.mean() - settings.entropy_coef * entropy
             optimizer.zero_grad()
             loss.backward()
-            nn.utils.clip_grad_norm_(actor_params, settings.max_grad_norm)
-            nn.utils.clip_grad_norm_(critic_params, settings.max_grad_norm)
+            actor_norm = nn.utils.clip_grad_norm_(actor_params, settings.max_grad_norm)
+            critic_norm = nn.utils.clip_grad_norm_(critic_params, settings.max_grad_norm)
+            norm = float(actor_norm) if policy_step else float(critic_norm)
             optimizer.step()
             stats["value_loss"].append(value_loss.item())
             stats["clipped"].append(clipped)
             stats["kl"].append(kl)
             stats["entropy"].append(entropy.item())
+            stats["grad_clipped"].append(float(norm > settings.max_grad_norm))
         if policy_step and settings.target_kl is not None and stats["kl"][-1] > settings.target_kl:
             stopped_early = True
             break
@@ -309,14 +318,30 @@ def _episode_jobs(
     return jobs
 
 
-def _validation_jobs(model: ActorCritic, settings: PPOSettings) -> list[dict[str, Any]]:
+def _validation_jobs(
+    model: ActorCritic, settings: PPOSettings, greedy: bool
+) -> list[dict[str, Any]]:
+    """The validation arrays from the nominal start; sampled runs draw from a seed fixed per
+    array, so that two checkpoints are compared on the same draws."""
     spec, params = model.spec.model_dump(mode="json"), model.flat_params()
     seeds = evaluation_seeds(settings.validation_seed, settings.validation_arrays)
     return [
-        {"spec": spec, "params": params, "seconds": 15.0, "arena_seed": s, "action_seed": 0,
-         "start_shape": None, "greedy": True}
+        {"spec": spec, "params": params, "seconds": 15.0, "arena_seed": s, "action_seed": s,
+         "start_shape": None, "greedy": greedy}
         for s in seeds
     ]  # fmt: skip
+
+
+def _validate(pool: Any, model: ActorCritic, settings: PPOSettings) -> dict[str, float]:
+    """Mean, median and mean spatial frequency of greedy and of sampled validation runs."""
+    row: dict[str, float] = {}
+    for mode, greedy in (("", True), ("_sampled", False)):
+        runs = pool.map(run_episode, _validation_jobs(model, settings, greedy), 1)
+        scores = [r["cycles_per_m"] for r in runs]
+        row[f"validation{mode}_mean"] = float(np.mean(scores))
+        row[f"validation{mode}_median"] = float(np.median(scores))
+        row[f"validation{mode}_frequency"] = float(np.mean([r["mean_frequency"] for r in runs]))
+    return row
 
 
 def train(
@@ -370,14 +395,14 @@ def train(
             }
             counters["iteration"] = iteration + 1
             if counters["iteration"] % settings.validate_every == 0:
-                runs = pool.map(run_episode, _validation_jobs(model, settings), 1)
-                scores = [r["cycles_per_m"] for r in runs]
-                row["validation_mean"] = float(np.mean(scores))
-                row["validation_median"] = float(np.median(scores))
-                row["validation_frequency"] = float(np.mean([r["mean_frequency"] for r in runs]))
+                row.update(_validate(pool, model, settings))
+                score = row[
+                    "validation_mean" if settings.select_by == "greedy"
+                    else "validation_sampled_mean"
+                ]  # fmt: skip
                 best = counters["best_validation"]
-                if best is None or row["validation_mean"] < best:
-                    counters["best_validation"] = row["validation_mean"]
+                if best is None or score < best:
+                    counters["best_validation"] = score
                     counters["best_iteration"] = counters["iteration"]
                     save_checkpoint(
                         out / "best.pt", model=model, optimizer=None,
