@@ -12,13 +12,19 @@ from seasnake.services.experiments.settings import OnlineSettings
 @settings_command(
     OnlineSettings,
     "run", Flag("out", "--out", "-o"), Flag("budget_s", "--budget"), "workers",
-    "checkpoint_every", "recorder_seconds",
+    "checkpoint_every", "recorder_seconds", "algorithm", "start", "iterations", "seed",
 )  # fmt: skip
 def online(settings: OnlineSettings) -> None:
-    """Start the learner from the run's offline policy and train online in simulation (body +
-    6 window workers, the recorder growing the trial database) for BUDGET seconds; score the
-    online policy on the run's evaluation set A against the offline policy and the compliant
-    controller. Numbers in OUT/online.json, the figure in OUT/online.png."""
+    """Start from the run's offline policy and train online in simulation. a3c (default): the
+    learner with body + 6 window workers, the recorder growing the trial database, for BUDGET
+    seconds; scored on set A against the offline policy and the compliant controller
+    (OUT/online.json, OUT/online.png). ppo: PPO for the six windows in one process for
+    ITERATIONS; its validation-selected policy scored on sets A and B, greedy and sampled,
+    against the offline policy, compliant and the open loop (OUT/online-ppo.json,
+    OUT/online-ppo.png, OUT/tensorboard)."""
+    if settings.algorithm == "ppo":
+        _online_ppo(settings)
+        return
     from seasnake.services.experiments.online import run_online
 
     out = settings.out
@@ -42,6 +48,32 @@ def online(settings: OnlineSettings) -> None:
     if v["vs_compliant"] is not None:
         typer.echo("  " + describe("online", v["vs_compliant"], "compliant"))
     typer.echo(f"results: {out / 'online.json'}, {out / 'online.png'}")
+
+
+def _online_ppo(settings: OnlineSettings) -> None:
+    from seasnake.common.comparison import describe
+    from seasnake.services.experiments.online_ppo import run_online_ppo
+    from seasnake.services.learner.ppo_windows import PPOSettings
+
+    ppo = PPOSettings(iterations=settings.iterations, seed=settings.seed, select_by="sampled")
+    document = run_online_ppo(
+        settings.run, settings.out, ppo, start=settings.start, workers=settings.workers,
+        echo=typer.echo,
+    )  # fmt: skip
+    training = document["training"]
+    typer.echo(
+        f"PPO from {document['start']}: {training['episodes']} episodes; selected iteration "
+        f"{training['best_iteration']} (sampled validation {training['best_validation']:.2f} "
+        "cycles/m)"
+    )
+    for name, entry in document["sets"].items():
+        for mode in ("greedy", "sampled"):
+            for baseline in ("compliant", "open_loop", "offline"):
+                comparison = entry.get(f"{mode}_vs_{baseline}")
+                if comparison is not None:
+                    label = baseline.replace("_", " ")
+                    typer.echo(f"  {name}: " + describe(f"PPO {mode}", comparison, label))
+    typer.echo(f"results: {settings.out / 'online-ppo.json'}, {settings.out / 'online-ppo.png'}")
 
 
 def register(app: typer.Typer) -> None:

@@ -90,6 +90,10 @@ EXPECTED: dict[str, dict[str, tuple[str, Any, str | None]]] = {
         "--workers": ("workers", None, None),
         "--checkpoint-every": ("checkpoint_every", 500, None),
         "--recorder-seconds": ("recorder_seconds", None, None),
+        "--algorithm": ("algorithm", "a3c", None),
+        "--start": ("start", "offline", None),
+        "--iterations": ("iterations", 80, None),
+        "--seed": ("seed", 0, None),
     },
 }
 #: options that are the bus's (BusSettings, read by common/session_file.client_bus), not the

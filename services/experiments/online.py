@@ -66,7 +66,7 @@ WINDOWS = 6
 STAGES = ["start", "training", "evaluation"]
 
 
-def _offline_checkpoint(run: Path) -> Path:
+def offline_checkpoint(run: Path) -> Path:
     """The checkpoint the run's ``evaluation.json`` scored (found in the run's own folder
     when the run was moved)."""
     recorded = Path(read_json(run / "evaluation.json")["checkpoint"])
@@ -142,7 +142,7 @@ def run_online(
         out,
         {
             "run": str(run),
-            "offline_checkpoint_sha256": sha256_of(_offline_checkpoint(run)),
+            "offline_checkpoint_sha256": sha256_of(offline_checkpoint(run)),
             "sim_db_sha256": sha256_of(run / "db" / "sim.mcap"),
         },
     )
@@ -166,7 +166,7 @@ def run_online(
 def _start_stage(run: Path, out: Path) -> None:
     from seasnake.common.checkpoints import checkpoint_name, load_checkpoint
 
-    source = _offline_checkpoint(run)
+    source = offline_checkpoint(run)
     payload = load_checkpoint(source)  # a readable learner checkpoint, or a clear error
     version = int(payload["version"])
     target = out / "training" / "checkpoints" / checkpoint_name(version)

@@ -162,6 +162,38 @@ def online_figure(document: dict[str, Any], rows: list[dict[str, Any]], path: Pa
     _save(fig, path)
 
 
+def ppo_curves_figure(rows: list[dict[str, Any]], path: Path) -> None:
+    """The PPO run's curves from its ``progress.jsonl`` rows: validation (greedy and sampled),
+    the critic, the policy's entropy, and the step's size (clipped fraction, KL)."""
+    plt = _pyplot()
+
+    def series(column: str) -> tuple[list[int], list[float]]:
+        points = [(r["iteration"], r[column]) for r in rows if r.get(column) is not None]
+        return [a for a, _ in points], [float(b) for _, b in points]
+
+    panels = [
+        ("validation (10 development arrays)", "cycles/m (lower is better)",
+         [("validation_mean", "greedy"), ("validation_sampled_mean", "sampled")]),
+        ("critic", "value loss", [("value_loss", "value loss")]),
+        ("critic", "explained variance", [("explained_variance", "explained variance")]),
+        ("policy", "entropy (nats)", [("entropy", "entropy")]),
+        ("step", "fraction", [("clipped", "ratio clipped"), ("grad_clipped", "grad norm clipped")]),
+        ("step", "KL to the rollout policy", [("kl", "approx. KL")]),
+    ]  # fmt: skip
+    fig, axes = plt.subplots(2, 3, figsize=(14, 6.5))
+    for ax, (title, ylabel, columns) in zip(axes.flat, panels, strict=True):
+        for column, label in columns:
+            x, y = series(column)
+            ax.plot(x, y, marker="." if len(x) < 40 else None, label=label)
+        ax.set_title(title)
+        ax.set_xlabel("iteration")
+        ax.set_ylabel(ylabel)
+        if len(columns) > 1:
+            ax.legend(fontsize=8)
+    fig.suptitle("online PPO for the six windows")
+    _save(fig, path)
+
+
 def ablations_figure(document: dict[str, Any], path: Path) -> None:
     """Each ablation's learned policy on set A beside the compliant controller."""
     plt = _pyplot()

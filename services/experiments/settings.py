@@ -95,3 +95,13 @@ class OnlineSettings(BaseModel):
         default=None, ge=0.1, description="length of each recorded trial (default: the run's)"
     )
     status_every_s: float = Field(default=10.0, gt=0, description="seconds between status rows")
+    algorithm: Literal["a3c", "ppo"] = Field(
+        default="a3c",
+        description="a3c: the robot's shape (body + 6 window workers, recorder) for --budget "
+        "seconds; ppo: services/learner/ppo_windows.py in one process for --iterations",
+    )
+    start: Literal["offline", "scratch"] = Field(
+        default="offline", description="PPO's start: the run's offline policy, or fresh weights"
+    )
+    iterations: int = Field(default=80, ge=1, description="PPO iterations (--algorithm ppo)")
+    seed: int = Field(default=0, description="PPO's seed (--algorithm ppo)")
