@@ -17,7 +17,7 @@ from processes import REPO
 from session_helpers import processes_with_env
 
 
-# 25 s of training, then 30 simulated 15-s trials on a busy machine (the simulated database is
+# 25 s of training, then 40 simulated 15-s trials on a busy machine (the simulated database is
 # the fixture's)
 @pytest.mark.timeout(1500)
 def test_default_session_trains_the_window_policy_and_scores_it_against_compliant(
@@ -49,10 +49,16 @@ def test_default_session_trains_the_window_policy_and_scores_it_against_complian
     assert re.search(r"learned vs open loop: \d+\.\d % (fewer|more) cycles/m", output), output
     rows = {
         name: [float(v) for v in values.split()]
-        for name, values in re.findall(r"^ +(learned|compliant|open loop): mean .*\| ([\d. ]+)$",
-                                       output, flags=re.MULTILINE)
+        for name, values in re.findall(
+            r"^ +(learned|sampled|compliant|open loop): mean .*\| ([\d. ]+)$", output,
+            flags=re.MULTILINE,
+        )
     }  # fmt: skip
-    assert set(rows) == {"learned", "compliant", "open loop"}, output
+    assert set(rows) == {"learned", "sampled", "compliant", "open loop"}, output
+    sampled = re.search(
+        r"learned \(sampled\) vs compliant: \d+\.\d % (fewer|more) cycles/m", output
+    )
+    assert sampled, output
     # finite scores above 1 on every array; no upper bound for a policy trained for 25 s,
     # which may jam in an array (the calibrated simulator's open loop reaches 48)
     assert all(len(v) == 10 and min(v) > 1.0 for v in rows.values()), rows

@@ -98,8 +98,9 @@ def summarize(
 def _snake_evaluation(
     checkpoint: Path, checkpoint_dir: Path | None, spec: EvaluationSpec
 ) -> list[str]:
-    """The final policy (greedy), the compliant controller and the open loop on the same
-    ``spec.trials`` simulated arrays from identical starts, compared array by array."""
+    """The final policy (greedy, and sampled as the released code ran it), the compliant
+    controller and the open loop on the same ``spec.trials`` simulated arrays from identical
+    starts, compared array by array. The verdict line is the greedy policy's."""
     from seasnake.common.comparison import describe, paired, summary
     from seasnake.common.evaluation import COMPLIANT, OPEN_LOOP, evaluate_many
 
@@ -107,8 +108,12 @@ def _snake_evaluation(
         [checkpoint, COMPLIANT, OPEN_LOOP], trials=spec.trials, seed=spec.seed,
         seconds=spec.seconds, workers=spec.workers, names=["learned", COMPLIANT, "open loop"],
     )  # fmt: skip
+    (sampled,) = evaluate_many(
+        [checkpoint], trials=spec.trials, seed=spec.seed, seconds=spec.seconds,
+        workers=spec.workers, names=["sampled"], greedy=False,
+    )  # fmt: skip
     lines = []
-    for result in (learned, compliant, open_loop):
+    for result in (learned, sampled, compliant, open_loop):
         stats = summary(result.trials)
         lines.append(
             f"  {result.name:>9}: mean {stats['mean']:.2f}, median {stats['median']:.2f}, "
@@ -117,6 +122,9 @@ def _snake_evaluation(
     vs_compliant = paired(learned.trials, compliant.trials)
     vs_open_loop = paired(learned.trials, open_loop.trials)
     lines.append("  " + describe("learned", vs_open_loop, "open loop"))
+    lines.append(
+        "  " + describe("learned (sampled)", paired(sampled.trials, compliant.trials), "compliant")
+    )
     figure = _figure(checkpoint_dir, learned, compliant, open_loop)
     verdict = (
         f"evaluation: {spec.trials} simulated {spec.seconds:.0f}-s arrays (seed {spec.seed}), "
