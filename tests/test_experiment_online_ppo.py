@@ -86,6 +86,8 @@ def test_ppo_starts_from_the_offline_policy_and_scores_both_sets(tmp_path: Path)
     again: list[str] = []
     assert run_online_ppo(run, out, TINY, workers=2, echo=again.append)["sets"] == sets
     assert sum("done before" in line for line in again) == 2
+    with pytest.raises(ValueError, match="another source"):  # another seed: not resumed
+        run_online_ppo(run, out, TINY.model_copy(update={"seed": 1}), workers=2)
 
 
 def test_too_few_iterations_to_validate_are_refused(tmp_path: Path) -> None:

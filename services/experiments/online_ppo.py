@@ -75,7 +75,10 @@ def run_online_ppo(
     workers: int | None = None,
     echo: Callable[[str], None] = print,
 ) -> dict[str, Any]:
-    """Train from the run's offline policy and score; returns (and writes) the document."""
+    """Train from the run's offline policy (or from scratch) and score; returns (and writes)
+    the document. ``out`` resumes only with the same run, start and PPO settings (its
+    ``source.json``): a different seed or learning rate would otherwise go on silently from
+    another run's checkpoints."""
     ppo = ppo if ppo is not None else PPOSettings()
     if ppo.iterations < ppo.validate_every:
         raise ValueError(
@@ -90,7 +93,13 @@ def run_online_ppo(
     offline = offline_checkpoint(run)
     out.mkdir(parents=True, exist_ok=True)
     bind_source(
-        out, {"run": str(run), "offline_checkpoint_sha256": sha256_of(offline), "start": start}
+        out,
+        {
+            "run": str(run),
+            "offline_checkpoint_sha256": sha256_of(offline),
+            "start": start,
+            "ppo": json.loads(ppo.model_dump_json(exclude={"iterations", "workers"})),
+        },
     )
     runner = StageRunner(out, echo)
     with sigterm_as_interrupt():
