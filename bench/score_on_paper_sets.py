@@ -16,8 +16,7 @@ import json
 import time
 from pathlib import Path
 
-from seasnake.common.comparison import paired, summary
-from seasnake.common.evaluation import evaluate_many
+from seasnake.services.experiments.online_ppo import score_against
 
 RESULTS = Path(__file__).resolve().parents[1] / "docs" / "paper" / "results.json"
 
@@ -36,18 +35,21 @@ def main() -> None:
         reference = sets[name]
         for mode in args.modes.split(","):
             began = time.monotonic()
-            (result,) = evaluate_many(
-                [args.policy], trials=len(reference["arena_seeds"]), seed=reference["seed"],
-                seconds=reference["seconds"], workers=args.workers, greedy=mode == "greedy",
-            )  # fmt: skip
-            if result.arena_seeds != reference["arena_seeds"]:
-                raise RuntimeError(f"{name}: not the arrays of {RESULTS}")
             offline = reference["learned" if mode == "greedy" else "learned_sampled"]
+            scored = score_against(
+                args.policy, seed=reference["seed"], trials=len(reference["arena_seeds"]),
+                seconds=reference["seconds"], workers=args.workers, greedy=mode == "greedy",
+                baselines={
+                    "compliant": reference["compliant"]["trials"],
+                    "open_loop": reference["open_loop"]["trials"],
+                    "offline": offline["trials"],
+                },
+            )  # fmt: skip
+            if scored["arena_seeds"] != reference["arena_seeds"]:
+                raise RuntimeError(f"{name}: not the arrays of {RESULTS}")
             row = {
-                "policy": summary(result.trials),
-                "vs_compliant": paired(result.trials, reference["compliant"]["trials"]),
-                "vs_open_loop": paired(result.trials, reference["open_loop"]["trials"]),
-                "vs_offline": paired(result.trials, offline["trials"]),
+                "policy": scored["policy"],
+                **{f"vs_{label}": comparison for label, comparison in scored["vs"].items()},
                 "seconds": round(time.monotonic() - began, 1),
             }
             document[f"{name}:{mode}"] = row

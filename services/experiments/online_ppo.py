@@ -171,12 +171,38 @@ def _counters(path: Path) -> dict[str, Any]:
     return dict(load_checkpoint(path).get("counters") or {})
 
 
-def _evaluate(
-    run: Path, settings: PaperSettings, out: Path, workers: int, echo: Callable[[str], None]
-) -> None:
+def score_against(
+    policy: Path,
+    *,
+    seed: int,
+    trials: int,
+    seconds: float,
+    workers: int,
+    greedy: bool,
+    baselines: dict[str, list[float | None] | None],
+) -> dict[str, Any]:
+    """One policy on one evaluation set in one mode: its arrays, its summary, and a paired
+    comparison with each baseline scored on as many arrays (the others are left out)."""
     from seasnake.common.comparison import paired, summary
     from seasnake.common.evaluation import evaluate_many
 
+    (result,) = evaluate_many(
+        [policy], trials=trials, seed=seed, seconds=seconds, workers=workers, greedy=greedy
+    )
+    return {
+        "arena_seeds": result.arena_seeds,
+        "policy": summary(result.trials),
+        "vs": {
+            label: paired(result.trials, scores)
+            for label, scores in baselines.items()
+            if scores is not None and len(scores) == len(result.trials)
+        },
+    }
+
+
+def _evaluate(
+    run: Path, settings: PaperSettings, out: Path, workers: int, echo: Callable[[str], None]
+) -> None:
     best = out / "ppo" / "best.pt"
     calibration = read_json(run / "calibration.json")["sets"]
     offline_sets = read_json(run / "evaluation.json")["sets"]
@@ -184,11 +210,6 @@ def _evaluate(
     for name, (seed, trials, seconds) in _sets(settings).items():
         entry: dict[str, Any] = {"seed": seed, "seconds": seconds}
         for mode, greedy in (("greedy", True), ("sampled", False)):
-            (result,) = evaluate_many(
-                [best], trials=trials, seed=seed, seconds=seconds, workers=workers, greedy=greedy
-            )
-            entry["arena_seeds"] = result.arena_seeds
-            entry[mode] = summary(result.trials)
             baselines = {
                 "compliant": calibration.get(name, {}).get("compliant"),
                 "open_loop": calibration.get(name, {}).get("open_loop"),
@@ -196,10 +217,14 @@ def _evaluate(
                     "learned" if greedy else "learned_sampled"
                 ),
             }
-            for label, baseline in baselines.items():
-                if baseline is None or len(baseline["trials"]) != len(result.trials):
-                    continue
-                entry[f"{mode}_vs_{label}"] = paired(result.trials, baseline["trials"])
+            scored = score_against(
+                best, seed=seed, trials=trials, seconds=seconds, workers=workers, greedy=greedy,
+                baselines={k: None if v is None else v["trials"] for k, v in baselines.items()},
+            )  # fmt: skip
+            entry["arena_seeds"] = scored["arena_seeds"]
+            entry[mode] = scored["policy"]
+            for label, comparison in scored["vs"].items():
+                entry[f"{mode}_vs_{label}"] = comparison
             mean = entry[mode]["mean"]
             shown = "no finite score" if mean is None else f"{mean:.2f} cycles/m"
             echo(f"  {name} {mode}: {shown} over {trials} arrays")
